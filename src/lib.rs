@@ -37,6 +37,7 @@ pub mod morphology;
 pub mod pipelines;
 pub mod remap;
 pub mod shaders;
+pub mod stereo;
 pub mod symmetry;
 
 pub use buffers::{DeviceImage, Readback, Recorder};

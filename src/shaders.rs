@@ -10,6 +10,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("line_edges", include_str!("../shaders/line_edges.wgsl")),
     ("morphology", include_str!("../shaders/morphology.wgsl")),
     ("remap", include_str!("../shaders/remap.wgsl")),
+    ("stereo", include_str!("../shaders/stereo.wgsl")),
     ("symmetry", include_str!("../shaders/symmetry.wgsl")),
 ];
 

@@ -2,6 +2,7 @@
 //! family on every backend — Vulkan, GL where present, the CPU reference — and imageproc where
 //! it has the operation, in one run. Kernel time only (input on the device, output left there);
 //! `vv bench --kernel FAMILY` prints the same cases as a table with upload and download times.
+#![allow(dead_code)] // each bench binary uses part of it
 
 use criterion::{BenchmarkId, Criterion, Throughput};
 use std::time::Duration;

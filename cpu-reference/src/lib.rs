@@ -20,6 +20,7 @@ pub mod image;
 pub mod line_edges;
 pub mod morphology;
 pub mod remap;
+pub mod stereo;
 pub mod symmetry;
 pub mod synthetic;
 
