@@ -251,7 +251,9 @@ fn gpu_equals_cpu_on_the_real_pairs_with_bands() {
         assert_same("venus", &on(ctx, &l, &r, &p), &want);
     }
     // A 640x480 pair of OpenCV's stereo rig (not rectified; the parity is what counts).
-    let dir = require_data("stereo").unwrap().join("stereo_calib_chessboard");
+    let dir = require_data("stereo")
+        .unwrap()
+        .join("stereo_calib_chessboard");
     let (cl, cr) = (
         Image::<u8>::open(dir.join("left01.jpg")).unwrap(),
         Image::<u8>::open(dir.join("right01.jpg")).unwrap(),
