@@ -307,6 +307,19 @@ impl<'c> Recorder<'c> {
         g.dispatch(enc, k, params, bindings, Groups::Indirect(args))
     }
 
+    /// Records a copy of `words` words from `src` (starting at word `src_word`) to the start
+    /// of `dst`.
+    pub(crate) fn copy_words(
+        &mut self,
+        src: &wgpu::Buffer,
+        src_word: u64,
+        dst: &wgpu::Buffer,
+        words: u64,
+    ) {
+        let enc = self.encoder.as_mut().expect("GPU recorder has an encoder");
+        enc.copy_buffer_to_buffer(src, src_word * 4, dst, 0, words * 4);
+    }
+
     /// Records a whole-buffer copy of `src` into a new image.
     pub(crate) fn copy(&mut self, src: &DeviceImage) -> Result<DeviceImage> {
         if let Some(b) = src.buffer() {

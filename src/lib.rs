@@ -28,6 +28,7 @@ pub mod buffers;
 pub mod canny;
 pub mod color;
 pub mod context;
+pub mod correlation;
 mod dispatch;
 pub mod distance;
 pub mod filter;

@@ -4,6 +4,7 @@
 pub const SOURCES: &[(&str, &str)] = &[
     ("canny", include_str!("../shaders/canny.wgsl")),
     ("color", include_str!("../shaders/color.wgsl")),
+    ("correlation", include_str!("../shaders/correlation.wgsl")),
     ("distance", include_str!("../shaders/distance.wgsl")),
     ("filter", include_str!("../shaders/filter.wgsl")),
     ("hough", include_str!("../shaders/hough.wgsl")),

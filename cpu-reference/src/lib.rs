@@ -12,6 +12,7 @@ pub mod border;
 pub mod camera;
 pub mod canny;
 pub mod color;
+pub mod correlation;
 pub mod distance;
 pub mod error;
 pub mod filter;

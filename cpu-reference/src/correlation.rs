@@ -1,0 +1,691 @@
+//! Template matching (OpenCV's `matchTemplate` methods) with exact integer window sums and a
+//! fixed-point normalised score computed with integer arithmetic only, so every backend gives
+//! the same bits.
+//!
+//! # Definition (identical on every backend)
+//! For the template `T` (`w x h`, optionally restricted to the pixels where a mask is
+//! non-zero; `n` pixels) and the image window `I` under it at each of the
+//! `(W - w + 1) x (H - h + 1)` valid positions, the exact integer sums
+//! `S1 = ΣI`, `S2 = ΣI²`, `X = ΣT·I` (over the template's pixels) and the template's
+//! `T1 = ΣT`, `T2 = ΣT²` give (all fit 32 bits: the template area is at most
+//! [`MAX_TEMPLATE_AREA`]):
+//!
+//! | method | score (an `i32`) |
+//! |---|---|
+//! | [`Method::SqDiff`] | `Σ(T - I)² = T2 - 2X + S2` |
+//! | [`Method::CCorr`] | `X` |
+//! | [`Method::CCoeff`] | `Σ(T - mean T)(I - mean I) = (nX - T1 S1) / n`, rounded half away from zero |
+//! | [`Method::SqDiffNormed`] | `min(1, (T2 - 2X + S2) / sqrt(T2 S2))` in Q15 |
+//! | [`Method::CCorrNormed`] | `X / sqrt(T2 S2)` in Q15 |
+//! | [`Method::CCoeffNormed`] | `(nX - T1 S1) / sqrt((n T2 - T1²)(n S2 - S1²))` in Q15 |
+//!
+//! Q15 means `score / 32768` ([`SCORE_ONE`]); a zero denominator (a flat window or template,
+//! or a black one for the `CCorr`/`SqDiff` forms) gives 0, never NaN.
+//!
+//! The normalised score `a / sqrt(b c)` is evaluated as follows, in 64-bit integers:
+//! each of `b` and `c` is shifted right by the smallest even `s` that brings it under `2^31`
+//! (`b' = b >> sb`, `c' = c >> sc`), `D = isqrt(b' c')` (floor), `e = (sb + sc) / 2`; then
+//! `q2 = (|a| << (16 - e)) / D` (or `(|a| >> (e - 16)) / D` when `e > 16`), `q = (q2 + 1) >> 1`
+//! (rounding half up), clamped to `SCORE_ONE`, with the sign of `a`. The relative error of the
+//! shifts and the square root is below `2^-27` wherever the template has contrast, far under
+//! Q15's half step (`1.5e-5`).
+//!
+//! # Differences from OpenCV
+//! OpenCV computes in floating point (its cross-correlation by DFT in `f32`), so it agrees
+//! with this definition to about `1e-5` on textured windows. Where the template is flat,
+//! OpenCV's `TM_CCOEFF_NORMED` returns 1 everywhere; we return 0 (undefined correlation).
+
+use crate::error::{Error, Result};
+use crate::image::{ensure_not_empty, Image};
+
+/// The normalised scores' 1.0 (Q15).
+pub const SCORE_ONE: i32 = 1 << 15;
+
+/// The largest template area (pixels, the masked ones when a mask is given): every sum of
+/// the definition fits an `i32` (`n * 255² < 2^31`).
+pub const MAX_TEMPLATE_AREA: u32 = 33_025;
+
+/// OpenCV's `TM_*` methods.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Method {
+    /// `TM_SQDIFF`: sum of squared differences (lower is better).
+    SqDiff,
+    /// `TM_SQDIFF_NORMED` (lower is better).
+    SqDiffNormed,
+    /// `TM_CCORR`: cross-correlation.
+    CCorr,
+    /// `TM_CCORR_NORMED`.
+    CCorrNormed,
+    /// `TM_CCOEFF`: correlation of the mean-removed template and window.
+    CCoeff,
+    /// `TM_CCOEFF_NORMED`: normalised cross-correlation, in [-1, 1].
+    CCoeffNormed,
+}
+
+impl Method {
+    /// Every method, in OpenCV's order (`TM_SQDIFF = 0` ... `TM_CCOEFF_NORMED = 5`).
+    pub const ALL: [Method; 6] = [
+        Method::SqDiff,
+        Method::SqDiffNormed,
+        Method::CCorr,
+        Method::CCorrNormed,
+        Method::CCoeff,
+        Method::CCoeffNormed,
+    ];
+
+    /// True for the Q15 methods.
+    pub fn is_normed(self) -> bool {
+        matches!(
+            self,
+            Method::SqDiffNormed | Method::CCorrNormed | Method::CCoeffNormed
+        )
+    }
+
+    /// True when lower scores are better matches.
+    pub fn lower_is_better(self) -> bool {
+        matches!(self, Method::SqDiff | Method::SqDiffNormed)
+    }
+
+    /// OpenCV's method number.
+    pub fn opencv_code(self) -> u32 {
+        Method::ALL.iter().position(|&m| m == self).unwrap() as u32
+    }
+
+    /// A score as a float: Q15 methods divided by [`SCORE_ONE`], the others as they are.
+    pub fn to_f64(self, score: i32) -> f64 {
+        if self.is_normed() {
+            score as f64 / SCORE_ONE as f64
+        } else {
+            score as f64
+        }
+    }
+}
+
+/// A template prepared for matching: its pixels with the mask applied (zero outside), and
+/// the host constants of the definition.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Template {
+    /// The template's pixels, zero where the mask is zero.
+    pub pixels: Image<u8>,
+    /// The mask (1 where used), when one was given.
+    pub mask: Option<Image<u8>>,
+    /// Pixels used, `n`.
+    pub n: u32,
+    /// `ΣT`.
+    pub t1: u32,
+    /// `ΣT²`.
+    pub t2: u32,
+}
+
+impl Template {
+    /// Prepares `templ`, with an optional mask of the same size (non-zero = used).
+    pub fn new(templ: &Image<u8>, mask: Option<&Image<u8>>) -> Result<Template> {
+        ensure_not_empty("templ", templ)?;
+        let (w, h) = templ.dimensions();
+        let mut pixels = templ.clone();
+        let mut n = w as u64 * h as u64;
+        let mask = match mask {
+            None => None,
+            Some(m) => {
+                if m.dimensions() != (w, h) {
+                    return Err(Error::invalid(
+                        "mask",
+                        format!(
+                            "the mask is {}x{}, the template {w}x{h}",
+                            m.width(),
+                            m.height()
+                        ),
+                    ));
+                }
+                let bin =
+                    Image::from_vec(w, h, m.as_slice().iter().map(|&v| (v != 0) as u8).collect())?;
+                for (p, &b) in pixels.as_mut_slice().iter_mut().zip(bin.as_slice()) {
+                    *p *= b;
+                }
+                n = bin.as_slice().iter().map(|&b| b as u64).sum();
+                if n == 0 {
+                    return Err(Error::invalid("mask", "the mask selects no pixel"));
+                }
+                Some(bin)
+            }
+        };
+        if n > MAX_TEMPLATE_AREA as u64 {
+            return Err(Error::TooLarge {
+                what: "template area (pixels)",
+                size: n,
+                limit: MAX_TEMPLATE_AREA as u64,
+            });
+        }
+        let t1 = pixels.as_slice().iter().map(|&v| v as u32).sum();
+        let t2 = pixels.as_slice().iter().map(|&v| v as u32 * v as u32).sum();
+        Ok(Template {
+            pixels,
+            mask,
+            n: n as u32,
+            t1,
+            t2,
+        })
+    }
+
+    /// Width, px.
+    pub fn width(&self) -> u32 {
+        self.pixels.width()
+    }
+    /// Height, px.
+    pub fn height(&self) -> u32 {
+        self.pixels.height()
+    }
+
+    /// The size of the score map over `img`, failing when the template does not fit.
+    pub fn output_size(&self, img: &Image<u8>) -> Result<(u32, u32)> {
+        self.output_size_for(img.width(), img.height())
+    }
+
+    /// [`Template::output_size`] for an image of `width x height`.
+    pub fn output_size_for(&self, width: u32, height: u32) -> Result<(u32, u32)> {
+        if self.width() > width || self.height() > height {
+            return Err(Error::invalid(
+                "templ",
+                format!(
+                    "the template ({}x{}) is larger than the image ({width}x{height})",
+                    self.width(),
+                    self.height()
+                ),
+            ));
+        }
+        Ok((width - self.width() + 1, height - self.height() + 1))
+    }
+}
+
+fn bit_len(v: u64) -> u32 {
+    64 - v.leading_zeros()
+}
+
+/// The shift of the definition: the smallest even `s` with `v >> s < 2^31`.
+pub fn norm_shift(v: u64) -> u32 {
+    let s = bit_len(v).saturating_sub(31);
+    s + (s & 1)
+}
+
+/// Floor of the square root of `v < 2^62`, bit by bit (32 fixed steps).
+pub fn isqrt(v: u64) -> u64 {
+    let mut op = v;
+    let mut res = 0u64;
+    let mut one = 1u64 << 62;
+    for _ in 0..32 {
+        if op >= res + one {
+            op -= res + one;
+            res = (res >> 1) + one;
+        } else {
+            res >>= 1;
+        }
+        one >>= 2;
+    }
+    res
+}
+
+/// [`isqrt`] by a float estimate corrected with exact integer tests: the same floor, faster.
+fn isqrt_fast(v: u64) -> u64 {
+    let mut r = (v as f64).sqrt() as u64;
+    while r * r > v {
+        r -= 1;
+    }
+    while (r + 1) * (r + 1) <= v {
+        r += 1;
+    }
+    r
+}
+
+/// `a / sqrt(b c)` in Q15 as the module docs define it (`b`, `c` > 0).
+#[inline]
+pub fn normalised(a_neg: bool, a: u64, b: u64, c: u64) -> i32 {
+    if b == 0 || c == 0 {
+        return 0;
+    }
+    let (sb, sc) = (norm_shift(b), norm_shift(c));
+    let d = isqrt_fast((b >> sb) * (c >> sc));
+    let e = (sb + sc) / 2;
+    let num = if e <= 16 {
+        a << (16 - e)
+    } else {
+        a >> (e - 16)
+    };
+    let q2 = num / d;
+    let q = ((q2 + 1) >> 1).min(SCORE_ONE as u64) as i32;
+    if a_neg {
+        -q
+    } else {
+        q
+    }
+}
+
+/// The score of one window from its sums (see the module docs).
+#[inline]
+pub fn score(method: Method, t: &Template, s1: u32, s2: u32, x: u32) -> i32 {
+    let (n, t1, t2) = (t.n as u64, t.t1 as u64, t.t2 as u64);
+    let (s1, s2, x) = (s1 as u64, s2 as u64, x as u64);
+    let sq = t2 + s2 - 2 * x;
+    let ccoeff = || {
+        let (p, m) = (n * x, t1 * s1);
+        if p >= m {
+            (false, p - m)
+        } else {
+            (true, m - p)
+        }
+    };
+    match method {
+        Method::SqDiff => sq as i32,
+        Method::CCorr => x as i32,
+        Method::CCoeff => {
+            let (neg, a) = ccoeff();
+            let q = ((a + n / 2) / n) as i32;
+            if neg {
+                -q
+            } else {
+                q
+            }
+        }
+        Method::SqDiffNormed => normalised(false, sq, t2, s2),
+        Method::CCorrNormed => normalised(false, x, t2, s2),
+        Method::CCoeffNormed => {
+            let (neg, a) = ccoeff();
+            normalised(neg, a, n * t2 - t1 * t1, n * s2 - s1 * s1)
+        }
+    }
+}
+
+/// The window sums `(S1, S2, X)` at every valid position, row-major.
+pub fn window_sums(img: &Image<u8>, t: &Template) -> Result<Vec<[u32; 3]>> {
+    ensure_not_empty("img", img)?;
+    let (ow, oh) = t.output_size(img)?;
+    let (tw, th) = (t.width() as usize, t.height() as usize);
+    let (ow, oh) = (ow as usize, oh as usize);
+    let mut out = vec![[0u32; 3]; ow * oh];
+    let mut acc = vec![0u32; ow];
+    let mut a1 = vec![0u32; ow];
+    let mut a2 = vec![0u32; ow];
+    for y in 0..oh {
+        acc.iter_mut().for_each(|v| *v = 0);
+        a1.iter_mut().for_each(|v| *v = 0);
+        a2.iter_mut().for_each(|v| *v = 0);
+        for j in 0..th {
+            let row = img.row((y + j) as u32);
+            let trow = t.pixels.row(j as u32);
+            let mrow = t.mask.as_ref().map(|m| m.row(j as u32));
+            for i in 0..tw {
+                let src = &row[i..i + ow];
+                let used = mrow.is_none_or(|m| m[i] != 0);
+                if !used {
+                    continue;
+                }
+                // Products of two bytes fit 16 bits exactly.
+                let tv = trow[i] as u16;
+                if tv != 0 {
+                    acc.iter_mut()
+                        .zip(src)
+                        .for_each(|(a, &p)| *a = a.wrapping_add(tv.wrapping_mul(p as u16) as u32));
+                }
+                a1.iter_mut()
+                    .zip(src)
+                    .for_each(|(a, &p)| *a = a.wrapping_add(p as u32));
+                a2.iter_mut().zip(src).for_each(|(a, &p)| {
+                    *a = a.wrapping_add((p as u16).wrapping_mul(p as u16) as u32)
+                });
+            }
+        }
+        for x in 0..ow {
+            out[y * ow + x] = [a1[x], a2[x], acc[x]];
+        }
+    }
+    Ok(out)
+}
+
+/// `matchTemplate(img, templ, method, mask)` as the module docs define it: the
+/// `(W - w + 1) x (H - h + 1)` score map.
+pub fn match_template(
+    img: &Image<u8>,
+    templ: &Image<u8>,
+    method: Method,
+    mask: Option<&Image<u8>>,
+) -> Result<Image<i32>> {
+    let t = Template::new(templ, mask)?;
+    match_prepared(img, &t, method)
+}
+
+/// [`match_template`] with a prepared template.
+pub fn match_prepared(img: &Image<u8>, t: &Template, method: Method) -> Result<Image<i32>> {
+    Ok(match_batch(img, std::slice::from_ref(t), method)?.remove(0))
+}
+
+/// Every template against `img` (see [`match_template`]); the image's box sums and spectrum
+/// are computed once for the batch.
+pub fn match_batch(
+    img: &Image<u8>,
+    templates: &[Template],
+    method: Method,
+) -> Result<Vec<Image<i32>>> {
+    ensure_not_empty("img", img)?;
+    if templates.is_empty() {
+        return Err(Error::invalid("templates", "no template given"));
+    }
+    for t in templates {
+        t.output_size(img)?;
+    }
+    let mut boxes: Option<BoxSums> = None;
+    let mut spectrum: Option<fft::Spectrum> = None;
+    let mut out = Vec::with_capacity(templates.len());
+    for t in templates {
+        let (ow, oh) = t.output_size(img)?;
+        if t.mask.is_some() {
+            let sums = window_sums(img, t)?;
+            out.push(Image::from_vec(
+                ow,
+                oh,
+                sums.iter()
+                    .map(|&[s1, s2, x]| score(method, t, s1, s2, x))
+                    .collect(),
+            )?);
+            continue;
+        }
+        let b = boxes.get_or_insert_with(|| BoxSums::new(img));
+        let (tw, th) = (t.width(), t.height());
+        let direct_cost = ow as f64 * oh as f64 * t.n as f64;
+        let fft_cost = 40.0 * img.width() as f64 * img.height() as f64;
+        let x = if direct_cost > fft_cost {
+            let sp = spectrum.get_or_insert_with(|| fft::Spectrum::new(img));
+            sp.correlate(&t.pixels, ow, oh)
+        } else {
+            None
+        };
+        let x = match x {
+            Some(x) => x,
+            None => window_sums(img, t)?.iter().map(|s| s[2]).collect(),
+        };
+        let mut v = Vec::with_capacity(x.len());
+        for y in 0..oh {
+            let xr = &x[(y * ow) as usize..((y + 1) * ow) as usize];
+            v.extend(xr.iter().enumerate().map(|(xx, &xv)| {
+                let (s1, s2) = b.window(xx as u32, y, tw, th);
+                score(method, t, s1, s2, xv)
+            }));
+        }
+        out.push(Image::from_vec(ow, oh, v)?);
+    }
+    Ok(out)
+}
+
+/// Integral images of `I` and `I²` (wrapping `u32`: every window's difference is exact, since
+/// a window's sums stay under `2^32`).
+struct BoxSums {
+    w: usize,
+    s1: Vec<u32>,
+    s2: Vec<u32>,
+}
+
+impl BoxSums {
+    fn new(img: &Image<u8>) -> BoxSums {
+        let (w, h) = (img.width() as usize + 1, img.height() as usize + 1);
+        let (mut s1, mut s2) = (vec![0u32; w * h], vec![0u32; w * h]);
+        for y in 1..h {
+            let row = img.row(y as u32 - 1);
+            let (mut r1, mut r2) = (0u32, 0u32);
+            for x in 1..w {
+                let p = row[x - 1] as u32;
+                r1 = r1.wrapping_add(p);
+                r2 = r2.wrapping_add(p * p);
+                s1[y * w + x] = s1[(y - 1) * w + x].wrapping_add(r1);
+                s2[y * w + x] = s2[(y - 1) * w + x].wrapping_add(r2);
+            }
+        }
+        BoxSums { w, s1, s2 }
+    }
+
+    fn window(&self, x: u32, y: u32, tw: u32, th: u32) -> (u32, u32) {
+        let (x, y, tw, th) = (x as usize, y as usize, tw as usize, th as usize);
+        let at = |s: &[u32]| {
+            let (a, b) = (y * self.w + x, (y + th) * self.w + x);
+            s[b + tw]
+                .wrapping_sub(s[b])
+                .wrapping_sub(s[a + tw])
+                .wrapping_add(s[a])
+        };
+        (at(&self.s1), at(&self.s2))
+    }
+}
+
+/// The exact cross term `X = ΣT·I` by a 2-D real FFT in `f64`, rounded: the round-off is
+/// far below 1/2 for 8-bit data at these sizes, and every value is checked (within 1/4 of an
+/// integer) with the caller falling back to the direct sum otherwise, so the result is the
+/// exact integer either way.
+mod fft {
+    use crate::image::Image;
+    use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
+    use rustfft::num_complex::Complex;
+    use rustfft::{Fft, FftPlanner};
+    use std::sync::Arc;
+
+    pub struct Spectrum {
+        w: usize,
+        h: usize,
+        r2c: Arc<dyn RealToComplex<f64>>,
+        c2r: Arc<dyn ComplexToReal<f64>>,
+        col_fwd: Arc<dyn Fft<f64>>,
+        col_inv: Arc<dyn Fft<f64>>,
+        /// Column-major: (w / 2 + 1) columns of h values.
+        img: Vec<Complex<f64>>,
+    }
+
+    impl Spectrum {
+        pub fn new(img: &Image<u8>) -> Spectrum {
+            let (w, h) = (img.width() as usize, img.height() as usize);
+            let mut rp = RealFftPlanner::<f64>::new();
+            let mut cp = FftPlanner::<f64>::new();
+            let mut s = Spectrum {
+                w,
+                h,
+                r2c: rp.plan_fft_forward(w),
+                c2r: rp.plan_fft_inverse(w),
+                col_fwd: cp.plan_fft_forward(h),
+                col_inv: cp.plan_fft_inverse(h),
+                img: Vec::new(),
+            };
+            let data: Vec<f64> = img.as_slice().iter().map(|&v| v as f64).collect();
+            s.img = s.forward(&data, h);
+            s
+        }
+
+        /// The spectrum of the `rows x w` top-left block of a `w`-wide raster padded to h.
+        fn forward(&self, data: &[f64], rows: usize) -> Vec<Complex<f64>> {
+            let (w, h) = (self.w, self.h);
+            let nc = w / 2 + 1;
+            let mut cols = vec![Complex::new(0.0, 0.0); nc * h];
+            let mut inp = self.r2c.make_input_vec();
+            let mut out = self.r2c.make_output_vec();
+            for y in 0..rows {
+                inp.copy_from_slice(&data[y * w..(y + 1) * w]);
+                self.r2c
+                    .process(&mut inp, &mut out)
+                    .expect("sizes match the plan");
+                for (c, v) in out.iter().enumerate() {
+                    cols[c * h + y] = *v;
+                }
+            }
+            for col in cols.chunks_exact_mut(h) {
+                self.col_fwd.process(col);
+            }
+            cols
+        }
+
+        /// X at the `ow x oh` valid positions of `templ`, or `None` when a value is not
+        /// within 1/4 of an integer (then the caller sums directly).
+        pub fn correlate(&self, templ: &Image<u8>, ow: u32, oh: u32) -> Option<Vec<u32>> {
+            let (w, h) = (self.w, self.h);
+            let (tw, th) = (templ.width() as usize, templ.height() as usize);
+            let mut padded = vec![0f64; w * th];
+            for y in 0..th {
+                for (x, &p) in templ.row(y as u32).iter().enumerate() {
+                    padded[y * w + x] = p as f64;
+                }
+            }
+            debug_assert!(tw <= w && th <= h);
+            let mut spec = self.forward(&padded, th);
+            for (s, i) in spec.iter_mut().zip(&self.img) {
+                *s = i * s.conj();
+            }
+            for col in spec.chunks_exact_mut(h) {
+                self.col_inv.process(col);
+            }
+            let nc = w / 2 + 1;
+            let mut row = self.c2r.make_input_vec();
+            let mut out = self.c2r.make_output_vec();
+            let scale = 1.0 / (w as f64 * h as f64);
+            let mut x = Vec::with_capacity(ow as usize * oh as usize);
+            for y in 0..oh as usize {
+                for (c, v) in row.iter_mut().enumerate().take(nc) {
+                    *v = spec[c * h + y];
+                }
+                // The DC and Nyquist bins of a real signal are real; clear round-off.
+                row[0].im = 0.0;
+                if w % 2 == 0 {
+                    row[nc - 1].im = 0.0;
+                }
+                self.c2r
+                    .process(&mut row, &mut out)
+                    .expect("sizes match the plan");
+                for &v in &out[..ow as usize] {
+                    let v = v * scale;
+                    let r = v.round();
+                    if (v - r).abs() > 0.25 || !(0.0..4_294_967_296.0).contains(&r) {
+                        return None;
+                    }
+                    x.push(r as u32);
+                }
+            }
+            Some(x)
+        }
+    }
+}
+
+/// A local best of a score map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Peak {
+    /// Column of the template's top-left corner, px.
+    pub x: u32,
+    /// Row of the template's top-left corner, px.
+    pub y: u32,
+    /// The score there (the method's units).
+    pub score: i32,
+}
+
+/// The best `max` positions of a score map, best first: scores at least `threshold` (at most,
+/// for the `SqDiff` methods), each farther than `nms_radius` px (Chebyshev) from every
+/// better one kept. Ties are broken by row, then column, so the order is total.
+pub fn find_peaks(
+    score: &Image<i32>,
+    method: Method,
+    threshold: i32,
+    nms_radius: u32,
+    max: usize,
+) -> Vec<Peak> {
+    let w = score.width();
+    let good = |s: i32| {
+        if method.lower_is_better() {
+            -(s as i64)
+        } else {
+            s as i64
+        }
+    };
+    let thr = good(threshold);
+    let mut cand: Vec<Peak> = score
+        .as_slice()
+        .iter()
+        .enumerate()
+        .filter(|&(_, &s)| good(s) >= thr)
+        .map(|(i, &s)| Peak {
+            x: i as u32 % w,
+            y: i as u32 / w,
+            score: s,
+        })
+        .collect();
+    cand.sort_by(|a, b| {
+        good(b.score)
+            .cmp(&good(a.score))
+            .then(a.y.cmp(&b.y))
+            .then(a.x.cmp(&b.x))
+    });
+    let mut out: Vec<Peak> = Vec::new();
+    for p in cand {
+        if out.len() >= max {
+            break;
+        }
+        let near = out
+            .iter()
+            .any(|q| q.x.abs_diff(p.x) <= nms_radius && q.y.abs_diff(p.y) <= nms_radius);
+        if !near {
+            out.push(p);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn isqrt_is_the_floor() {
+        for v in [
+            0u64,
+            1,
+            2,
+            3,
+            4,
+            15,
+            16,
+            17,
+            1 << 40,
+            (1 << 62) - 1,
+            123_456_789_012,
+        ] {
+            let r = isqrt(v);
+            assert!(r * r <= v && (r + 1) * (r + 1) > v, "{v}: {r}");
+        }
+    }
+
+    #[test]
+    fn an_exact_copy_scores_one() {
+        let img = Image::from_fn(40, 30, |x, y| {
+            ((x.wrapping_mul(2654435761) ^ y.wrapping_mul(40503)).wrapping_mul(2246822519) >> 24)
+                as u8
+        })
+        .unwrap();
+        let templ = Image::from_fn(9, 7, |x, y| img.get(x + 11, y + 5).unwrap()).unwrap();
+        for m in Method::ALL {
+            let s = match_template(&img, &templ, m, None).unwrap();
+            let any = if m.lower_is_better() {
+                i32::MAX
+            } else {
+                i32::MIN
+            };
+            let p = find_peaks(&s, m, any, 0, 1);
+            if m == Method::CCoeffNormed || m == Method::SqDiff || m == Method::SqDiffNormed {
+                assert_eq!((p[0].x, p[0].y), (11, 5), "{m:?}");
+            }
+        }
+        let s = match_template(&img, &templ, Method::CCoeffNormed, None).unwrap();
+        assert_eq!(s.get(11, 5), Some(SCORE_ONE));
+        let s = match_template(&img, &templ, Method::SqDiff, None).unwrap();
+        assert_eq!(s.get(11, 5), Some(0));
+    }
+
+    #[test]
+    fn flat_gives_zero() {
+        let img = Image::filled(20, 20, 77).unwrap();
+        let templ = Image::from_fn(5, 5, |x, _| x as u8 * 40).unwrap();
+        let s = match_template(&img, &templ, Method::CCoeffNormed, None).unwrap();
+        assert!(s.as_slice().iter().all(|&v| v == 0));
+        let flat = Image::filled(5, 5, 3).unwrap();
+        let s = match_template(&img, &flat, Method::CCoeffNormed, None).unwrap();
+        assert!(s.as_slice().iter().all(|&v| v == 0));
+    }
+}

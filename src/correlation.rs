@@ -1,0 +1,173 @@
+//! Template matching on the GPU: `shaders/correlation.wgsl`, equal to
+//! [`vehicle_vision_cpu::correlation`] bit for bit (integer window sums, the normalised
+//! scores in Q15 by integer arithmetic with 64-bit values as pairs of `u32`).
+//!
+//! A batch of templates runs in one submission: templates of one size (and mask use) form a
+//! group matched by one dispatch, one invocation per template and output pixel.
+
+use crate::buffers::{DeviceImage, Recorder};
+use crate::dispatch::{linear_groups, Kernel};
+use crate::{Context, Image, PixelFormat, Result};
+use vehicle_vision_cpu::correlation as cpu;
+pub use vehicle_vision_cpu::correlation::{
+    find_peaks, Method, Peak, Template, MAX_TEMPLATE_AREA, SCORE_ONE,
+};
+
+const MATCH: Kernel = Kernel {
+    family: "correlation",
+    entry: "match_group",
+};
+
+fn pack_u8_rows(imgs: &[&Image<u8>]) -> Vec<u32> {
+    let mut words = Vec::new();
+    for img in imgs {
+        let stride = PixelFormat::U8.stride_words(img.width()) as usize;
+        for y in 0..img.height() {
+            let row = img.row(y);
+            let mut w = vec![0u32; stride];
+            for (x, &p) in row.iter().enumerate() {
+                w[x / 4] |= (p as u32) << ((x % 4) * 8);
+            }
+            words.extend(w);
+        }
+    }
+    words
+}
+
+impl Recorder<'_> {
+    /// Matches every template against `img` (a `u8` device image): one `i32` score map per
+    /// template, in order (see [`vehicle_vision_cpu::correlation`] for the scores). All in
+    /// this recorder's submission; equal-sized templates share one dispatch.
+    pub fn match_templates(
+        &mut self,
+        img: &DeviceImage,
+        templates: &[Template],
+        method: Method,
+    ) -> Result<Vec<DeviceImage>> {
+        self.check_inputs(PixelFormat::U8, &[("img", img)])?;
+        if templates.is_empty() {
+            return Err(crate::Error::invalid("templates", "no template given"));
+        }
+        let (w, h) = img.dimensions();
+        for t in templates {
+            t.output_size_for(w, h)?;
+        }
+        if let Some(c) = img.cpu::<u8>() {
+            return Ok(cpu::match_batch(c, templates, method)?
+                .into_iter()
+                .map(DeviceImage::from_cpu)
+                .collect());
+        }
+        let g = self.gpu().unwrap().clone();
+        let mut out: Vec<Option<DeviceImage>> = vec![None; templates.len()];
+        // Groups of equal size and mask use, in first-appearance order.
+        let mut groups: Vec<((u32, u32, bool), Vec<usize>)> = Vec::new();
+        for (i, t) in templates.iter().enumerate() {
+            let key = (t.width(), t.height(), t.mask.is_some());
+            match groups.iter_mut().find(|(k, _)| *k == key) {
+                Some((_, v)) => v.push(i),
+                None => groups.push((key, vec![i])),
+            }
+        }
+        for ((tw, th, masked), idx) in groups {
+            let members: Vec<&Template> = idx.iter().map(|&i| &templates[i]).collect();
+            let pixels: Vec<&Image<u8>> = members.iter().map(|t| &t.pixels).collect();
+            let twords = pack_u8_rows(&pixels);
+            let mwords = if masked {
+                let masks: Vec<&Image<u8>> =
+                    members.iter().map(|t| t.mask.as_ref().unwrap()).collect();
+                pack_u8_rows(&masks)
+            } else {
+                vec![0u32]
+            };
+            let consts: Vec<u32> = members
+                .iter()
+                .flat_map(|t| {
+                    let b = t.n as u64 * t.t2 as u64 - t.t1 as u64 * t.t1 as u64;
+                    [t.n, t.t1, t.t2, b as u32, (b >> 32) as u32, 0, 0, 0]
+                })
+                .collect();
+            let tb = self.alloc_words("template pixels (words)", twords.len() as u64)?;
+            let mb = self.alloc_words("template masks (words)", mwords.len() as u64)?;
+            let cb = self.alloc_words("template constants (words)", consts.len() as u64)?;
+            g.queue.write_buffer(&tb, 0, bytemuck::cast_slice(&twords));
+            g.queue.write_buffer(&mb, 0, bytemuck::cast_slice(&mwords));
+            g.queue.write_buffer(&cb, 0, bytemuck::cast_slice(&consts));
+            let (ow, oh) = (w - tw + 1, h - th + 1);
+            let npix = ow as u64 * oh as u64;
+            let k = members.len() as u64;
+            let res = self.alloc_words("score maps (words)", npix * k)?;
+            self.dispatch(
+                MATCH,
+                &[
+                    w,
+                    h,
+                    img.stride_words(),
+                    tw,
+                    th,
+                    PixelFormat::U8.stride_words(tw),
+                    ow,
+                    oh,
+                    k as u32,
+                    method.opencv_code(),
+                    masked as u32,
+                    0,
+                ],
+                &[
+                    (1, img.buffer().unwrap()),
+                    (2, &tb),
+                    (3, &mb),
+                    (4, &cb),
+                    (5, &res),
+                ],
+                linear_groups(npix * k),
+            )?;
+            if k == 1 {
+                out[idx[0]] = Some(DeviceImage::from_buffer(ow, oh, PixelFormat::I32, res));
+            } else {
+                // One image per template: copies out of the stacked maps, still on the device.
+                for (j, &i) in idx.iter().enumerate() {
+                    let one = self.alloc_image(ow, oh, PixelFormat::I32)?;
+                    self.copy_words(&res, j as u64 * npix, one.buffer().unwrap(), npix);
+                    out[i] = Some(one);
+                }
+            }
+        }
+        Ok(out.into_iter().map(|o| o.unwrap()).collect())
+    }
+}
+
+/// `matchTemplate` of a host image on `ctx` (see [`vehicle_vision_cpu::correlation`]).
+pub fn match_template(
+    ctx: &Context,
+    img: &Image<u8>,
+    templ: &Image<u8>,
+    method: Method,
+    mask: Option<&Image<u8>>,
+) -> Result<Image<i32>> {
+    let t = Template::new(templ, mask)?;
+    Ok(match_templates(ctx, img, &[t], method)?.remove(0))
+}
+
+/// Every template against a host image in one submission (see
+/// [`Recorder::match_templates`]).
+pub fn match_templates(
+    ctx: &Context,
+    img: &Image<u8>,
+    templates: &[Template],
+    method: Method,
+) -> Result<Vec<Image<i32>>> {
+    crate::image::ensure_not_empty("img", img)?;
+    if !ctx.is_gpu() {
+        return cpu::match_batch(img, templates, method);
+    }
+    let mut rec = ctx.recorder();
+    let i = rec.upload(img)?;
+    let maps = rec.match_templates(&i, templates, method)?;
+    let rbs = maps
+        .iter()
+        .map(|m| rec.readback::<i32>(m))
+        .collect::<Result<Vec<_>>>()?;
+    rec.submit()?;
+    rbs.into_iter().map(|r| r.wait()).collect()
+}
