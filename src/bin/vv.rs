@@ -70,6 +70,30 @@ struct StereoArgs {
 }
 
 #[derive(Clone, Copy, ValueEnum)]
+enum MethodArg {
+    Sqdiff,
+    SqdiffNormed,
+    Ccorr,
+    CcorrNormed,
+    Ccoeff,
+    CcoeffNormed,
+}
+
+impl MethodArg {
+    fn method(self) -> vehicle_vision::correlation::Method {
+        use vehicle_vision::correlation::Method as M;
+        match self {
+            MethodArg::Sqdiff => M::SqDiff,
+            MethodArg::SqdiffNormed => M::SqDiffNormed,
+            MethodArg::Ccorr => M::CCorr,
+            MethodArg::CcorrNormed => M::CCorrNormed,
+            MethodArg::Ccoeff => M::CCoeff,
+            MethodArg::CcoeffNormed => M::CCoeffNormed,
+        }
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum)]
 enum PrefilterArg {
     Xsobel,
     Normalized,
@@ -426,6 +450,67 @@ enum Cmd {
         /// Print the statistics as JSON.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        backend: BackendArg,
+    },
+    /// Template matching (cv2.matchTemplate's six methods; exact integer sums, Q15 scores).
+    Match {
+        /// Input image (colour converted as cv2 BGR2GRAY).
+        input: PathBuf,
+        /// Template image.
+        template: PathBuf,
+        /// The method.
+        #[arg(long, value_enum, default_value = "ccoeff-normed")]
+        method: MethodArg,
+        /// A mask of the template's size (non-zero = used).
+        #[arg(long)]
+        mask: Option<PathBuf>,
+        /// Write the score map as an 8-bit PNG (normed scores: -1..1 to 0..255; others scaled
+        /// to their range, best bright).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// Least score of a peak (normed: -1..1; the others in their units; for the SqDiff
+        /// methods the largest).
+        #[arg(long)]
+        threshold: Option<f64>,
+        /// Most peaks.
+        #[arg(long, default_value_t = 10)]
+        max: usize,
+        /// Peaks closer than this (px, Chebyshev) to a better one are dropped.
+        #[arg(long, default_value_t = 4)]
+        nms: u32,
+        /// Print the peaks as JSON: [{"x", "y", "score"}], best first, score as a float.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        backend: BackendArg,
+    },
+    /// IVVI traffic signs: red-border models correlated with the red-enhanced image, then
+    /// classification against a database folder (GTSRB format: labels.csv + images).
+    Signs {
+        /// Input RGB frame.
+        input: PathBuf,
+        /// The database folder.
+        #[arg(long)]
+        db: Option<PathBuf>,
+        /// Least correlation of a detection (0..1).
+        #[arg(long, default_value_t = 0.5)]
+        threshold: f64,
+        /// Correlate circles with the achromatic mask too (end-of-prohibition signs).
+        #[arg(long)]
+        achromatic: bool,
+        /// The vehicle's speed, km/h: run the speed supervisor on the recognised signs.
+        #[arg(long)]
+        speed: Option<f64>,
+        /// Warning signs alert above this speed, km/h.
+        #[arg(long, default_value_t = 50.0)]
+        warning_speed: f64,
+        /// Print the detections as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Draw the boxes over the frame (circles red, triangles yellow, classified white).
+        #[arg(long)]
+        draw: Option<PathBuf>,
         #[command(flatten)]
         backend: BackendArg,
     },
@@ -1436,6 +1521,168 @@ fn run(cli: Cli) -> Result<()> {
                         stats["mean_abs_px"].as_f64().unwrap()
                     );
                 }
+            }
+            Ok(())
+        }
+        Cmd::Match {
+            input,
+            template,
+            method,
+            mask,
+            output,
+            threshold,
+            max,
+            nms,
+            json,
+            backend,
+        } => {
+            use vehicle_vision::correlation::{self as corr, SCORE_ONE};
+            let ctx = context(&backend)?;
+            let img = open_cv_gray(&input)?;
+            let templ = open_cv_gray(&template)?;
+            let mask = mask.map(|m| Image::<u8>::open(&m)).transpose()?;
+            let m = method.method();
+            let t = Instant::now();
+            let score = corr::match_template(&ctx, &img, &templ, m, mask.as_ref())?;
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            let thr = match threshold {
+                Some(v) if !v.is_finite() => {
+                    return Err(Error::invalid("threshold", "must be finite"));
+                }
+                Some(v) if m.is_normed() => (v * SCORE_ONE as f64).round() as i32,
+                Some(v) => v.round().clamp(i32::MIN as f64, i32::MAX as f64) as i32,
+                None if m.lower_is_better() => i32::MAX,
+                None => i32::MIN,
+            };
+            let peaks = corr::find_peaks(&score, m, thr, nms, max);
+            if json {
+                let v: Vec<serde_json::Value> = peaks
+                    .iter()
+                    .map(|p| serde_json::json!({"x": p.x, "y": p.y, "score": m.to_f64(p.score)}))
+                    .collect();
+                println!("{}", serde_json::Value::Array(v));
+            } else {
+                println!(
+                    "{}x{} scores in {ms:.1} ms on {}",
+                    score.width(),
+                    score.height(),
+                    ctx.adapter_info()
+                );
+                for p in &peaks {
+                    println!("peak at ({}, {}) score {:.5}", p.x, p.y, m.to_f64(p.score));
+                }
+            }
+            if let Some(o) = output {
+                let (lo, hi) = if m.is_normed() {
+                    (-(SCORE_ONE as i64), SCORE_ONE as i64)
+                } else {
+                    let s = score.as_slice();
+                    (
+                        *s.iter().min().unwrap() as i64,
+                        (*s.iter().max().unwrap() as i64).max(*s.iter().min().unwrap() as i64 + 1),
+                    )
+                };
+                let out = Image::from_fn(score.width(), score.height(), |x, y| {
+                    let v = score.get(x, y).unwrap() as i64;
+                    let mut t = ((v - lo) * 255 / (hi - lo)).clamp(0, 255) as u8;
+                    if m.lower_is_better() {
+                        t = 255 - t;
+                    }
+                    t
+                })?;
+                out.save(&o)?;
+            }
+            Ok(())
+        }
+        Cmd::Signs {
+            input,
+            db,
+            threshold,
+            achromatic,
+            speed,
+            warning_speed,
+            json,
+            draw,
+            backend,
+        } => {
+            use vehicle_vision::pipelines::signs::*;
+            let ctx = context(&backend)?;
+            let frame = Image::<[u8; 3]>::open_rgb(&input)?;
+            let db = db.map(SignDatabase::load).transpose()?;
+            let det = SignDetector::new(SignParams {
+                detect_threshold: threshold,
+                achromatic,
+                ..Default::default()
+            })?;
+            let t = Instant::now();
+            let found = det.detect(&ctx, &frame, db.as_ref())?;
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            let ids: Vec<u32> = found
+                .iter()
+                .filter_map(|d| d.class.as_ref().map(|c| c.class_id))
+                .collect();
+            let alerts = match speed {
+                Some(v) => SpeedSupervisor::new(warning_speed)?.update(&ids, v)?,
+                None => Vec::new(),
+            };
+            if json {
+                let v: Vec<serde_json::Value> = found
+                    .iter()
+                    .map(|d| {
+                        serde_json::json!({
+                            "x": d.x, "y": d.y, "size": d.size,
+                            "shape": format!("{:?}", d.shape),
+                            "channel": format!("{:?}", d.channel),
+                            "score": d.score,
+                            "class_id": d.class.as_ref().map(|c| c.class_id),
+                            "confidence": d.class.as_ref().map(|c| c.confidence),
+                        })
+                    })
+                    .collect();
+                let a: Vec<String> = alerts.iter().map(|a| format!("{a:?}")).collect();
+                println!("{}", serde_json::json!({"signs": v, "alerts": a}));
+            } else {
+                println!(
+                    "{} signs in {ms:.1} ms on {}",
+                    found.len(),
+                    ctx.adapter_info()
+                );
+                for d in &found {
+                    let class = d
+                        .class
+                        .as_ref()
+                        .map(|c| format!("class {} ({:.2})", c.class_id, c.confidence))
+                        .unwrap_or_else(|| "unclassified".into());
+                    println!(
+                        "{:?} {}x{} at ({}, {}) score {:.2}: {class}",
+                        d.shape, d.size, d.size, d.x, d.y, d.score
+                    );
+                }
+                for a in &alerts {
+                    println!("alert: {a:?}");
+                }
+            }
+            if let Some(p) = draw {
+                let mut out = frame.clone();
+                for d in &found {
+                    let col = match (d.class.is_some(), d.shape) {
+                        (true, _) => [255, 255, 255],
+                        (false, Shape::Circle) => [255, 0, 0],
+                        _ => [255, 220, 0],
+                    };
+                    let (x0, y0, x1, y1) = d.bbox();
+                    let (x1, y1) = (x1 as i64 - 1, y1 as i64 - 1);
+                    let (x0, y0) = (x0 as i64, y0 as i64);
+                    for (a, b) in [
+                        ((x0, y0), (x1, y0)),
+                        ((x1, y0), (x1, y1)),
+                        ((x1, y1), (x0, y1)),
+                        ((x0, y1), (x0, y0)),
+                    ] {
+                        out.draw_line(a, b, col);
+                    }
+                }
+                out.save(&p)?;
             }
             Ok(())
         }

@@ -2,3 +2,4 @@
 //! papers describe. A pipeline holds no shader of its own.
 
 pub mod pisala;
+pub mod signs;
