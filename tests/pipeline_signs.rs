@@ -363,6 +363,7 @@ fn every_backend_gives_the_same_detections_and_classes() {
     let db = SignDatabase::load(&dir).unwrap();
     let params = SignParams {
         sizes: vec![20, 26, 34],
+        achromatic: true,
         ..Default::default()
     };
     let det = SignDetector::new(params).unwrap();

@@ -236,6 +236,19 @@ fn isqrt_fast(v: u64) -> u64 {
     r
 }
 
+/// `num / d` (floor) by a float estimate corrected with exact integer tests.
+#[inline]
+fn div_fast(num: u64, d: u64) -> u64 {
+    let mut q = (num as f64 / d as f64) as u64;
+    while q.checked_mul(d).is_none_or(|p| p > num) {
+        q -= 1;
+    }
+    while (q + 1).checked_mul(d).is_some_and(|p| p <= num) {
+        q += 1;
+    }
+    q
+}
+
 /// `a / sqrt(b c)` in Q15 as the module docs define it (`b`, `c` > 0).
 #[inline]
 pub fn normalised(a_neg: bool, a: u64, b: u64, c: u64) -> i32 {
@@ -250,7 +263,7 @@ pub fn normalised(a_neg: bool, a: u64, b: u64, c: u64) -> i32 {
     } else {
         a >> (e - 16)
     };
-    let q2 = num / d;
+    let q2 = div_fast(num, d);
     let q = ((q2 + 1) >> 1).min(SCORE_ONE as u64) as i32;
     if a_neg {
         -q
@@ -477,16 +490,28 @@ mod fft {
 
     impl Spectrum {
         pub fn new(img: &Image<u8>) -> Spectrum {
+            thread_local! {
+                // Planning is costly next to one transform; plans are kept per thread.
+                static PLANNERS: std::cell::RefCell<(RealFftPlanner<f64>, FftPlanner<f64>)> =
+                    std::cell::RefCell::new((RealFftPlanner::new(), FftPlanner::new()));
+            }
             let (w, h) = (img.width() as usize, img.height() as usize);
-            let mut rp = RealFftPlanner::<f64>::new();
-            let mut cp = FftPlanner::<f64>::new();
+            let (r2c, c2r, col_fwd, col_inv) = PLANNERS.with(|p| {
+                let (rp, cp) = &mut *p.borrow_mut();
+                (
+                    rp.plan_fft_forward(w),
+                    rp.plan_fft_inverse(w),
+                    cp.plan_fft_forward(h),
+                    cp.plan_fft_inverse(h),
+                )
+            });
             let mut s = Spectrum {
                 w,
                 h,
-                r2c: rp.plan_fft_forward(w),
-                c2r: rp.plan_fft_inverse(w),
-                col_fwd: cp.plan_fft_forward(h),
-                col_inv: cp.plan_fft_inverse(h),
+                r2c,
+                c2r,
+                col_fwd,
+                col_inv,
                 img: Vec::new(),
             };
             let data: Vec<f64> = img.as_slice().iter().map(|&v| v as f64).collect();
@@ -649,6 +674,24 @@ mod tests {
         ] {
             let r = isqrt(v);
             assert!(r * r <= v && (r + 1) * (r + 1) > v, "{v}: {r}");
+        }
+    }
+
+    #[test]
+    fn the_fast_root_and_division_are_exact() {
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        for i in 0..200_000u64 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let v = x >> (2 + i % 60);
+            assert_eq!(isqrt_fast(v), isqrt(v), "isqrt {v}");
+            let d = (x.rotate_left(17) >> (33 + i % 31)).max(1);
+            let n = x >> (1 + i % 62);
+            assert_eq!(div_fast(n, d), n / d, "{n} / {d}");
+        }
+        for v in [(1u64 << 62) - 1, 1 << 60, (1 << 31) * (1 << 31) - 1] {
+            assert_eq!(isqrt_fast(v), isqrt(v));
         }
     }
 
