@@ -31,6 +31,7 @@ pub mod context;
 pub mod correlation;
 mod dispatch;
 pub mod distance;
+pub mod energy;
 pub mod filter;
 pub mod hough;
 pub mod line_edges;

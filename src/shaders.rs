@@ -6,6 +6,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("color", include_str!("../shaders/color.wgsl")),
     ("correlation", include_str!("../shaders/correlation.wgsl")),
     ("distance", include_str!("../shaders/distance.wgsl")),
+    ("energy", include_str!("../shaders/energy.wgsl")),
     ("filter", include_str!("../shaders/filter.wgsl")),
     ("hough", include_str!("../shaders/hough.wgsl")),
     ("line_edges", include_str!("../shaders/line_edges.wgsl")),

@@ -14,6 +14,7 @@ pub mod canny;
 pub mod color;
 pub mod correlation;
 pub mod distance;
+pub mod energy;
 pub mod error;
 pub mod filter;
 pub mod hough;
