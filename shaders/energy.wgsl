@@ -192,8 +192,8 @@ fn energies(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     let axis = 2u * ux + uw;
     let e_sv = ratio(col_sum(P.csv, sw, axis, uy, uy + uh), uh + 1u);
     let e_sh = ratio(col_sum(P.csh, sw, axis, uy, uy + uh), 4u * (uw + 1u));
-    let n_v = 2u * (uh + 1u);
-    let n_h = (uw - 2u * ur + 1u) + 3u * (uw + 1u);
+    let n_v = 255u * 2u * (uh + 1u);
+    let n_h = 255u * ((uw - 2u * ur + 1u) + 3u * (uw + 1u));
     let gv = col_sum(P.cgv, P.width, ux, uy, uy + uh) + col_sum(P.cgv, P.width, ux + uw, uy, uy + uh);
     let dv = col_sum(P.cdv, P.width, ux, uy, uy + uh) + col_sum(P.cdv, P.width, ux + uw, uy, uy + uh);
     let gh = row_sum(P.rgh, uy, ux + ur, ux + uw - ur) + row_sum(P.rgh, uy + ut, ux, ux + uw)

@@ -14,9 +14,10 @@
 //! axis `(xi + xj) / 2` at index `xi + xj`, so the box's axis `x + w / 2` is index `2x + w`):
 //! - symmetry `E_Sim = (E_SV + E_SH) / 2`, `E_SV = ratio(Σ_j sv(j, 2x + w), h + 1)`,
 //!   `E_SH = ratio(Σ_j sh(j, 2x + w), 4 (w + 1))`, over rows `j = y ..= y + h`;
-//! - gradient `E_G = (E_GV + E_GH) / 2`, `E_GV = ratio(Σ_j gv(x, j) + gv(x + w, j), 2 (h + 1))`,
+//! - gradient `E_G = (E_GV + E_GH) / 2`, `E_GV = ratio(Σ_j gv(x, j) + gv(x + w, j), 255 * 2 (h + 1))`,
 //!   `E_GH = ratio(Σ gh over the roof segment of row y and columns x ..= x + w of rows
-//!   y + t, y + m, y + h, the number of those pixels)`;
+//!   y + t, y + m, y + h, 255 * the number of those pixels)` (mean strengths over 255, in
+//!   [0, 1] like the shadow term);
 //! - distance `E_D` the same over `dv`, `dh`;
 //! - shadow `E_SOM = 65536 - ratio(Σ gray over x ..= x + w, y + m ..= y + h, 255 A)`, `A` the
 //!   box's pixel count (1 for a black underside, 0 for a white one);
@@ -317,8 +318,9 @@ impl Tables {
                 .wrapping_add(row(tab, y + m, x, x + bw))
                 .wrapping_add(row(tab, y + bh, x, x + bw))
         };
-        let n_v = 2 * (bh + 1) as u32;
-        let n_h = (bw - 2 * r + 1) as u32 + 3 * (bw + 1) as u32;
+        // Means of 8-bit strengths, divided by 255: the terms lie in [0, 1] as E_SOM does.
+        let n_v = 255 * 2 * (bh + 1) as u32;
+        let n_h = 255 * ((bw - 2 * r + 1) as u32 + 3 * (bw + 1) as u32);
         let e_gv = ratio(vert(&self.cgv), n_v);
         let e_gh = ratio(horiz(&self.rgh), n_h);
         let e_dv = ratio(vert(&self.cdv), n_v);

@@ -514,6 +514,28 @@ enum Cmd {
         #[command(flatten)]
         backend: BackendArg,
     },
+    /// IVVI vehicles: a genetic search over the seven-parameter vehicle model on a frame
+    /// (a road camera: `--camera camera.json` or the flags of `vv birdseye`).
+    Vehicles {
+        /// Input frame (colour converted as cv2 BGR2GRAY).
+        input: PathBuf,
+        #[command(flatten)]
+        camera: CameraFlags,
+        /// The search's seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Most detections.
+        #[arg(long, default_value_t = 4)]
+        max: usize,
+        /// Print the detections as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Draw the boxes over the frame (ego lane white, others grey).
+        #[arg(long)]
+        draw: Option<PathBuf>,
+        #[command(flatten)]
+        backend: BackendArg,
+    },
     /// Symmetry axes (IVVI): pairs of edge pixels on each row vote for the axis between them.
     Symmetry {
         /// Input image.
@@ -1680,6 +1702,75 @@ fn run(cli: Cli) -> Result<()> {
                         ((x0, y1), (x0, y0)),
                     ] {
                         out.draw_line(a, b, col);
+                    }
+                }
+                out.save(&p)?;
+            }
+            Ok(())
+        }
+        Cmd::Vehicles {
+            input,
+            camera,
+            seed,
+            max,
+            json,
+            draw,
+            backend,
+        } => {
+            use vehicle_vision::pipelines::vehicles::{detect_vehicles, VehicleParams};
+            let ctx = context(&backend)?;
+            let img = open_cv_gray(&input)?;
+            let cam = camera.camera(img.width(), img.height())?;
+            let p = VehicleParams {
+                seed,
+                max_vehicles: max,
+                ..Default::default()
+            };
+            let t = Instant::now();
+            let found = detect_vehicles(&ctx, &img, &cam, &p)?;
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            if json {
+                let v: Vec<serde_json::Value> = found
+                    .iter()
+                    .map(|d| {
+                        let m = d.model;
+                        serde_json::json!({
+                            "box": [d.bbox.0, d.bbox.1, d.bbox.2, d.bbox.3],
+                            "model": {"x": m.x, "y": m.y, "w": m.w, "h": m.h, "t": m.t, "m": m.m, "roof": m.roof},
+                            "energy": d.energy, "confidence": d.confidence, "ego_lane": d.in_ego_lane,
+                        })
+                    })
+                    .collect();
+                println!("{}", serde_json::Value::Array(v));
+            } else {
+                println!(
+                    "{} vehicles in {ms:.1} ms on {}",
+                    found.len(),
+                    ctx.adapter_info()
+                );
+                for d in &found {
+                    println!(
+                        "box {:?} energy {:.3} confidence {:.3}{}",
+                        d.bbox,
+                        d.energy,
+                        d.confidence,
+                        if d.in_ego_lane { " (ego lane)" } else { "" }
+                    );
+                }
+            }
+            if let Some(p) = draw {
+                let mut out = img.clone();
+                for d in &found {
+                    let v = if d.in_ego_lane { 255 } else { 160 };
+                    let (x0, y0, x1, y1) = d.bbox;
+                    let (x0, y0, x1, y1) = (x0 as i64, y0 as i64, x1 as i64 - 1, y1 as i64 - 1);
+                    for (a, b) in [
+                        ((x0, y0), (x1, y0)),
+                        ((x1, y0), (x1, y1)),
+                        ((x1, y1), (x0, y1)),
+                        ((x0, y1), (x0, y0)),
+                    ] {
+                        out.draw_line(a, b, v);
                     }
                 }
                 out.save(&p)?;

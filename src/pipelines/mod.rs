@@ -3,3 +3,4 @@
 
 pub mod pisala;
 pub mod signs;
+pub mod vehicles;
