@@ -60,6 +60,8 @@ pub struct VehicleParams {
     pub edge_threshold: i32,
     /// The distance emphasis' range, px.
     pub d_max: u32,
+    /// The narrowest box searched, full-resolution px.
+    pub min_width_px: u32,
     /// Most detections.
     pub max_vehicles: usize,
     /// Largest energy of a detection (the energy's float value; lower is better).
@@ -85,6 +87,7 @@ impl Default for VehicleParams {
             lane_half_m: 1.8,
             edge_threshold: 120,
             d_max: 12,
+            min_width_px: 16,
             max_vehicles: 4,
             max_energy: -1.0,
         }
@@ -179,7 +182,10 @@ fn road(cam: &Camera, p: &VehicleParams, scale: f64, w: u32, h: u32) -> Road {
             (p.width_m.1 * ppm).ceil() as i32,
         );
         let wmax = wmax.min(w as i32 - 2);
-        if wmin < 6 || wmax < wmin {
+        let wmin = wmin
+            .max((p.min_width_px as f64 / scale).ceil() as i32)
+            .max(6);
+        if wmax < wmin {
             continue;
         }
         // The box's centre within the band, the box inside the image.
