@@ -443,7 +443,7 @@ fn parity_segments() {
 fn planted_segments_are_found_with_their_ends() {
     let mut rng = rng("hough::planted_segments");
     let mut worst = 0f64;
-    for case in 0..30 {
+    for case in 0..40 {
         let (w, h) = (rng.random_range(200..600), rng.random_range(200..500));
         let mut img =
             Image::from_fn(w, h, |_, _| if rng.random_bool(0.002) { 255 } else { 0 }).unwrap();
@@ -458,7 +458,11 @@ fn planted_segments_are_found_with_their_ends() {
             rng.random_range(10..h as i32 - 10),
         );
         let (dx, dy) = (x2 - x1, y2 - y1);
-        if dx * dx + dy * dy < 150 * 150 || dx * dx + dy * dy > 400 * 400 {
+        // The walk follows the peak's quantised line (1° and 1 px bins) within a corridor of
+        // ±2 px: over a segment of length L the bin's line can sit up to about
+        // L/2 tan(0.5°) + 0.5 px off the true one at the ends, so the ends are guaranteed
+        // only while that stays under 2 px, i.e. up to 300 px.
+        if dx * dx + dy * dy < 150 * 150 || dx * dx + dy * dy > 300 * 300 {
             continue;
         }
         // Noise stays 6 px away from the segment's line, so no stray pixel extends its ends.

@@ -137,30 +137,7 @@ fn scene(
             img.set(px + x, py + y, patch.get(x, y).unwrap());
         }
     }
-    // Slight blur and noise.
-    let src = img.clone();
-    let k = [1u32, 2, 1];
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = [0u32; 3];
-            for (j, kj) in k.iter().enumerate() {
-                for (i, ki) in k.iter().enumerate() {
-                    let sx = (x as i64 + i as i64 - 1).clamp(0, w as i64 - 1) as u32;
-                    let sy = (y as i64 + j as i64 - 1).clamp(0, h as i64 - 1) as u32;
-                    let p = src.get(sx, sy).unwrap();
-                    for c in 0..3 {
-                        acc[c] += kj * ki * p[c] as u32;
-                    }
-                }
-            }
-            let n = rng.random_range(-4..=4i32);
-            img.set(
-                x,
-                y,
-                acc.map(|a| ((a as i32 + 8) / 16 + n).clamp(0, 255) as u8),
-            );
-        }
-    }
+    blur_and_noise(rng, &mut img);
     (img, (px, py, px + s, py + sh), *class)
 }
 

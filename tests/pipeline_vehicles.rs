@@ -86,7 +86,7 @@ fn rendered_vehicles_are_found() {
     let mut rng = rng("vehicles::rendered");
     let p = VehicleParams::default();
     let ctx = Context::cpu();
-    let n = 30;
+    let n = 60;
     let (mut found, mut ious) = (0, Vec::new());
     for k in 0..n {
         let (img, gt) = render(&mut rng, &cam);

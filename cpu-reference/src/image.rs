@@ -245,6 +245,24 @@ impl<T: Pixel> Image<T> {
         }
     }
 
+    /// Draws the outline of the box `(x0, y0, x1, y1)` (pixels, `x1` and `y1` exclusive) in
+    /// `value`, clipped to the image; an empty box draws nothing.
+    pub fn draw_rect(&mut self, bbox: (u32, u32, u32, u32), value: T) {
+        let (x0, y0, x1, y1) = bbox;
+        if x1 <= x0 || y1 <= y0 {
+            return;
+        }
+        let (x0, y0, x1, y1) = (x0 as i64, y0 as i64, x1 as i64 - 1, y1 as i64 - 1);
+        for (a, b) in [
+            ((x0, y0), (x1, y0)),
+            ((x1, y0), (x1, y1)),
+            ((x1, y1), (x0, y1)),
+            ((x0, y1), (x0, y0)),
+        ] {
+            self.draw_line(a, b, value);
+        }
+    }
+
     /// Draws the segment from `p0` to `p1` (pixel coordinates, may lie outside the image:
     /// what falls outside is clipped) with Bresenham's algorithm, for overlays.
     pub fn draw_line(&mut self, p0: (i64, i64), p1: (i64, i64), value: T) {

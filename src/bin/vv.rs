@@ -1692,17 +1692,7 @@ fn run(cli: Cli) -> Result<()> {
                         (false, Shape::Circle) => [255, 0, 0],
                         _ => [255, 220, 0],
                     };
-                    let (x0, y0, x1, y1) = d.bbox();
-                    let (x1, y1) = (x1 as i64 - 1, y1 as i64 - 1);
-                    let (x0, y0) = (x0 as i64, y0 as i64);
-                    for (a, b) in [
-                        ((x0, y0), (x1, y0)),
-                        ((x1, y0), (x1, y1)),
-                        ((x1, y1), (x0, y1)),
-                        ((x0, y1), (x0, y0)),
-                    ] {
-                        out.draw_line(a, b, col);
-                    }
+                    out.draw_rect(d.bbox(), col);
                 }
                 out.save(&p)?;
             }
@@ -1761,17 +1751,7 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(p) = draw {
                 let mut out = img.clone();
                 for d in &found {
-                    let v = if d.in_ego_lane { 255 } else { 160 };
-                    let (x0, y0, x1, y1) = d.bbox;
-                    let (x0, y0, x1, y1) = (x0 as i64, y0 as i64, x1 as i64 - 1, y1 as i64 - 1);
-                    for (a, b) in [
-                        ((x0, y0), (x1, y0)),
-                        ((x1, y0), (x1, y1)),
-                        ((x1, y1), (x0, y1)),
-                        ((x0, y1), (x0, y0)),
-                    ] {
-                        out.draw_line(a, b, v);
-                    }
+                    out.draw_rect(d.bbox, if d.in_ego_lane { 255 } else { 160 });
                 }
                 out.save(&p)?;
             }

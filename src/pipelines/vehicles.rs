@@ -73,9 +73,9 @@ impl Default for VehicleParams {
         VehicleParams {
             weights: Weights::default(),
             seed: 0,
-            population: 256,
-            generations: 80,
-            patience: 16,
+            population: 384,
+            generations: 100,
+            patience: 20,
             tournament: 3,
             crossover: 0.7,
             mutation: 0.25,
