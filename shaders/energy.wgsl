@@ -43,6 +43,29 @@ fn px(x: u32, y: u32) -> u32 {
     return (img[y * P.stride + (x >> 2u)] >> ((x & 3u) * 8u)) & 255u;
 }
 
+// 8-bit edge strength min(255, |s| / 4) of a packed i16 Sobel response (`src32`, `src_w`
+// words a row) into a packed u8 image (`tables`, `stride` words a row). One invocation per
+// output word (4 pixels).
+@compute @workgroup_size(64, 1, 1)
+fn strength(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear(gid, nwg);
+    if (i >= P.stride * P.height) {
+        return;
+    }
+    let y = i / P.stride;
+    let x0 = (i % P.stride) * 4u;
+    var word = 0u;
+    for (var k = 0u; k < 4u; k++) {
+        let x = x0 + k;
+        if (x < P.width) {
+            let bits = (src32[y * P.src_w + (x >> 1u)] >> ((x & 1u) * 16u)) & 0xffffu;
+            let v = (i32(bits) << 16u) >> 16u;
+            word |= min(u32(abs(v)) / 4u, 255u) << (k * 8u);
+        }
+    }
+    tables[i] = word;
+}
+
 // Column prefix sums of a u8 image: (H + 1) x W at `dst`. One invocation a column.
 @compute @workgroup_size(64, 1, 1)
 fn col_prefix_u8(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {

@@ -1,14 +1,15 @@
 //! Vehicle-model energies on the GPU: `shaders/energy.wgsl`, equal to
 //! [`vehicle_vision_cpu::energy`] bit for bit. The prefix tables are built on the device
-//! once a frame ([`Context::energy_tables`]) and stay there; each generation of a search
+//! once a frame ([`Recorder::energy_tables`] from maps already on the device, or
+//! [`Context::energy_tables`] from host maps) and stay there; each generation of a search
 //! uploads its population and reads back only the energies (two words an individual).
 
-use crate::buffers::Recorder;
+use crate::buffers::{DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};
 use crate::{Context, Error, PixelFormat, Result};
 use vehicle_vision_cpu::energy as cpu;
 pub use vehicle_vision_cpu::energy::{
-    to_f64, EnergyMaps, Individual, Tables, Weights, INVALID_ENERGY,
+    edge_strength, to_f64, EnergyMaps, Individual, Tables, Weights, INVALID_ENERGY,
 };
 
 const fn k(entry: &'static str) -> Kernel {
@@ -21,6 +22,7 @@ const COL_U8: Kernel = k("col_prefix_u8");
 const COL_U32: Kernel = k("col_prefix_u32");
 const ROW: Kernel = k("row_prefix");
 const ENERGIES: Kernel = k("energies");
+const STRENGTH: Kernel = k("strength");
 const ROW_WORDS: u32 = 1024;
 
 /// The prefix tables of one frame, on the device (or on the host for the CPU reference).
@@ -137,11 +139,75 @@ impl DeviceEnergyTables {
     }
 }
 
-impl Context {
-    /// Builds the prefix tables of `maps` on this context (one submission on a GPU; the
-    /// tables stay on the device).
-    pub fn energy_tables(&self, maps: &EnergyMaps) -> Result<DeviceEnergyTables> {
-        let (w, h) = maps.check()?;
+/// The maps of [`EnergyMaps`] as device images (`u8` except `sv`, `sh`: `u32`).
+#[derive(Debug, Clone)]
+pub struct DeviceEnergyMaps {
+    /// The grey frame.
+    pub gray: DeviceImage,
+    /// Strength of vertical edges.
+    pub gv: DeviceImage,
+    /// Strength of horizontal edges.
+    pub gh: DeviceImage,
+    /// Emphasised distance to vertical edges.
+    pub dv: DeviceImage,
+    /// Emphasised distance to horizontal edges.
+    pub dh: DeviceImage,
+    /// Symmetry votes of vertical edges, `(2 W - 1) x H`.
+    pub sv: DeviceImage,
+    /// Symmetry votes of horizontal edges.
+    pub sh: DeviceImage,
+}
+
+impl Recorder<'_> {
+    /// The 8-bit edge strength `min(255, |s| / 4)` of an `i16` Sobel response (see
+    /// [`edge_strength`]).
+    pub fn edge_strength(&mut self, s: &DeviceImage) -> Result<DeviceImage> {
+        self.check_inputs(PixelFormat::I16, &[("s", s)])?;
+        if let Some(c) = s.cpu::<i16>() {
+            return Ok(DeviceImage::from_cpu(edge_strength(c)?));
+        }
+        let (w, h) = s.dimensions();
+        let out = self.alloc_image(w, h, PixelFormat::U8)?;
+        let mut a = [0u32; 20];
+        a[0] = w;
+        a[1] = h;
+        a[2] = out.stride_words();
+        a[3] = s.stride_words();
+        self.dispatch(
+            STRENGTH,
+            &a,
+            &[(2, s.buffer().unwrap()), (3, out.buffer().unwrap())],
+            linear_groups(out.stride_words() as u64 * h as u64),
+        )?;
+        Ok(out)
+    }
+
+    /// Records the build of the prefix tables of maps already on the device; the tables
+    /// are usable once this recorder is submitted.
+    pub fn energy_tables(&mut self, maps: &DeviceEnergyMaps) -> Result<DeviceEnergyTables> {
+        let (w, h) = maps.gray.dimensions();
+        let u8s = [
+            ("gray", &maps.gray),
+            ("gv", &maps.gv),
+            ("gh", &maps.gh),
+            ("dv", &maps.dv),
+            ("dh", &maps.dh),
+        ];
+        self.check_inputs(PixelFormat::U8, &u8s)?;
+        self.check_inputs(PixelFormat::U32, &[("sv", &maps.sv), ("sh", &maps.sh)])?;
+        for (arg, m) in u8s {
+            if m.dimensions() != (w, h) {
+                return Err(Error::invalid(arg, format!("is not {w}x{h} as gray")));
+            }
+        }
+        for (arg, m) in [("sv", &maps.sv), ("sh", &maps.sh)] {
+            if m.dimensions() != (2 * w - 1, h) {
+                return Err(Error::invalid(
+                    arg,
+                    format!("is not {}x{h} (2 W - 1 axes)", 2 * w - 1),
+                ));
+            }
+        }
         let (wl, hl) = (w as u64, h as u64);
         let sizes = [
             (hl + 1) * wl,
@@ -163,21 +229,31 @@ impl Context {
             total += s;
         }
         if !self.is_gpu() {
+            let img = |d: &DeviceImage| d.cpu::<u8>().unwrap().clone();
+            let vote = |d: &DeviceImage| d.cpu::<u32>().unwrap().clone();
+            let host = EnergyMaps {
+                gray: img(&maps.gray),
+                gv: img(&maps.gv),
+                gh: img(&maps.gh),
+                dv: img(&maps.dv),
+                dh: img(&maps.dh),
+                sv: vote(&maps.sv),
+                sh: vote(&maps.sh),
+            };
             return Ok(DeviceEnergyTables {
                 width: w,
                 height: h,
                 words: total,
                 offsets,
                 gpu: None,
-                cpu: Some(Tables::new(maps)?),
+                cpu: Some(Tables::new(&host)?),
             });
         }
-        let mut rec = self.recorder();
-        let tab = rec.alloc_words(
+        let tab = self.alloc_words(
             "energy tables (words)",
             total.div_ceil(ROW_WORDS as u64) * ROW_WORDS as u64,
         )?;
-        let tmp = rec.alloc_words("row sums of the frame (words)", hl * (wl + 1))?;
+        let tmp = self.alloc_words("row sums of the frame (words)", hl * (wl + 1))?;
         let stride = PixelFormat::U8.stride_words(w);
         let p = |src_w: u32, dst: u32| -> [u32; 20] {
             let mut a = [0u32; 20];
@@ -188,51 +264,43 @@ impl Context {
             a[4] = dst;
             a
         };
-        let up8 = |rec: &mut Recorder<'_>, img| rec.upload::<u8>(img);
-        let gv = up8(&mut rec, &maps.gv)?;
-        let dv = up8(&mut rec, &maps.dv)?;
-        let gh = up8(&mut rec, &maps.gh)?;
-        let dh = up8(&mut rec, &maps.dh)?;
-        let gray = up8(&mut rec, &maps.gray)?;
-        let sv = rec.upload::<u32>(&maps.sv)?;
-        let sh = rec.upload::<u32>(&maps.sh)?;
-        for (img, o) in [(&gv, offsets[0]), (&dv, offsets[1])] {
-            rec.dispatch(
+        let buf = |d: &DeviceImage| d.buffer().unwrap().clone();
+        for (img, o) in [(&maps.gv, offsets[0]), (&maps.dv, offsets[1])] {
+            self.dispatch(
                 COL_U8,
                 &p(0, o),
-                &[(1, img.buffer().unwrap()), (3, &tab)],
+                &[(1, &buf(img)), (3, &tab)],
                 linear_groups(wl),
             )?;
         }
-        for (img, o) in [(&sv, offsets[2]), (&sh, offsets[3])] {
-            rec.dispatch(
+        for (img, o) in [(&maps.sv, offsets[2]), (&maps.sh, offsets[3])] {
+            self.dispatch(
                 COL_U32,
                 &p(2 * w - 1, o),
-                &[(2, img.buffer().unwrap()), (3, &tab)],
+                &[(2, &buf(img)), (3, &tab)],
                 linear_groups(2 * wl - 1),
             )?;
         }
-        for (img, o) in [(&gh, offsets[4]), (&dh, offsets[5])] {
-            rec.dispatch(
+        for (img, o) in [(&maps.gh, offsets[4]), (&maps.dh, offsets[5])] {
+            self.dispatch(
                 ROW,
                 &p(0, o),
-                &[(1, img.buffer().unwrap()), (3, &tab)],
+                &[(1, &buf(img)), (3, &tab)],
                 linear_groups(hl),
             )?;
         }
-        rec.dispatch(
+        self.dispatch(
             ROW,
             &p(0, 0),
-            &[(1, gray.buffer().unwrap()), (3, &tmp)],
+            &[(1, &buf(&maps.gray)), (3, &tmp)],
             linear_groups(hl),
         )?;
-        rec.dispatch(
+        self.dispatch(
             COL_U32,
             &p(w + 1, offsets[6]),
             &[(2, &tmp), (3, &tab)],
             linear_groups(wl + 1),
         )?;
-        rec.submit()?;
         Ok(DeviceEnergyTables {
             width: w,
             height: h,
@@ -241,6 +309,27 @@ impl Context {
             gpu: Some(tab),
             cpu: None,
         })
+    }
+}
+
+impl Context {
+    /// Builds the prefix tables of host `maps` on this context (one submission on a GPU;
+    /// the tables stay on the device).
+    pub fn energy_tables(&self, maps: &EnergyMaps) -> Result<DeviceEnergyTables> {
+        maps.check()?;
+        let mut rec = self.recorder();
+        let dev = DeviceEnergyMaps {
+            gray: rec.upload(&maps.gray)?,
+            gv: rec.upload(&maps.gv)?,
+            gh: rec.upload(&maps.gh)?,
+            dv: rec.upload(&maps.dv)?,
+            dh: rec.upload(&maps.dh)?,
+            sv: rec.upload(&maps.sv)?,
+            sh: rec.upload(&maps.sh)?,
+        };
+        let t = rec.energy_tables(&dev)?;
+        rec.submit()?;
+        Ok(t)
     }
 }
 

@@ -303,3 +303,29 @@ fn bad_input_is_refused_or_defined() {
         ));
     }
 }
+
+#[test]
+fn edge_strength_is_the_same_on_every_backend() {
+    let mut rng = rng("energy::strength");
+    for _ in 0..10 {
+        let (w, h) = (rng.random_range(1..130u32), rng.random_range(1..70u32));
+        let s = Image::from_fn(w, h, |_, _| rng.random::<i16>()).unwrap();
+        let want = cpu::edge_strength(&s).unwrap();
+        // |s| / 4 clamped: i16::MIN and every |s| >= 1020 give 255.
+        for (&v, &g) in s.as_slice().iter().zip(want.as_slice()) {
+            assert_eq!(g as u32, (v.unsigned_abs() as u32 / 4).min(255));
+        }
+        for ctx in gpu_contexts() {
+            let mut rec = ctx.recorder();
+            let d = rec.upload(&s).unwrap();
+            let g = rec.edge_strength(&d).unwrap();
+            let rb = rec.readback::<u8>(&g).unwrap();
+            rec.submit().unwrap();
+            assert_same(
+                &format!("{w}x{h} on {}", ctx.adapter_info()),
+                &rb.wait().unwrap(),
+                &want,
+            );
+        }
+    }
+}

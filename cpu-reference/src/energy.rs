@@ -89,6 +89,19 @@ impl EnergyMaps {
     }
 }
 
+/// The 8-bit edge strength of a Sobel response the maps use: `min(255, |s| / 4)`.
+pub fn edge_strength(s: &Image<i16>) -> Result<Image<u8>> {
+    ensure_not_empty("s", s)?;
+    Image::from_vec(
+        s.width(),
+        s.height(),
+        s.as_slice()
+            .iter()
+            .map(|&v| (v.unsigned_abs() / 4).min(255) as u8)
+            .collect(),
+    )
+}
+
 /// One individual of the vehicle model (pixels; see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub struct Individual {

@@ -1,11 +1,12 @@
 //! IVVI's vehicle detector (seed 002, Section 5): a genetic search over the seven-parameter
 //! vehicle model, minimising the energy of the `energy` family.
 //!
-//! Per pyramid level (the frame reduced by the filter family's `pyrDown`, coarsest first) the
-//! feature maps are computed with the kernel families — Sobel responses and their 8-bit
-//! strengths, the distance family's emphasised distances to vertical and horizontal edges,
-//! the symmetry family's vehicle accumulators — and the energy tables are built on the device
-//! once; each generation then uploads its population and reads back only the energies.
+//! One submission builds the pyramid (the filter family's `pyrDown`) and, for every level,
+//! the feature maps — Sobel responses and their 8-bit strengths, the distance family's
+//! emphasised distances to vertical and horizontal edges, the symmetry family's vehicle
+//! accumulators — and their energy tables, all left on the device. The search then runs the
+//! levels coarsest first; each generation uploads its population and reads back only the
+//! energies.
 //!
 //! The search is constrained by the road: for each image row taken as the vehicle's contact
 //! with the ground, the camera model gives the metres per pixel there, hence the plausible
@@ -17,10 +18,10 @@
 //! the next.
 
 use crate::camera::Camera;
-use crate::cpu::distance::{threshold_abs, DistanceLut};
+use crate::cpu::distance::DistanceLut;
 use crate::cpu::symmetry::{EdgeKind, Selection, SymmetryParams};
-use crate::energy::{to_f64, EnergyMaps, Individual, Weights, INVALID_ENERGY};
-use crate::{Border, Context, Error, Image, Result};
+use crate::energy::{to_f64, DeviceEnergyMaps, Individual, Weights, INVALID_ENERGY};
+use crate::{Border, Context, DeviceImage, Error, Image, Recorder, Result};
 use glam::DVec2;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
@@ -250,24 +251,18 @@ fn random_individual(rng: &mut Pcg64, r: &Road, p: &VehicleParams, w: u32, h: u3
     Individual::default()
 }
 
-fn strength(s: &Image<i16>) -> Result<Image<u8>> {
-    Image::from_vec(
-        s.width(),
-        s.height(),
-        s.as_slice()
-            .iter()
-            .map(|&v| (v.unsigned_abs() / 4).min(255) as u8)
-            .collect(),
-    )
-}
-
-/// The energy maps of one grey level, computed with the kernel families on `ctx`.
-pub fn energy_maps(ctx: &Context, gray: &Image<u8>, p: &VehicleParams) -> Result<EnergyMaps> {
-    let sx = crate::filter::sobel(ctx, gray, 1, 0, 3, Border::Reflect101)?;
-    let sy = crate::filter::sobel(ctx, gray, 0, 1, 3, Border::Reflect101)?;
+/// Records the energy maps of one grey level already on the device, with the kernel
+/// families: Sobel responses and their 8-bit strengths, the emphasised distances to the
+/// thresholded edges, the vehicle symmetry accumulators. Nothing is read back.
+pub fn record_energy_maps(
+    rec: &mut Recorder<'_>,
+    gray: &DeviceImage,
+    p: &VehicleParams,
+) -> Result<DeviceEnergyMaps> {
+    let sx = rec.sobel(gray, 1, 0, 3, Border::Reflect101)?;
+    let sy = rec.sobel(gray, 0, 1, 3, Border::Reflect101)?;
     let lut = DistanceLut::new(p.d_max)?;
-    let dv = crate::distance::distance_emphasis(ctx, &threshold_abs(&sx, p.edge_threshold)?, &lut)?;
-    let dh = crate::distance::distance_emphasis(ctx, &threshold_abs(&sy, p.edge_threshold)?, &lut)?;
+    let (qv, qh) = rec.edge_distances(&sx, &sy, p.edge_threshold, p.edge_threshold)?;
     let sym = |kind| SymmetryParams {
         mode: Selection::Vehicle,
         kind,
@@ -276,20 +271,14 @@ pub fn energy_maps(ctx: &Context, gray: &Image<u8>, p: &VehicleParams) -> Result
         d_min: 4,
         d_max: gray.width().min(240),
     };
-    let mut rec = ctx.recorder();
-    let (a, b) = (rec.upload(&sx)?, rec.upload(&sy)?);
-    let sv = rec.symmetry_accumulate(&a, &b, &sym(EdgeKind::Vertical))?;
-    let sh = rec.symmetry_accumulate(&a, &b, &sym(EdgeKind::Horizontal))?;
-    let (rv, rh) = (rec.readback::<u32>(&sv)?, rec.readback::<u32>(&sh)?);
-    rec.submit()?;
-    Ok(EnergyMaps {
+    Ok(DeviceEnergyMaps {
         gray: gray.clone(),
-        gv: strength(&sx)?,
-        gh: strength(&sy)?,
-        dv,
-        dh,
-        sv: rv.wait()?,
-        sh: rh.wait()?,
+        gv: rec.edge_strength(&sx)?,
+        gh: rec.edge_strength(&sy)?,
+        dv: rec.distance_emphasis(&qv, &lut)?,
+        dh: rec.distance_emphasis(&qh, &lut)?,
+        sv: rec.symmetry_accumulate(&sx, &sy, &sym(EdgeKind::Vertical))?,
+        sh: rec.symmetry_accumulate(&sx, &sy, &sym(EdgeKind::Horizontal))?,
     })
 }
 
@@ -319,20 +308,32 @@ pub fn detect_vehicles(
             ),
         ));
     }
-    let levels = crate::filter::pyramid(ctx, frame, p.levels)?;
+    // One submission: the pyramid, every level's maps and energy tables, all on the device.
+    let mut rec = ctx.recorder();
+    let f = rec.upload(frame)?;
+    let levels = rec.pyramid(&f, p.levels)?;
+    let mut tables = Vec::with_capacity(levels.len());
+    for (k, img) in levels.iter().enumerate() {
+        let (w, h) = img.dimensions();
+        let r = road(camera, p, (1u32 << k) as f64, w, h);
+        tables.push(if r.valid_rows.is_empty() || w < 16 || h < 16 {
+            None
+        } else {
+            let maps = record_energy_maps(&mut rec, img, p)?;
+            Some((r, rec.energy_tables(&maps)?))
+        });
+    }
+    rec.submit()?;
     let mut rng = Pcg64::seed_from_u64(p.seed);
     let mut seeds: Vec<Individual> = Vec::new();
     let mut last: Vec<(i64, Individual)> = Vec::new();
     let mut scale = 1.0;
-    for (k, img) in levels.iter().enumerate().rev() {
-        let (w, h) = img.dimensions();
-        scale = (1u32 << k) as f64;
-        let r = road(camera, p, scale, w, h);
-        if r.valid_rows.is_empty() || w < 16 || h < 16 {
+    for (k, level) in tables.iter().enumerate().rev() {
+        let Some((r, tables)) = level else {
             continue;
-        }
-        let maps = energy_maps(ctx, img, p)?;
-        let tables = ctx.energy_tables(&maps)?;
+        };
+        let (w, h) = tables.dimensions();
+        scale = (1u32 << k) as f64;
         // The previous level's best, doubled, then random individuals.
         let mut pop: Vec<Individual> = seeds
             .iter()
@@ -345,11 +346,11 @@ pub fn detect_vehicles(
                 m: s.m * 2,
                 roof: s.roof * 2,
             })
-            .filter_map(|mut s| repair(&mut s, &r, p, w, h).then_some(s))
+            .filter_map(|mut s| repair(&mut s, r, p, w, h).then_some(s))
             .collect();
         pop.truncate(p.population / 2);
         while pop.len() < p.population {
-            pop.push(random_individual(&mut rng, &r, p, w, h));
+            pop.push(random_individual(&mut rng, r, p, w, h));
         }
         let mut best = i64::MAX;
         let mut stale = 0;
@@ -413,10 +414,10 @@ pub fn detect_vehicles(
                 mutate(&mut c.m, (step / 2).max(1));
                 mutate(&mut c.roof, (step / 2).max(1));
                 c.y = bottom - c.h;
-                if repair(&mut c, &r, p, w, h) {
+                if repair(&mut c, r, p, w, h) {
                     next.push(c);
                 } else {
-                    next.push(random_individual(&mut rng, &r, p, w, h));
+                    next.push(random_individual(&mut rng, r, p, w, h));
                 }
             }
             pop = next;
