@@ -1,13 +1,15 @@
 // PISALA's row scan: per row, the edge pairs of bright runs whose half-peak width lies in the
-// row's window, the strongest MAX_CANDIDATES kept. One invocation a row. The GPU side of
-// src/line_edges.rs, mirrored by cpu-reference/src/line_edges.rs (see its module docs for the
-// definition). Integers only.
+// row's window, the strongest MAX_CANDIDATES kept. One invocation a row; with `columns` set,
+// one invocation a column, each pair checked against the window of the row at its centre.
+// The GPU side of src/line_edges.rs, mirrored by cpu-reference/src/line_edges.rs (see its
+// module docs for the definition). Integers only.
 
 struct Params {
-    width: u32,  // pixels
-    height: u32, // pixels
-    stride: u32, // words per row of img (u8, 4 a word)
-    floor: u32,  // a run's pixels exceed this response
+    width: u32,   // pixels
+    height: u32,  // pixels
+    stride: u32,  // words per row of img (u8, 4 a word)
+    floor: u32,   // a run's pixels exceed this response
+    columns: u32, // 0: scan rows; 1: scan columns
 }
 
 const SUBPIXEL: u32 = 16u;
@@ -23,27 +25,39 @@ fn linear(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
     return gid.x + gid.y * nwg.x * 64u;
 }
 
-fn px(row: u32, x: u32) -> u32 {
-    return (img[row + (x >> 2u)] >> ((x & 3u) * 8u)) & 255u;
+// The pixel at position `pos` along scan line `line` (a row, or a column).
+fn px(line: u32, pos: u32) -> u32 {
+    var x = pos;
+    var y = line;
+    if (P.columns != 0u) {
+        x = line;
+        y = pos;
+    }
+    return (img[y * P.stride + (x >> 2u)] >> ((x & 3u) * 8u)) & 255u;
 }
 
 @compute @workgroup_size(64, 1, 1)
 fn scan(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let y = linear(gid, nwg);
-    if (y >= P.height) {
+    let cols = P.columns != 0u;
+    if (y >= select(P.height, P.width, cols)) {
         return;
     }
     let o = y * WORDS_PER_ROW;
     for (var k = 0u; k < WORDS_PER_ROW; k++) {
         out[o + k] = 0u;
     }
-    let lo = table[2u * y];
-    let hi = table[2u * y + 1u];
-    if (lo > hi) {
-        return;
+    var lo = 0u;
+    var hi = 0u;
+    if (!cols) {
+        lo = table[2u * y];
+        hi = table[2u * y + 1u];
+        if (lo > hi) {
+            return;
+        }
     }
-    let w = P.width;
-    let row = y * P.stride;
+    let w = select(P.width, P.height, cols);
+    let row = y;
     var count = 0u;
     var x = 0u;
     loop {
@@ -108,7 +122,14 @@ fn scan(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         let scaled1 = SUBPIXEL * num1;
         let right = j * SUBPIXEL + min(scaled1 / (2u * (a1 - b1)), SUBPIXEL);
         let width = right - left;
-        if (width < lo || width > hi) {
+        var wlo = lo;
+        var whi = hi;
+        if (cols) {
+            let mid = min((left + right) / (2u * SUBPIXEL), P.height - 1u);
+            wlo = table[2u * mid];
+            whi = table[2u * mid + 1u];
+        }
+        if (width < wlo || width > whi) {
             continue;
         }
         var pos = count;

@@ -62,7 +62,7 @@ impl Recorder<'_> {
         let out = self.alloc_image(WORDS_PER_ROW, h, PixelFormat::U32)?;
         self.dispatch(
             SCAN,
-            &[w, h, img.stride_words(), floor as u32],
+            &[w, h, img.stride_words(), floor as u32, 0],
             &[
                 (1, img.buffer().unwrap()),
                 (2, table.image.buffer().unwrap()),
@@ -72,6 +72,62 @@ impl Recorder<'_> {
         )?;
         Ok(out)
     }
+}
+
+impl Recorder<'_> {
+    /// The raw column scan (`u32`, [`WORDS_PER_ROW`] x width: one line a column) of a
+    /// background-compensated `u8` image, each pair checked against the window of the row at
+    /// its centre; see [`vehicle_vision_cpu::line_edges`]. Decode with [`decode`] (a pair's
+    /// `y` is then its column).
+    pub fn line_edges_columns(
+        &mut self,
+        img: &DeviceImage,
+        table: &DeviceWidthTable,
+        floor: u8,
+    ) -> Result<DeviceImage> {
+        self.check_inputs(PixelFormat::U8, &[("img", img)])?;
+        self.check_inputs(PixelFormat::U32, &[("table", &table.image)])?;
+        table.table.check(img.height())?;
+        if let Some(c) = img.cpu::<u8>() {
+            return Ok(DeviceImage::from_cpu(cpu::scan_columns(
+                c,
+                &table.table,
+                floor,
+            )?));
+        }
+        let (w, h) = img.dimensions();
+        let out = self.alloc_image(WORDS_PER_ROW, w, PixelFormat::U32)?;
+        self.dispatch(
+            SCAN,
+            &[w, h, img.stride_words(), floor as u32, 1],
+            &[
+                (1, img.buffer().unwrap()),
+                (2, table.image.buffer().unwrap()),
+                (3, out.buffer().unwrap()),
+            ],
+            linear_groups(w as u64),
+        )?;
+        Ok(out)
+    }
+}
+
+/// The column pairs of a host image on `ctx` (see [`Recorder::line_edges_columns`]).
+pub fn column_edge_pairs(
+    ctx: &Context,
+    img: &Image<u8>,
+    table: &WidthTable,
+    floor: u8,
+) -> Result<Vec<EdgePair>> {
+    if !ctx.is_gpu() {
+        return cpu::column_edge_pairs(img, table, floor);
+    }
+    let t = ctx.upload_width_table(table)?;
+    let mut rec = ctx.recorder();
+    let i = rec.upload(img)?;
+    let raw = rec.line_edges_columns(&i, &t, floor)?;
+    let rb = rec.readback::<u32>(&raw)?;
+    rec.submit()?;
+    decode(&rb.wait()?)
 }
 
 /// The edge pairs of a host image on `ctx` (see [`Recorder::line_edges`]).

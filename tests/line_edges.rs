@@ -1,5 +1,5 @@
 //! line_edges family: the row scan finds analytically placed edges to 1/16 px, GPU equals
-//! the CPU reference on random and real inputs, bad input is refused.
+//! the CPU reference on random and real inputs (row and column scans), bad input is refused.
 
 mod common;
 
@@ -16,10 +16,24 @@ fn scan_on(
     t: &WidthTable,
     floor: u8,
 ) -> Image<u32> {
+    scan_dir(ctx, img, t, floor, false)
+}
+
+fn scan_dir(
+    ctx: &vehicle_vision::Context,
+    img: &Image<u8>,
+    t: &WidthTable,
+    floor: u8,
+    columns: bool,
+) -> Image<u32> {
     let table = ctx.upload_width_table(t).unwrap();
     let mut rec = ctx.recorder();
     let i = rec.upload(img).unwrap();
-    let raw = rec.line_edges(&i, &table, floor).unwrap();
+    let raw = if columns {
+        rec.line_edges_columns(&i, &table, floor).unwrap()
+    } else {
+        rec.line_edges(&i, &table, floor).unwrap()
+    };
     let rb = rec.readback::<u32>(&raw).unwrap();
     rec.submit().unwrap();
     rb.wait().unwrap()
@@ -96,14 +110,33 @@ fn gpu_equals_cpu_on_random_images() {
                     }
                 }
             }
+            // Vertical bars too, for the column scan.
+            for x in 0..w {
+                for _ in 0..rng.random_range(0..3) {
+                    let y0 = rng.random_range(0..h);
+                    let len = rng.random_range(1..30).min(h - y0);
+                    let lv = rng.random_range(20..=255u32) as u8;
+                    for y in y0..y0 + len {
+                        img.set(x, y, lv);
+                    }
+                }
+            }
             img
         };
         let table = random_table(&mut rng, img.height());
         let floor = rng.random_range(0..40u8);
         let want = cpu::scan(&img, &table, floor).unwrap();
+        let want_cols = cpu::scan_columns(&img, &table, floor).unwrap();
+        assert_eq!(want_cols.height(), img.width());
         for ctx in gpu_contexts() {
             let got = scan_on(ctx, &img, &table, floor);
             assert_same(&format!("case {case} on {}", ctx.backend()), &got, &want);
+            let got = scan_dir(ctx, &img, &table, floor, true);
+            assert_same(
+                &format!("case {case}, columns, on {}", ctx.backend()),
+                &got,
+                &want_cols,
+            );
         }
     }
 }
@@ -117,8 +150,10 @@ fn gpu_equals_cpu_on_real_images() {
         let comp = background_compensation(img, &BackgroundParams::default()).unwrap();
         let table = WidthTable::uniform(img.height(), 24, 800);
         let want = cpu::scan(&comp, &table, 10).unwrap();
+        let want_cols = cpu::scan_columns(&comp, &table, 10).unwrap();
         for ctx in gpu_contexts() {
             assert_same(name, &scan_on(ctx, &comp, &table, 10), &want);
+            assert_same(name, &scan_dir(ctx, &comp, &table, 10, true), &want_cols);
         }
     }
 }
@@ -150,6 +185,10 @@ fn bad_input_is_refused() {
         let i = rec.upload(&img).unwrap();
         assert!(matches!(
             rec.line_edges(&i, &t, 0),
+            Err(Error::InvalidInput { arg: "table", .. })
+        ));
+        assert!(matches!(
+            rec.line_edges_columns(&i, &t, 0),
             Err(Error::InvalidInput { arg: "table", .. })
         ));
         // Wrong pixel format.

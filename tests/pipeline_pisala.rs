@@ -54,7 +54,7 @@ fn every_backend_gives_the_same_detections() {
         let r = rig::Rig::new(suite, board, 3);
         let frames: Vec<Image<u8>> = exps.iter().step_by(7).map(|e| r.frame(e).image).collect();
         let refs: Vec<&Image<u8>> = frames.iter().collect();
-        let params = eval::detector_params(suite);
+        let params = eval::detector_params(suite, &rig::Geometry::LOW);
         let want = LineDetector::new(ctxs[ctxs.len() - 1], &r.calibrated_camera(), params)
             .unwrap()
             .detect_batch(&refs)
@@ -255,18 +255,50 @@ fn bad_input_is_refused_or_not_detected() {
 fn tables_and_maps_are_written() {
     let runs = vec![run(Suite::Nominal, Board::White)];
     let csv = eval::tables_csv(&runs);
-    assert_eq!(csv.lines().count(), 4);
+    // A header, then detector, baseline and paper rows for three subsets.
+    assert_eq!(csv.lines().count(), 10);
+    assert!(csv.contains("low,nominal,white,large,paper,165,100,0,0,73.33,24.85,1.82"));
     let j = eval::tables_json(&runs);
-    assert_eq!(j["nominal"]["white"]["large"]["n_images"], 165);
-    assert_eq!(j["nominal"]["white"]["small"]["tp"], 100.0);
+    let large = &j["nominal"]["white"]["large"];
+    assert_eq!(large["detector"]["n_images"], 165);
+    assert_eq!(j["nominal"]["white"]["small"]["detector"]["tp"], 100.0);
+    assert_eq!(large["baseline"]["n_images"], 165);
+    assert_eq!(large["paper"]["medium"], 24.85);
     let txt = eval::tables_text(&runs);
-    assert!(txt.contains("Table 1"));
+    assert!(txt.contains("Table 1") && txt.contains("baseline") && txt.contains("73.3"));
+    assert!(eval::paper_row(Suite::Wear, Board::Grey, "large").is_none());
+    assert_eq!(
+        eval::paper_row(Suite::Nominal, Board::Grey, "large")
+            .unwrap()
+            .2[0],
+        91.52
+    );
     let dir = std::env::temp_dir().join(format!("vv-pisala-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let map = vec![vec![0.0, 50.0], vec![100.0, 25.0]];
-    eval::heat_map(&dir.join("m.png"), &map).unwrap();
-    let img = Image::<u8>::open(dir.join("m.png")).unwrap();
-    assert!(img.width() > 100);
-    assert!(eval::heat_map(&dir.join("e.png"), &[]).is_err());
+    let sweep = eval::Sweep {
+        yaw_deg: vec![-5.0, 5.0],
+        pitch_deg: vec![30.0, 40.0],
+        tp: vec![vec![0.0, 50.0], vec![100.0, 25.0]],
+        high: vec![],
+        strict_high: vec![],
+        oracle_tp: vec![],
+        oracle_strict_high: vec![],
+        baseline_tp: vec![],
+        baseline_strict_high: vec![],
+    };
+    let path = dir.join("m.png");
+    eval::heat_map(&path, "a title", &sweep, &sweep.tp).unwrap();
+    let img = Image::<[u8; 3]>::open_rgb(&path).unwrap();
+    assert!(img.width() > 500 && img.height() > 400);
+    // Text was drawn: black pixels outside the cells (axis labels, title).
+    let dark = img
+        .as_slice()
+        .iter()
+        .take(img.width() as usize * 30)
+        .filter(|p| p[0] < 80 && p[1] < 80 && p[2] < 80)
+        .count();
+    assert!(dark > 50, "no title drawn ({dark} dark pixels)");
+    assert!(eval::heat_map(&dir.join("e.png"), "t", &sweep, &[]).is_err());
+    assert!(eval::heat_map(&dir.join("e.png"), "t", &sweep, &[vec![1.0]]).is_err());
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -21,6 +21,16 @@
 //!
 //! The result is an `Image<u32>` of [`WORDS_PER_ROW`] words a row: the count, then
 //! `(left, right, strength)` for each kept pair, zeros after the last.
+//!
+//! # Column scan
+//! [`scan_columns`] applies the same definition down every column (`left` is then the top
+//! edge, `right` the bottom edge, both in 1/16 px of the row coordinate), with one
+//! difference: the window is that of the row at the pair's centre,
+//! `table.rows[(left + right) / 32]`, since a line's vertical thickness depends on the row
+//! where a column crosses it, not on the column. Its output has one line of
+//! [`WORDS_PER_ROW`] words a column. A near-horizontal line crosses few rows over long runs
+//! but every column over a short one, so the columns measure it as the rows measure a
+//! near-vertical line.
 
 use crate::error::{Error, Result};
 use crate::image::Image;
@@ -103,11 +113,22 @@ fn validate(img: &Image<u8>, table: &WidthTable) -> Result<()> {
     table.check(img.height())
 }
 
-/// Scans one row; `out` receives [`WORDS_PER_ROW`] words (see the module docs).
-fn scan_row(c: &[u8], floor: u8, lo: u32, hi: u32, out: &mut [u32]) {
+/// Where a scan line takes its width window from.
+#[derive(Clone, Copy)]
+enum Window<'a> {
+    /// One window for the whole line (a row).
+    Fixed(u32, u32),
+    /// The window of the row at each pair's centre (a column).
+    AtCentre(&'a [(u32, u32)]),
+}
+
+/// Scans one line; `out` receives [`WORDS_PER_ROW`] words (see the module docs).
+fn scan_line(c: &[u8], floor: u8, window: Window<'_>, out: &mut [u32]) {
     out.fill(0);
-    if lo > hi {
-        return;
+    if let Window::Fixed(lo, hi) = window {
+        if lo > hi {
+            return;
+        }
     }
     let w = c.len();
     let floor = floor as u32;
@@ -146,6 +167,13 @@ fn scan_row(c: &[u8], floor: u8, lo: u32, hi: u32, out: &mut [u32]) {
         let frac = (SUBPIXEL * num / (2 * (a - b))).min(SUBPIXEL);
         let right = j as u32 * SUBPIXEL + frac;
         let width = right - left;
+        let (lo, hi) = match window {
+            Window::Fixed(lo, hi) => (lo, hi),
+            Window::AtCentre(rows) => {
+                let mid = ((left + right) / (2 * SUBPIXEL)) as usize;
+                rows[mid.min(rows.len() - 1)]
+            }
+        };
         if width < lo || width > hi {
             continue;
         }
@@ -184,7 +212,27 @@ pub fn scan(img: &Image<u8>, table: &WidthTable, floor: u8) -> Result<Image<u32>
         let row = &img.as_slice()[(y * w) as usize..((y + 1) * w) as usize];
         let (lo, hi) = table.rows[y as usize];
         let o = &mut data[(y * WORDS_PER_ROW) as usize..((y + 1) * WORDS_PER_ROW) as usize];
-        scan_row(row, floor, lo, hi, o);
+        scan_line(row, floor, Window::Fixed(lo, hi), o);
+    }
+    Ok(out)
+}
+
+/// The raw column scan of `img` (see the module docs): `WORDS_PER_ROW x width` words, one
+/// line a column; `table` has one window a row (the vertical thickness of a line crossing
+/// that row).
+pub fn scan_columns(img: &Image<u8>, table: &WidthTable, floor: u8) -> Result<Image<u32>> {
+    validate(img, table)?;
+    let (w, h) = img.dimensions();
+    let mut out = Image::<u32>::new(WORDS_PER_ROW, w)?;
+    let data = out.as_mut_slice();
+    let px = img.as_slice();
+    let mut column = vec![0u8; h as usize];
+    for x in 0..w as usize {
+        for (y, v) in column.iter_mut().enumerate() {
+            *v = px[y * w as usize + x];
+        }
+        let o = &mut data[x * WORDS_PER_ROW as usize..(x + 1) * WORDS_PER_ROW as usize];
+        scan_line(&column, floor, Window::AtCentre(&table.rows), o);
     }
     Ok(out)
 }
@@ -219,6 +267,12 @@ pub fn decode(raw: &Image<u32>) -> Result<Vec<EdgePair>> {
 /// [`scan`] then [`decode`].
 pub fn edge_pairs(img: &Image<u8>, table: &WidthTable, floor: u8) -> Result<Vec<EdgePair>> {
     decode(&scan(img, table, floor)?)
+}
+
+/// [`scan_columns`] then [`decode`]: each pair's `y` is its column, `left`/`right` its top
+/// and bottom edges (1/16 px).
+pub fn column_edge_pairs(img: &Image<u8>, table: &WidthTable, floor: u8) -> Result<Vec<EdgePair>> {
+    decode(&scan_columns(img, table, floor)?)
 }
 
 #[cfg(test)]
@@ -271,6 +325,37 @@ mod tests {
         let p = edge_pairs(&row_image(&row), &WidthTable::uniform(1, 0, 1000), 5).unwrap();
         let s: Vec<u32> = p.iter().map(|e| e.strength).collect();
         assert_eq!(s, vec![600, 360, 270, 180]);
+    }
+
+    #[test]
+    fn columns_scan_the_transpose_with_the_window_of_the_centre_row() {
+        // A horizontal bar 4 px thick (rows 5..=8) across columns 2..=9 of a 12x16 image.
+        let mut img = Image::filled(12, 16, 0u8).unwrap();
+        for y in 5..9 {
+            for x in 2..10 {
+                img.set(x, y, 100);
+            }
+        }
+        let all = column_edge_pairs(&img, &WidthTable::uniform(16, 0, 1000), 5).unwrap();
+        assert_eq!(all.len(), 8);
+        assert!(all
+            .iter()
+            .all(|p| p.left == 4 * 16 + 8 && p.right == 8 * 16 + 8));
+        assert_eq!(all[0].y, 2);
+        // The window of the centre row (6.5 -> row 6) decides, not the column's.
+        let mut t = WidthTable::uniform(16, 5, 4);
+        t.rows[6] = (3 * 16, 5 * 16);
+        assert_eq!(column_edge_pairs(&img, &t, 5).unwrap().len(), 8);
+        t.rows[6] = (5 * 16, 6 * 16);
+        assert!(column_edge_pairs(&img, &t, 5).unwrap().is_empty());
+        // Equal to the row scan of the transposed image under a uniform window.
+        let tr = Image::from_fn(16, 12, |x, y| img.get(y, x).unwrap()).unwrap();
+        let u = WidthTable::uniform(16, 0, 1000);
+        assert_eq!(
+            scan_columns(&img, &u, 5).unwrap(),
+            scan(&tr, &WidthTable::uniform(12, 0, 1000), 5).unwrap()
+        );
+        assert!(scan_columns(&img, &WidthTable::uniform(12, 0, 9), 0).is_err());
     }
 
     #[test]

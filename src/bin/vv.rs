@@ -623,10 +623,15 @@ enum PisalaCmd {
         /// white, grey or both (the colours suite runs on grey and dark floors).
         #[arg(long, value_enum, default_value = "both")]
         board: BoardArg,
+        /// The rig: low (0.30 m up, f 180 px, 25 mm line), high (0.60 m up, f 188.717 px,
+        /// 30 mm line) or both. The sweep runs on the first.
+        #[arg(long, value_enum, default_value = "both")]
+        geometry: GeometryArg,
         /// Also run the calibration sweep (yaw error x pitch) on the grey board.
         #[arg(long)]
         sweep: bool,
-        /// Write tables.csv (and sweep.csv, robustness.png, accuracy.png) here.
+        /// Write tables.csv (and sweep.csv and the heat maps robustness.png, accuracy.png,
+        /// accuracy_strict.png, robustness_baseline.png) here.
         #[arg(long)]
         out: Option<PathBuf>,
         /// Print the tables as JSON (`{suite: {board: {subset: ...}}}`, plus `sweep`).
@@ -635,7 +640,8 @@ enum PisalaCmd {
         /// Seed of the rig.
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// List every experiment that is not a TP (and write its frame and overlay to --out).
+        /// List every experiment that is not a TP, of the detector and of the baseline, with
+        /// its pose (and write the detector's failed frames and overlays to --out).
         #[arg(long)]
         failures: bool,
         #[command(flatten)]
@@ -648,6 +654,13 @@ enum PolarityArg {
     Dark,
     Bright,
     Either,
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum GeometryArg {
+    Low,
+    High,
+    Both,
 }
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
@@ -2056,6 +2069,7 @@ fn pisala(cmd: PisalaCmd) -> Result<()> {
         PisalaCmd::Eval {
             suite,
             board,
+            geometry,
             sweep,
             out,
             json,
@@ -2074,17 +2088,24 @@ fn pisala(cmd: PisalaCmd) -> Result<()> {
                     )
                 })?]
             };
+            let geometries: Vec<rig::Geometry> = match geometry {
+                GeometryArg::Low => vec![rig::Geometry::LOW],
+                GeometryArg::High => vec![rig::Geometry::HIGH],
+                GeometryArg::Both => rig::Geometry::ALL.to_vec(),
+            };
             let mut jobs = Vec::new();
-            for s in &suites {
-                for b in s.boards() {
-                    let keep = match board {
-                        BoardArg::Both => true,
-                        BoardArg::White => b == rig::Board::White,
-                        // The colours suite's boards are grey and dark: both count as "grey".
-                        BoardArg::Grey => b != rig::Board::White,
-                    };
-                    if keep {
-                        jobs.push((*s, b));
+            for g in &geometries {
+                for s in &suites {
+                    for b in s.boards() {
+                        let keep = match board {
+                            BoardArg::Both => true,
+                            BoardArg::White => b == rig::Board::White,
+                            // The colours suite's boards are grey and dark: both count as "grey".
+                            BoardArg::Grey => b != rig::Board::White,
+                        };
+                        if keep {
+                            jobs.push((*g, *s, b));
+                        }
                     }
                 }
             }
@@ -2098,40 +2119,32 @@ fn pisala(cmd: PisalaCmd) -> Result<()> {
             );
             let t = Instant::now();
             let mut runs = Vec::new();
-            for (s, b) in jobs {
-                runs.push(eval::run_suite(&ctx, s, b, seed, &|n| bar.inc(n))?);
+            for (g, s, b) in jobs {
+                let r = rig::Rig::with_geometry(s, b, seed, g);
+                runs.push(eval::run_rig(&ctx, &r, &|n| bar.inc(n))?);
             }
             let sw = if sweep {
-                Some(eval::sweep(&ctx, seed, &|n| bar.inc(n))?)
+                Some(eval::sweep_on(&ctx, &geometries[0], seed, &|n| bar.inc(n))?)
             } else {
                 None
             };
             bar.finish_and_clear();
             let dt = t.elapsed();
             if failures {
-                for r in &runs {
-                    let rg = rig::Rig::new(r.suite, r.board, seed);
-                    for ((e, d), o) in r.experiments.iter().zip(&r.detections).zip(&r.outcomes) {
-                        if matches!(o, eval::Outcome::Found { tp: true, .. }) {
-                            continue;
-                        }
-                        eprintln!(
-                            "{} {} #{} Rx {} psi {}: {:?} status {} inliers {:?} pairs {}",
-                            r.suite.name(),
-                            r.board.name(),
-                            e.index,
-                            e.rx_mm,
-                            e.psi_deg,
-                            o,
-                            d.status.as_str(),
-                            d.inliers,
-                            d.pairs
-                        );
-                        if let Some(dir) = &out {
-                            std::fs::create_dir_all(dir).map_err(|e| Error::Io(e.to_string()))?;
+                eprint!("{}", eval::failures_text(&runs));
+                if let Some(dir) = &out {
+                    std::fs::create_dir_all(dir).map_err(|e| Error::Io(e.to_string()))?;
+                    for r in &runs {
+                        let rg = rig::Rig::with_geometry(r.suite, r.board, seed, r.geometry);
+                        for ((e, d), o) in r.experiments.iter().zip(&r.detections).zip(&r.outcomes)
+                        {
+                            if matches!(o, eval::Outcome::Found { tp: true, .. }) {
+                                continue;
+                            }
                             let f = rg.frame(e);
                             let stem = format!(
-                                "fail_{}_{}_{:03}",
+                                "fail_{}_{}_{}_{:03}",
+                                r.geometry.name,
                                 r.suite.name(),
                                 r.board.name(),
                                 e.index
@@ -2153,9 +2166,31 @@ fn pisala(cmd: PisalaCmd) -> Result<()> {
                 write("tables.csv", eval::tables_csv(&runs))?;
                 if let Some(s) = &sw {
                     write("sweep.csv", eval::sweep_csv(s))?;
-                    eval::heat_map(&dir.join("robustness.png"), &s.tp)?;
-                    eval::heat_map(&dir.join("accuracy.png"), &s.high)?;
-                    eval::heat_map(&dir.join("accuracy_strict.png"), &s.strict_high)?;
+                    let g = geometries[0].name;
+                    eval::heat_map(
+                        &dir.join("robustness.png"),
+                        &format!("Robustness: % TP, grey board ({g} rig)"),
+                        s,
+                        &s.tp,
+                    )?;
+                    eval::heat_map(
+                        &dir.join("accuracy.png"),
+                        &format!("Accuracy: % high of TPs, paper's class ({g} rig)"),
+                        s,
+                        &s.high,
+                    )?;
+                    eval::heat_map(
+                        &dir.join("accuracy_strict.png"),
+                        &format!("Accuracy: % strict high of TPs ({g} rig)"),
+                        s,
+                        &s.strict_high,
+                    )?;
+                    eval::heat_map(
+                        &dir.join("robustness_baseline.png"),
+                        &format!("Baseline robustness: % TP ({g} rig)"),
+                        s,
+                        &s.baseline_tp,
+                    )?;
                 }
             }
             if json {

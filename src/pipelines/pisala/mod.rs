@@ -14,8 +14,20 @@
 //!    `w` the line's width in pixels on that row seen square on (a line turned by `psi` on the
 //!    floor cuts a row over `w / cos psi`). Rows where `w` is under `min_width_px`, or that
 //!    see no floor, are skipped.
-//! 3. **RANSAC** on the left edges, then on the right edges of the pairs whose left edge is a
-//!    left inlier (so both edges belong to the same line: with two lines in view the detector
+//!
+//!    **Column scan** (ours, not the paper's; [`LineParams::columns`]): the same scan down
+//!    every column, each pair checked against the window of the row at its centre,
+//!    `(1 - width_tolerance) t` to `(1 + width_tolerance) t / sin(min_column_angle)`, `t` the
+//!    vertical thickness on that row of a line across the view (a line turned by `psi` cuts a
+//!    column over `t / sin psi`). A line turned by 60-70° on the floor lies within 12-20° of
+//!    the image rows: rows cross it over 3-5 line widths, where stains and the board's
+//!    texture join the run, and few rows see it at all; every column crosses it over about
+//!    one width. Measured on the grey board of the rig (`vv pisala eval`), every false
+//!    positive of the row scan alone was at `|psi| >= 60°`; see the issue notes in the
+//!    repository history for the before/after tables.
+//! 3. **RANSAC** (on the row pairs and, separately, on the column pairs, where "left" is the
+//!    top edge and "right" the bottom edge) on the left edges, then on the right edges of the
+//!    pairs whose left edge is a left inlier (so both edges belong to the same line: with two lines in view the detector
 //!    keeps the most significant, the one with the most support): two random rows, the line
 //!    `rho = x cos phi + y sin phi` through them, orthogonal distances, inliers under
 //!    `threshold_px`, adaptive iteration count `N = log(p) / log(1 - w^2)`, `w` the best
@@ -24,6 +36,17 @@
 //! 4. **Orthogonal regression** on the inliers (eq. 1: `phi = atan2(-2 Sxy, Syy - Sxx) / 2`
 //!    about the centroid), extremes by projecting the first and last inliers on the line
 //!    (eq. 2), and the centre line as the bisector of the left and right lines.
+//! 5. **The most significant line**: sequential RANSAC gives up to [`MAX_HYPOTHESES`] lines
+//!    a scan and polarity, each checked against the line model (parallel edges, 0.75 to 1.4
+//!    line widths apart on the floor); a row result counts only when its line is within
+//!    `max_angle` of the vehicle's axis on the floor, a column result only when it is at
+//!    least `min_column_angle` from it (each scan's window admits nothing else of a true
+//!    line). Of the results that count, the one with the largest *strength* wins: the summed
+//!    response of the pairs that are inliers of both edges, about the line's painted area
+//!    times its contrast, the same whichever scan measures it. (The paper ranks by inlier
+//!    count; with two scans a count favours whichever scan crosses more lines of the image:
+//!    a thin marking line across the whole frame out-counted the real line in 12 of 165
+//!    clutter experiments of the high rig.)
 //!
 //! Edge points are undistorted with the camera's lens model before the fit, so straight floor
 //! lines stay straight; lines are reported in the frame's own pixels (distortion put back on
@@ -31,13 +54,24 @@
 //! frame of [`crate::camera`], `rho` in millimetres, `phi` in degrees).
 //!
 //! Steps 1 and 2 of every frame of a batch run in one submission; only the edge pairs (52
-//! bytes a row) come back to the host.
+//! bytes a row and a column) come back to the host.
 
+pub mod baseline;
 pub mod eval;
 pub mod rig;
 
 use crate::camera::Camera;
 use crate::line_edges::{decode, DeviceWidthTable, EdgePair, WidthTable, SUBPIXEL};
+
+/// Which scan a result comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Scan {
+    /// The row scan (the paper's).
+    #[default]
+    Rows,
+    /// The column scan.
+    Columns,
+}
 use crate::morphology::BackgroundParams;
 use crate::{Context, DeviceImage, Error, Image, Recorder, Result};
 use glam::{DVec2, DVec3};
@@ -91,9 +125,15 @@ pub struct LineParams {
     pub line_width_mm: f64,
     /// Relative tolerance on the expected width, in [0, 1). Default 0.45.
     pub width_tolerance: f64,
-    /// Largest angle between the line and the vehicle's axis on the floor that the width
-    /// window admits, degrees in [0, 85]. Default 72.
+    /// Largest angle between the line and the vehicle's axis on the floor that the row
+    /// scan's width window admits, degrees in [0, 85]. Default 60 (72 without the column
+    /// scan, which then has to reach the steep lines alone).
     pub max_angle_deg: f64,
+    /// Also scan the columns (see the module docs). Default true.
+    pub columns: bool,
+    /// Smallest angle between the line and the vehicle's axis on the floor that the column
+    /// scan's window admits, degrees in [5, 90]. Default 30.
+    pub min_column_angle_deg: f64,
     /// Rows where the line is narrower than this are not scanned, pixels. Default 1.5.
     pub min_width_px: f64,
     /// Response (grey levels after compensation) a line pixel must exceed. Default 10.
@@ -112,7 +152,9 @@ impl Default for LineParams {
         LineParams {
             line_width_mm: 25.0,
             width_tolerance: 0.45,
-            max_angle_deg: 72.0,
+            max_angle_deg: 60.0,
+            columns: true,
+            min_column_angle_deg: 30.0,
             min_width_px: 1.5,
             floor: 10,
             polarity: Polarity::Dark,
@@ -135,6 +177,7 @@ impl LineParams {
         f("line_width_mm", self.line_width_mm)?;
         f("width_tolerance", self.width_tolerance)?;
         f("max_angle_deg", self.max_angle_deg)?;
+        f("min_column_angle_deg", self.min_column_angle_deg)?;
         f("min_width_px", self.min_width_px)?;
         f("threshold_px", self.ransac.threshold_px)?;
         f("p", self.ransac.p)?;
@@ -148,6 +191,12 @@ impl LineParams {
             return Err(Error::invalid(
                 "max_angle_deg",
                 "must be in [0, 85] degrees",
+            ));
+        }
+        if !(5.0..=90.0).contains(&self.min_column_angle_deg) {
+            return Err(Error::invalid(
+                "min_column_angle_deg",
+                "must be in [5, 90] degrees",
             ));
         }
         if self.min_width_px < 0.0 {
@@ -230,21 +279,43 @@ pub struct LineDetection {
     pub centre: Option<Line>,
     /// Inliers of the left and right fits.
     pub inliers: [usize; 2],
+    /// Summed response (grey levels x pixels) of the pairs that are inliers of both fits.
+    pub strength: u64,
     /// How it ended.
     pub status: Status,
     /// The polarity of the result ([`Polarity::Dark`] or [`Polarity::Bright`]).
     pub polarity: Polarity,
-    /// Edge pairs the row scan found (all polarities tried).
+    /// The scan of the result. With [`Scan::Columns`], `left` is the edge nearer the top of
+    /// the frame and `right` the one nearer the bottom.
+    pub scan: Scan,
+    /// Edge pairs the row and column scans found (all polarities tried).
     pub pairs: usize,
 }
 
-/// The row-scan output of one frame: edge pairs for each polarity tried.
+/// The scan output of one frame: edge pairs for each polarity and scan tried.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Candidates {
-    /// Pairs of the dark-line compensation.
+    /// Row pairs of the dark-line compensation.
     pub dark: Option<Vec<EdgePair>>,
-    /// Pairs of the bright-line compensation.
+    /// Row pairs of the bright-line compensation.
     pub bright: Option<Vec<EdgePair>>,
+    /// Column pairs of the dark-line compensation (`y` is the column).
+    pub dark_columns: Option<Vec<EdgePair>>,
+    /// Column pairs of the bright-line compensation.
+    pub bright_columns: Option<Vec<EdgePair>>,
+}
+
+/// The raw scans of one frame recorded on the device (see [`LineDetector::record`]).
+#[derive(Debug, Clone, Default)]
+pub struct DeviceScans {
+    /// Row scan of the dark-line compensation.
+    pub dark: Option<DeviceImage>,
+    /// Row scan of the bright-line compensation.
+    pub bright: Option<DeviceImage>,
+    /// Column scan of the dark-line compensation.
+    pub dark_columns: Option<DeviceImage>,
+    /// Column scan of the bright-line compensation.
+    pub bright_columns: Option<DeviceImage>,
 }
 
 /// The PISALA floor-line detector for one camera (see the module docs).
@@ -254,6 +325,7 @@ pub struct LineDetector<'c> {
     params: LineParams,
     background: BackgroundParams,
     table: DeviceWidthTable,
+    column_table: Option<DeviceWidthTable>,
 }
 
 /// The width window table of `camera` for `params` (see the module docs), 1/16 px.
@@ -296,18 +368,65 @@ pub fn width_table(camera: &Camera, params: &LineParams) -> Result<WidthTable> {
     Ok(WidthTable { rows })
 }
 
+/// The column scan's window table of `camera` for `params` (see the module docs), 1/16 px a
+/// row: the vertical thickness of a line across the view crossing that row, at the
+/// principal point's column.
+pub fn column_width_table(camera: &Camera, params: &LineParams) -> Result<WidthTable> {
+    camera.validate()?;
+    camera.check_ground_visible()?;
+    params.validate()?;
+    let w = camera.width as f64;
+    let u = if w >= 2.0 {
+        camera.intrinsics.cx.clamp(0.0, w - 1.0)
+    } else {
+        0.0
+    };
+    let stretch = 1.0 / params.min_column_angle_deg.to_radians().sin();
+    let q = SUBPIXEL as f64;
+    let rows = (0..camera.height)
+        .map(|y| {
+            let v = y as f64;
+            let a = camera.pixel_to_ground(DVec2::new(u, v - 0.5));
+            let b = camera.pixel_to_ground(DVec2::new(u, v + 0.5));
+            match (a, b) {
+                (Some(a), Some(b)) => {
+                    let m_per_px = (a - b).length();
+                    let t = params.line_width_mm / 1000.0 / m_per_px;
+                    if !t.is_finite() || t < params.min_width_px {
+                        return (1, 0);
+                    }
+                    let lo = (1.0 - params.width_tolerance) * t * q;
+                    let hi = (1.0 + params.width_tolerance) * t * stretch * q;
+                    (
+                        lo.floor() as u32,
+                        hi.ceil().min(u32::MAX as f64 / 2.0) as u32,
+                    )
+                }
+                _ => (1, 0),
+            }
+        })
+        .collect();
+    Ok(WidthTable { rows })
+}
+
+/// The widest accepted run of a table, 1/16 px (`None` when every row is disabled).
+fn widest(t: &WidthTable) -> Option<u32> {
+    t.rows.iter().filter(|r| r.0 <= r.1).map(|r| r.1).max()
+}
+
 impl<'c> LineDetector<'c> {
     /// A detector for frames of `camera` on `ctx`: validates everything, builds the width
     /// table and uploads it once.
     pub fn new(ctx: &'c Context, camera: &Camera, params: LineParams) -> Result<Self> {
         let table = width_table(camera, &params)?;
-        let widest = table
-            .rows
-            .iter()
-            .filter(|r| r.0 <= r.1)
-            .map(|r| r.1)
-            .max()
-            .ok_or_else(|| Error::invalid("camera", "no image row sees the line wide enough"))?;
+        let columns = if params.columns {
+            Some(column_width_table(camera, &params)?)
+        } else {
+            None
+        };
+        let widest = widest(&table)
+            .ok_or_else(|| Error::invalid("camera", "no image row sees the line wide enough"))?
+            .max(columns.as_ref().and_then(widest).unwrap_or(0));
         let background = params.background.unwrap_or_else(|| {
             // Fills dark runs up to 2 n repeat - 1 px wide: cover the widest accepted run.
             let widest_px = widest.div_ceil(SUBPIXEL) + 2;
@@ -318,12 +437,14 @@ impl<'c> LineDetector<'c> {
             }
         });
         let table = ctx.upload_width_table(&table)?;
+        let column_table = columns.map(|t| ctx.upload_width_table(&t)).transpose()?;
         Ok(LineDetector {
             ctx,
             camera: *camera,
             params,
             background,
             table,
+            column_table,
         })
     }
 
@@ -342,9 +463,14 @@ impl<'c> LineDetector<'c> {
         &self.background
     }
 
-    /// The width windows, 1/16 px a row.
+    /// The row scan's width windows, 1/16 px a row.
     pub fn width_table(&self) -> &WidthTable {
         self.table.table()
+    }
+
+    /// The column scan's windows, 1/16 px a row (`None` without the column scan).
+    pub fn column_width_table(&self) -> Option<&WidthTable> {
+        self.column_table.as_ref().map(|t| t.table())
     }
 
     fn check_frame(&self, frame: &Image<u8>) -> Result<()> {
@@ -363,30 +489,27 @@ impl<'c> LineDetector<'c> {
         Ok(())
     }
 
-    /// Records steps 1 and 2 for a frame already on the device; returns the raw row scans
-    /// (dark, bright) for the polarities in use.
-    pub fn record(
-        &self,
-        rec: &mut Recorder<'_>,
-        frame: &DeviceImage,
-    ) -> Result<(Option<DeviceImage>, Option<DeviceImage>)> {
+    /// Records steps 1 and 2 for a frame already on the device; returns the raw scans for
+    /// the polarities and scans in use.
+    pub fn record(&self, rec: &mut Recorder<'_>, frame: &DeviceImage) -> Result<DeviceScans> {
         let p = &self.params;
         let b = &self.background;
-        let dark = matches!(p.polarity, Polarity::Dark | Polarity::Either);
-        let bright = matches!(p.polarity, Polarity::Bright | Polarity::Either);
-        let d = if dark {
+        let mut out = DeviceScans::default();
+        if matches!(p.polarity, Polarity::Dark | Polarity::Either) {
             let c = rec.background_compensation(frame, b)?;
-            Some(rec.line_edges(&c, &self.table, p.floor)?)
-        } else {
-            None
-        };
-        let br = if bright {
+            out.dark = Some(rec.line_edges(&c, &self.table, p.floor)?);
+            if let Some(t) = &self.column_table {
+                out.dark_columns = Some(rec.line_edges_columns(&c, t, p.floor)?);
+            }
+        }
+        if matches!(p.polarity, Polarity::Bright | Polarity::Either) {
             let c = rec.bright_line_compensation(frame, b)?;
-            Some(rec.line_edges(&c, &self.table, p.floor)?)
-        } else {
-            None
-        };
-        Ok((d, br))
+            out.bright = Some(rec.line_edges(&c, &self.table, p.floor)?);
+            if let Some(t) = &self.column_table {
+                out.bright_columns = Some(rec.line_edges_columns(&c, t, p.floor)?);
+            }
+        }
+        Ok(out)
     }
 
     /// Steps 1 and 2 of every frame in one submission (the kernel part).
@@ -398,37 +521,68 @@ impl<'c> LineDetector<'c> {
         let mut pending = Vec::with_capacity(frames.len());
         for f in frames {
             let d = rec.upload(*f)?;
-            let (a, b) = self.record(&mut rec, &d)?;
-            let a = a.map(|x| rec.readback::<u32>(&x)).transpose()?;
-            let b = b.map(|x| rec.readback::<u32>(&x)).transpose()?;
-            pending.push((a, b));
+            let s = self.record(&mut rec, &d)?;
+            let mut read = |x: Option<DeviceImage>| x.map(|x| rec.readback::<u32>(&x)).transpose();
+            let p = [
+                read(s.dark)?,
+                read(s.bright)?,
+                read(s.dark_columns)?,
+                read(s.bright_columns)?,
+            ];
+            pending.push(p);
         }
         rec.submit()?;
         pending
             .into_iter()
-            .map(|(a, b)| {
+            .map(|[a, b, c, d]| {
+                let get = |r: Option<crate::Readback<u32>>| {
+                    r.map(|r| r.wait().and_then(|i| decode(&i))).transpose()
+                };
                 Ok(Candidates {
-                    dark: a.map(|r| r.wait().and_then(|i| decode(&i))).transpose()?,
-                    bright: b.map(|r| r.wait().and_then(|i| decode(&i))).transpose()?,
+                    dark: get(a)?,
+                    bright: get(b)?,
+                    dark_columns: get(c)?,
+                    bright_columns: get(d)?,
                 })
             })
             .collect()
     }
 
-    /// Steps 3 and 4 (the host part) on one frame's candidates.
+    /// Steps 3 to 5 (the host part) on one frame's candidates.
     pub fn fit(&self, c: &Candidates) -> LineDetection {
-        let pairs =
-            c.dark.as_ref().map_or(0, |v| v.len()) + c.bright.as_ref().map_or(0, |v| v.len());
+        let sets = [
+            (Polarity::Dark, Scan::Rows, &c.dark),
+            (Polarity::Bright, Scan::Rows, &c.bright),
+            (Polarity::Dark, Scan::Columns, &c.dark_columns),
+            (Polarity::Bright, Scan::Columns, &c.bright_columns),
+        ];
+        let pairs = sets
+            .iter()
+            .map(|(_, _, s)| s.as_ref().map_or(0, |v| v.len()))
+            .sum();
         let mut best: Option<LineDetection> = None;
-        for (pol, set) in [(Polarity::Dark, &c.dark), (Polarity::Bright, &c.bright)] {
+        for (pol, scan, set) in sets {
             let Some(set) = set else { continue };
             let mut d = fit_pairs(
                 &self.camera,
                 &self.params.ransac,
                 self.params.line_width_mm,
                 set,
+                scan,
             );
             d.polarity = pol;
+            d.scan = scan;
+            if d.status == Status::Detected && !self.in_range(&d) {
+                d = LineDetection {
+                    left: None,
+                    right: None,
+                    centre: None,
+                    inliers: [0, 0],
+                    strength: 0,
+                    status: Status::RansacFailed,
+                    ..d
+                };
+            }
             let better = match &best {
                 None => true,
                 Some(b) => rank(&d) > rank(b),
@@ -442,6 +596,20 @@ impl<'c> LineDetector<'c> {
         d
     }
 
+    /// Whether a result's centre line lies in the angle range of the scan it came from.
+    fn in_range(&self, d: &LineDetection) -> bool {
+        let Some(c) = &d.centre else { return false };
+        // The angle between the floor line and the vehicle's axis (Y), 0-90°.
+        let mut a = c.phi_deg.rem_euclid(180.0);
+        if a > 90.0 {
+            a = 180.0 - a;
+        }
+        match d.scan {
+            Scan::Rows => a <= self.params.max_angle_deg,
+            Scan::Columns => a >= self.params.min_column_angle_deg,
+        }
+    }
+
     /// Detects the line in one frame.
     pub fn detect(&self, frame: &Image<u8>) -> Result<LineDetection> {
         Ok(self.detect_batch(&[frame])?.remove(0))
@@ -453,8 +621,8 @@ impl<'c> LineDetector<'c> {
     }
 }
 
-fn rank(d: &LineDetection) -> (bool, usize) {
-    (d.status == Status::Detected, d.inliers[0] + d.inliers[1])
+fn rank(d: &LineDetection) -> (bool, u64) {
+    (d.status == Status::Detected, d.strength)
 }
 
 /// A fitted image line in undistorted pixels: `x cos phi + y sin phi = rho`, and its extremes.
@@ -467,7 +635,7 @@ struct Fit {
     inliers: usize,
 }
 
-fn undistorted(cam: &Camera, x: f64, y: f64) -> Option<DVec2> {
+pub(crate) fn undistorted(cam: &Camera, x: f64, y: f64) -> Option<DVec2> {
     let i = &cam.intrinsics;
     if i.distortion.is_none() {
         return Some(DVec2::new(x, y));
@@ -476,7 +644,7 @@ fn undistorted(cam: &Camera, x: f64, y: f64) -> Option<DVec2> {
     Some(DVec2::new(i.fx * n.x + i.cx, i.fy * n.y + i.cy))
 }
 
-fn distorted(cam: &Camera, p: DVec2) -> DVec2 {
+pub(crate) fn distorted(cam: &Camera, p: DVec2) -> DVec2 {
     let i = &cam.intrinsics;
     if i.distortion.is_none() {
         return p;
@@ -563,14 +731,19 @@ fn regression(pts: &[DVec2], mask: &[bool]) -> Option<Fit> {
     let phi = 0.5 * (-2.0 * sxy).atan2(syy - sxx);
     let normal = DVec2::new(phi.cos(), phi.sin());
     let rho = normal.dot(m);
-    let first = sel.iter().min_by(|a, b| a.y.total_cmp(&b.y))?;
-    let last = sel.iter().max_by(|a, b| a.y.total_cmp(&b.y))?;
+    // The extreme inliers along the line (eq. 2), the one nearer the top of the frame first.
+    let dir = DVec2::new(-normal.y, normal.x);
+    let along = |p: &&DVec2| dir.dot(**p);
+    let first = sel.iter().min_by(|a, b| along(a).total_cmp(&along(b)))?;
+    let last = sel.iter().max_by(|a, b| along(a).total_cmp(&along(b)))?;
     let project = |p: DVec2| p - (normal.dot(p) - rho) * normal;
+    let (a, b) = (project(*first), project(*last));
+    let (top, bottom) = if a.y <= b.y { (a, b) } else { (b, a) };
     Some(Fit {
         normal,
         rho,
-        top: project(*first),
-        bottom: project(*last),
+        top,
+        bottom,
         inliers: sel.len(),
     })
 }
@@ -603,10 +776,11 @@ struct Hypothesis {
     right: Line,
     centre: Line,
     inliers: [usize; 2],
+    strength: u64,
 }
 
 /// Checks the line model on the floor: the two edges parallel (within 8°) and about one line
-/// width apart (0.5x to 2x, generous so calibration errors pass).
+/// width apart ([`SEPARATION`]).
 fn check_model(width_mm: f64, l: &Line, r: &Line, c: &Line) -> bool {
     let (el, er) = (l.rho_mm, r.rho_mm);
     if !(el.is_finite() && er.is_finite() && c.rho_mm.is_finite()) {
@@ -622,31 +796,39 @@ fn check_model(width_mm: f64, l: &Line, r: &Line, c: &Line) -> bool {
     } else {
         (el + er).abs()
     };
-    a <= 8.0 && (0.5 * width_mm..=2.0 * width_mm).contains(&sep)
+    a <= 8.0 && (SEPARATION.0 * width_mm..=SEPARATION.1 * width_mm).contains(&sep)
 }
 
 /// Steps 3 and 4 on one polarity's pairs: up to [`MAX_HYPOTHESES`] lines by sequential
 /// RANSAC, each checked against the line model (parallel edges a line width apart on the
 /// floor); the most significant — the most inliers — wins.
-fn fit_pairs(cam: &Camera, p: &RansacParams, width_mm: f64, pairs: &[EdgePair]) -> LineDetection {
+fn fit_pairs(
+    cam: &Camera,
+    p: &RansacParams,
+    width_mm: f64,
+    pairs: &[EdgePair],
+    scan: Scan,
+) -> LineDetection {
     let mut out = LineDetection {
         left: None,
         right: None,
         centre: None,
         inliers: [0, 0],
+        strength: 0,
         status: Status::TooFewPoints,
         polarity: Polarity::Dark,
+        scan,
         pairs: pairs.len(),
     };
-    let pts: Vec<(DVec2, DVec2, u32)> = pairs
+    let pts: Vec<(DVec2, DVec2, u32, u32)> = pairs
         .iter()
         .filter_map(|e| {
-            let y = e.y as f64;
-            Some((
-                undistorted(cam, e.left_px(), y)?,
-                undistorted(cam, e.right_px(), y)?,
-                e.y,
-            ))
+            let line = e.y as f64;
+            let at = |pos: f64| match scan {
+                Scan::Rows => undistorted(cam, pos, line),
+                Scan::Columns => undistorted(cam, line, pos),
+            };
+            Some((at(e.left_px())?, at(e.right_px())?, e.y, e.strength))
         })
         .collect();
     let mut remaining: Vec<usize> = (0..pts.len()).collect();
@@ -669,22 +851,25 @@ fn fit_pairs(cam: &Camera, p: &RansacParams, width_mm: f64, pairs: &[EdgePair]) 
         let rrows: Vec<u32> = sel.iter().map(|&k| rows[k]).collect();
         let fitted = ransac_fit(&right, &rrows, p, 0x5249_4748 ^ salt)
             .ok()
-            .and_then(|(rf, _)| centre_of(&lf, &rf).map(|c| (rf, c)));
-        if let Some((rf, (normal, rho, top, bottom))) = fitted {
+            .and_then(|(rf, rmask)| centre_of(&lf, &rf).map(|c| (rf, rmask, c)));
+        if let Some((rf, rmask, (normal, rho, top, bottom))) = fitted {
             let left = to_line(cam, lf.normal, lf.rho, lf.top, lf.bottom);
             let right = to_line(cam, rf.normal, rf.rho, rf.top, rf.bottom);
             let centre = to_line(cam, normal, rho, top, bottom);
             if check_model(width_mm, &left, &right, &centre) {
-                let support = lf.inliers + rf.inliers;
-                if best
-                    .as_ref()
-                    .is_none_or(|b| support > b.inliers[0] + b.inliers[1])
-                {
+                let strength: u64 = sel
+                    .iter()
+                    .zip(&rmask)
+                    .filter(|(_, &m)| m)
+                    .map(|(&k, _)| pts[remaining[k]].3 as u64)
+                    .sum();
+                if best.as_ref().is_none_or(|b| strength > b.strength) {
                     best = Some(Hypothesis {
                         left,
                         right,
                         centre,
                         inliers: [lf.inliers, rf.inliers],
+                        strength,
                     });
                 }
             }
@@ -700,6 +885,7 @@ fn fit_pairs(cam: &Camera, p: &RansacParams, width_mm: f64, pairs: &[EdgePair]) 
         out.right = Some(h.right);
         out.centre = Some(h.centre);
         out.inliers = h.inliers;
+        out.strength = h.strength;
         out.status = Status::Detected;
     }
     out
@@ -747,3 +933,8 @@ pub fn draw(frame: &Image<u8>, d: &LineDetection) -> Result<Image<[u8; 3]>> {
     }
     Ok(out)
 }
+/// The edges' separation on the floor a line needs, in line widths. Measured on the rig:
+/// the 12 mm marking lines of the clutter suite, blurred, come out at 0.55-0.75 of a 25-30 mm
+/// line, the line itself within 10 % of its width; the calibration sweep (pitch errors up to
+/// 10°) gives the same TP as with 0.5-2.0.
+pub const SEPARATION: (f64, f64) = (0.75, 1.4);

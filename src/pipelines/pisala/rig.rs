@@ -2,14 +2,19 @@
 //! a painted line on a turntable, rendered with the error sources of a real robot cell.
 //!
 //! # Geometry
-//! - Camera ([`nominal_camera`]): 176x144 px, `fx = fy = 180 px` (a field of view of about
-//!   52° x 43°), principal point at the image centre `(87.5, 71.5)`, no distortion (the
-//!   `cell` suite adds barrel distortion `k1 = -0.15, k2 = 0.03`, which the detector is
-//!   calibrated for); [`CAMERA_HEIGHT_M`] = 0.30 m above the floor, pitched down
-//!   [`PITCH_DEG`] = 35°, yaw and roll 0, at the ground origin of [`crate::camera`].
+//! Two set-ups ([`Geometry`]), both a CMUCAM3-like 176x144 camera pitched down
+//! [`PITCH_DEG`] = 35° with the principal point at the image centre `(87.5, 71.5)`:
+//! - [`Geometry::LOW`] (the default): `fx = fy = 180 px` (a field of view of about
+//!   52° x 43°), 0.30 m above the floor, a 25 mm line on a 1 m x 1 m board;
+//! - [`Geometry::HIGH`]: the conventions of an independently written rig — `fx = fy =
+//!   188.717 px`, 0.60 m above the floor, a 30 mm line, on a 1.6 m x 1.6 m board (which fills
+//!   the view at that height). The line is 5-6 px wide there instead of 8-9.
+//!
+//! No distortion (the `cell` suite adds barrel distortion `k1 = -0.15, k2 = 0.03`, which the
+//! detector is calibrated for); yaw and roll 0, at the ground origin of [`crate::camera`].
 //! - The turntable's centre is on the floor where the optical axis meets it at the nominal
-//!   pitch: `(0, 0.30 / tan 35°) = (0, 428.4 mm)`. The board, 1 m x 1 m, lies on the
-//!   turntable with the line (width [`LINE_WIDTH_MM`] = 25 mm) through its centre.
+//!   pitch: `(0, h / tan 35°)`, 428.4 mm ahead for [`Geometry::LOW`]. The board lies on the
+//!   turntable with the line through its centre.
 //! - An experiment `(Rx, psi)`: the camera moves `Rx` perpendicular to the line (equivalently
 //!   the line sits at `X = Rx` in the camera's ground frame), and the turntable turns the
 //!   board by `psi` (positive counter-clockwise seen from above). Ground truth: the floor line
@@ -21,10 +26,14 @@
 //! bilinear), a slight optical blur (3x3 binomial), vignetting (`1 - 0.25 r²`, `r` = 1 at the
 //! corners), sensor noise (Gaussian, σ = 2.5 grey levels), rounding to `u8`. All seeded.
 //!
-//! Boards: **white** (reflectance 225, faint texture), **grey** stained (150 with a fine
-//! texture, 14 soft stains 15-50 levels deep and 20-120 mm across, 4 oil-slick-like dark
-//! patches with ragged borders, 40-70 levels deep), **dark** (anthracite floor, 60, for the
-//! colours suite). Paint luminances (the Y of YCrCb of the RAL traffic colours): black 25,
+//! Boards (counts per square metre of board): **white** (reflectance 225, faint texture, 4
+//! faint stains), **grey** stained (150 with a fine texture and, to be at least as hard as
+//! the stained boards we were shown failing on: 14 soft stains 15-50 levels deep and
+//! 20-120 mm across; 20 small stains 6-30 mm across (line-sized), 10-45 levels deep; 5 long
+//! streaks parallel to the line, 5-60 mm wide, 150-500 mm long, 8-35 levels deep; 6
+//! oil-slick-like dark blotches with ragged borders, 80-300 mm across (wider than the line),
+//! 25-70 levels deep; 30 scuffs, thin dark marks 1-4 mm wide and 20-100 mm long at any
+//! angle, 15-50 levels deep), **dark** (anthracite floor, 60, for the colours suite). Paint luminances (the Y of YCrCb of the RAL traffic colours): black 25,
 //! yellow 180, red 65, blue 70, white 245.
 
 use crate::camera::{Camera, Distortion, Intrinsics, Pose};
@@ -37,16 +46,141 @@ use rand_pcg::Pcg64;
 pub const WIDTH: u32 = 176;
 /// Frame height, pixels.
 pub const HEIGHT: u32 = 144;
-/// Focal length, pixels.
+/// Focal length of [`Geometry::LOW`], pixels.
 pub const FOCAL_PX: f64 = 180.0;
-/// Camera height above the floor, metres.
+/// Camera height of [`Geometry::LOW`] above the floor, metres.
 pub const CAMERA_HEIGHT_M: f64 = 0.30;
 /// Nominal pitch, degrees down.
 pub const PITCH_DEG: f64 = 35.0;
-/// Width of the painted line, millimetres.
+/// Width of the painted line of [`Geometry::LOW`], millimetres.
 pub const LINE_WIDTH_MM: f64 = 25.0;
-/// Half the board's side, metres.
+/// Half the board's side of [`Geometry::LOW`], metres.
 pub const BOARD_HALF_M: f64 = 0.5;
+
+/// The rig's dimensions (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Geometry {
+    /// `"low"` or `"high"`.
+    pub name: &'static str,
+    /// Focal length, pixels (`fx = fy`).
+    pub focal_px: f64,
+    /// Camera height above the floor, metres.
+    pub camera_height_m: f64,
+    /// Width of the painted line, millimetres.
+    pub line_width_mm: f64,
+    /// Half the board's side, metres.
+    pub board_half_m: f64,
+}
+
+impl Default for Geometry {
+    fn default() -> Self {
+        Geometry::LOW
+    }
+}
+
+impl Geometry {
+    /// 0.30 m up, `f` 180 px, 25 mm line, 1 m board.
+    pub const LOW: Geometry = Geometry {
+        name: "low",
+        focal_px: FOCAL_PX,
+        camera_height_m: CAMERA_HEIGHT_M,
+        line_width_mm: LINE_WIDTH_MM,
+        board_half_m: BOARD_HALF_M,
+    };
+    /// 0.60 m up, `f` 188.717 px, 30 mm line, 1.6 m board.
+    pub const HIGH: Geometry = Geometry {
+        name: "high",
+        focal_px: 188.717,
+        camera_height_m: 0.60,
+        line_width_mm: 30.0,
+        board_half_m: 0.8,
+    };
+    /// Both set-ups.
+    pub const ALL: [Geometry; 2] = [Geometry::LOW, Geometry::HIGH];
+
+    /// The geometry of a name (`"low"`, `"high"`).
+    pub fn from_name(s: &str) -> Option<Geometry> {
+        Geometry::ALL.into_iter().find(|g| g.name == s)
+    }
+
+    /// The rig camera at `pitch_deg` down and `yaw_deg` to the left, `height_m` up, with
+    /// `distortion`.
+    pub fn camera(
+        &self,
+        pitch_deg: f64,
+        yaw_deg: f64,
+        height_m: f64,
+        distortion: Distortion,
+    ) -> Camera {
+        Camera {
+            width: WIDTH,
+            height: HEIGHT,
+            intrinsics: Intrinsics {
+                fx: self.focal_px,
+                fy: self.focal_px,
+                cx: (WIDTH as f64 - 1.0) / 2.0,
+                cy: (HEIGHT as f64 - 1.0) / 2.0,
+                distortion,
+            },
+            pose: Pose {
+                height: height_m,
+                pitch: pitch_deg.to_radians(),
+                yaw: yaw_deg.to_radians(),
+                ..Default::default()
+            },
+        }
+    }
+
+    /// The nominal camera (no distortion).
+    pub fn nominal_camera(&self) -> Camera {
+        self.camera(PITCH_DEG, 0.0, self.camera_height_m, Distortion::default())
+    }
+
+    /// The turntable's centre on the floor, metres.
+    pub fn turntable_centre(&self) -> DVec2 {
+        DVec2::new(0.0, self.camera_height_m / PITCH_DEG.to_radians().tan())
+    }
+
+    /// The ground truth of an experiment.
+    pub fn ground_truth(&self, e: &Experiment) -> FloorLine {
+        let psi = e.psi_deg.to_radians();
+        let c = self.turntable_centre() * 1000.0;
+        FloorLine {
+            rho_mm: e.rx_mm * psi.cos() + c.y * psi.sin(),
+            phi_deg: e.psi_deg,
+        }
+    }
+
+    /// The image of an experiment's true floor line under `camera` (undistorted pixels,
+    /// `a u + b v + c = 0`), when at least `min_px` pixels of the painted line's centre are
+    /// in view; `None` otherwise.
+    pub fn true_image_line(&self, e: &Experiment, camera: &Camera, min_px: f64) -> Option<DVec3> {
+        let psi = e.psi_deg.to_radians();
+        let centre = self.turntable_centre() + DVec2::new(e.rx_mm / 1000.0, 0.0);
+        let d = DVec2::new(-psi.sin(), psi.cos());
+        let mut first: Option<DVec2> = None;
+        let mut last = DVec2::ZERO;
+        for k in 0..=400 {
+            let t = (k as f64 / 400.0 - 0.5) * 2.0 * self.board_half_m;
+            if let Some(p) = camera.ground_to_pixel(centre + d * t) {
+                if p.x >= 0.0
+                    && p.y >= 0.0
+                    && p.x <= WIDTH as f64 - 1.0
+                    && p.y <= HEIGHT as f64 - 1.0
+                {
+                    first.get_or_insert(p);
+                    last = p;
+                }
+            }
+        }
+        let first = first?;
+        if (last - first).length() < min_px {
+            return None;
+        }
+        let t = self.ground_truth(e);
+        camera.ground_line_to_image(t.rho_mm / 1000.0, t.phi_deg.to_radians())
+    }
+}
 /// Camera offsets perpendicular to the line, mm: -150 to 150 in 30 mm steps.
 pub const RX_MM: [f64; 11] = [
     -150.0, -120.0, -90.0, -60.0, -30.0, 0.0, 30.0, 60.0, 90.0, 120.0, 150.0,
@@ -65,35 +199,20 @@ pub const CELL_DISTORTION: Distortion = Distortion {
     k3: 0.0,
 };
 
-/// The rig camera at `pitch_deg` down and `yaw_deg` to the left, with `distortion`.
+/// The [`Geometry::LOW`] camera at `pitch_deg` down and `yaw_deg` to the left, with
+/// `distortion`.
 pub fn camera(pitch_deg: f64, yaw_deg: f64, height_m: f64, distortion: Distortion) -> Camera {
-    Camera {
-        width: WIDTH,
-        height: HEIGHT,
-        intrinsics: Intrinsics {
-            fx: FOCAL_PX,
-            fy: FOCAL_PX,
-            cx: (WIDTH as f64 - 1.0) / 2.0,
-            cy: (HEIGHT as f64 - 1.0) / 2.0,
-            distortion,
-        },
-        pose: Pose {
-            height: height_m,
-            pitch: pitch_deg.to_radians(),
-            yaw: yaw_deg.to_radians(),
-            ..Default::default()
-        },
-    }
+    Geometry::LOW.camera(pitch_deg, yaw_deg, height_m, distortion)
 }
 
-/// The nominal rig camera (no distortion).
+/// The nominal [`Geometry::LOW`] camera (no distortion).
 pub fn nominal_camera() -> Camera {
-    camera(PITCH_DEG, 0.0, CAMERA_HEIGHT_M, Distortion::default())
+    Geometry::LOW.nominal_camera()
 }
 
-/// The turntable's centre on the floor, metres.
+/// The [`Geometry::LOW`] turntable's centre on the floor, metres.
 pub fn turntable_centre() -> DVec2 {
-    DVec2::new(0.0, CAMERA_HEIGHT_M / PITCH_DEG.to_radians().tan())
+    Geometry::LOW.turntable_centre()
 }
 
 /// A board.
@@ -130,7 +249,8 @@ pub enum Suite {
     /// line alongside (same width, 100-180 mm long), a thinner (12 mm) line crossing at
     /// 50-90°, tape scraps and bolts, a cast shadow.
     Clutter,
-    /// Yellow, red, blue and white paint in turn, on the grey board and the dark floor.
+    /// Yellow, red, blue and white paint in turn on the grey board; yellow and white in turn
+    /// on the dark floor ([`DARK_FLOOR_PAINTS`]).
     Colours,
     /// Paint missing in 2-4 stretches of 20-80 mm, contrast 20-100 grey levels.
     Wear,
@@ -206,14 +326,9 @@ pub struct FloorLine {
     pub phi_deg: f64,
 }
 
-/// The ground truth of an experiment.
+/// The ground truth of an experiment on the [`Geometry::LOW`] rig.
 pub fn ground_truth(e: &Experiment) -> FloorLine {
-    let psi = e.psi_deg.to_radians();
-    let c = turntable_centre() * 1000.0;
-    FloorLine {
-        rho_mm: e.rx_mm * psi.cos() + c.y * psi.sin(),
-        phi_deg: e.psi_deg,
-    }
+    Geometry::LOW.ground_truth(e)
 }
 
 fn uniform(rng: &mut Pcg64, lo: f64, hi: f64) -> f64 {
@@ -230,6 +345,7 @@ fn gaussian(rng: &mut Pcg64) -> f64 {
 #[derive(Debug, Clone)]
 struct Texture {
     n: usize,
+    half: f64,
     /// The board's mean reflectance, grey levels.
     base: f64,
     data: Vec<f32>,
@@ -237,67 +353,137 @@ struct Texture {
 
 const TEXEL_M: f64 = 0.002;
 
+/// A soft elongated stain: centre, unit direction of its long axis, half length and half
+/// width (m), depth (grey levels). Its profile is `(1 - r²)²` in the elliptic radius `r`.
+#[derive(Debug, Clone, Copy)]
+struct Streak {
+    centre: DVec2,
+    dir: DVec2,
+    half_length: f64,
+    half_width: f64,
+    depth: f64,
+}
+
 impl Texture {
-    fn new(board: Board, seed: u64) -> Texture {
-        let n = (2.0 * BOARD_HALF_M / TEXEL_M) as usize + 1;
+    fn new(board: Board, seed: u64, half: f64) -> Texture {
+        let n = (2.0 * half / TEXEL_M) as usize + 1;
         let mut rng = Pcg64::seed_from_u64(seed ^ 0xb0a2d ^ (board as u64 * 0x9e37));
+        // Counts per square metre of board.
+        let area = 4.0 * half * half;
+        let count = |per_m2: f64| (per_m2 * area).round() as usize;
         let (base, amp, n_stains, depth, n_slicks) = match board {
-            Board::White => (225.0, 1.5, 4, (3.0, 8.0), 0),
-            Board::Grey => (150.0, 4.0, 14, (15.0, 50.0), 4),
-            Board::Dark => (60.0, 2.5, 6, (5.0, 12.0), 0),
+            Board::White => (225.0, 1.5, count(4.0), (3.0, 8.0), 0),
+            Board::Grey => (150.0, 4.0, count(14.0), (15.0, 50.0), count(6.0)),
+            Board::Dark => (60.0, 2.5, count(6.0), (5.0, 12.0), 0),
         };
+        let tau = std::f64::consts::TAU;
         let waves: Vec<(f64, f64, f64)> = (0..6)
             .map(|_| {
-                let a = uniform(&mut rng, 0.0, std::f64::consts::TAU);
-                let k = std::f64::consts::TAU / uniform(&mut rng, 0.01, 0.08);
-                (
-                    k * a.cos(),
-                    k * a.sin(),
-                    uniform(&mut rng, 0.0, std::f64::consts::TAU),
-                )
+                let a = uniform(&mut rng, 0.0, tau);
+                let k = tau / uniform(&mut rng, 0.01, 0.08);
+                (k * a.cos(), k * a.sin(), uniform(&mut rng, 0.0, tau))
             })
             .collect();
-        let h = BOARD_HALF_M;
-        let stains: Vec<(DVec2, f64, f64)> = (0..n_stains)
+        let h = half;
+        let mut streaks: Vec<Streak> = (0..n_stains)
             .map(|_| {
-                (
-                    DVec2::new(uniform(&mut rng, -h, h), uniform(&mut rng, -h, h)),
-                    uniform(&mut rng, 0.01, 0.06),
-                    uniform(&mut rng, depth.0, depth.1),
-                )
+                let r = uniform(&mut rng, 0.01, 0.06);
+                Streak {
+                    centre: DVec2::new(uniform(&mut rng, -h, h), uniform(&mut rng, -h, h)),
+                    dir: DVec2::X,
+                    half_length: r,
+                    half_width: r,
+                    depth: uniform(&mut rng, depth.0, depth.1),
+                }
             })
             .collect();
+        if board == Board::Grey {
+            // Small, line-sized stains.
+            for _ in 0..count(20.0) {
+                let r = uniform(&mut rng, 0.003, 0.015);
+                streaks.push(Streak {
+                    centre: DVec2::new(uniform(&mut rng, -h, h), uniform(&mut rng, -h, h)),
+                    dir: DVec2::X,
+                    half_length: r,
+                    half_width: r * uniform(&mut rng, 0.6, 1.0),
+                    depth: uniform(&mut rng, 10.0, 45.0),
+                });
+            }
+            // Long streaks parallel to the line (the board's v axis), within 10° of it.
+            for _ in 0..count(5.0) {
+                let a = uniform(&mut rng, -10.0, 10.0).to_radians();
+                streaks.push(Streak {
+                    centre: DVec2::new(uniform(&mut rng, -h, h), uniform(&mut rng, -h, h)),
+                    dir: DVec2::new(a.sin(), a.cos()),
+                    half_length: uniform(&mut rng, 0.075, 0.25),
+                    half_width: uniform(&mut rng, 0.0025, 0.03),
+                    depth: uniform(&mut rng, 8.0, 35.0),
+                });
+            }
+            // Scuffs: thin dark marks at any angle.
+            for _ in 0..count(30.0) {
+                let a = uniform(&mut rng, 0.0, std::f64::consts::PI);
+                streaks.push(Streak {
+                    centre: DVec2::new(uniform(&mut rng, -h, h), uniform(&mut rng, -h, h)),
+                    dir: DVec2::new(a.cos(), a.sin()),
+                    half_length: uniform(&mut rng, 0.01, 0.05),
+                    half_width: uniform(&mut rng, 0.0005, 0.002),
+                    depth: uniform(&mut rng, 15.0, 50.0),
+                });
+            }
+        }
         let slicks: Vec<(DVec2, f64, f64, [f64; 6])> = (0..n_slicks)
             .map(|_| {
                 let mut harm = [0.0; 6];
                 for v in harm.iter_mut() {
-                    *v = uniform(&mut rng, 0.0, std::f64::consts::TAU);
+                    *v = uniform(&mut rng, 0.0, tau);
                 }
                 (
                     DVec2::new(uniform(&mut rng, -h, h), uniform(&mut rng, -h, h)),
-                    uniform(&mut rng, 0.04, 0.10),
-                    uniform(&mut rng, 40.0, 70.0),
+                    uniform(&mut rng, 0.04, 0.15),
+                    uniform(&mut rng, 25.0, 70.0),
                     harm,
                 )
             })
             .collect();
-        let mut data = Vec::with_capacity(n * n);
-        let mut grain = Pcg64::seed_from_u64(seed ^ 0x6a1e ^ board as u64);
-        for j in 0..n {
-            for i in 0..n {
+        let mut data = vec![0f32; n * n];
+        for (j, row) in data.chunks_mut(n).enumerate() {
+            for (i, px) in row.iter_mut().enumerate() {
                 let p = DVec2::new(i as f64 * TEXEL_M - h, j as f64 * TEXEL_M - h);
                 let mut v = base;
                 for &(kx, ky, ph) in &waves {
                     v += amp * (kx * p.x + ky * p.y + ph).sin();
                 }
-                for &(c, r, d) in &stains {
-                    let r2 = (p - c).length_squared() / (r * r);
+                *px = v as f32;
+            }
+        }
+        // Stains and streaks touch only the texels of their bounding box.
+        let texel = |x: f64| ((x + h) / TEXEL_M).clamp(0.0, (n - 1) as f64) as usize;
+        for st in &streaks {
+            let ext = st.half_length.max(st.half_width);
+            let (i0, i1) = (texel(st.centre.x - ext), texel(st.centre.x + ext));
+            let (j0, j1) = (texel(st.centre.y - ext), texel(st.centre.y + ext));
+            for j in j0..=j1 {
+                for i in i0..=i1 {
+                    let p = DVec2::new(i as f64 * TEXEL_M - h, j as f64 * TEXEL_M - h);
+                    let q = p - st.centre;
+                    let along = q.dot(st.dir) / st.half_length;
+                    let across = q.perp_dot(st.dir) / st.half_width.max(TEXEL_M / 2.0);
+                    let r2 = along * along + across * across;
                     if r2 < 1.0 {
                         let s = 1.0 - r2;
-                        v -= d * s * s;
+                        data[j * n + i] -= (st.depth * s * s) as f32;
                     }
                 }
-                for (c, r, d, harm) in &slicks {
+            }
+        }
+        for (c, r, d, harm) in &slicks {
+            let ext = r * 1.5;
+            let (i0, i1) = (texel(c.x - ext), texel(c.x + ext));
+            let (j0, j1) = (texel(c.y - ext), texel(c.y + ext));
+            for j in j0..=j1 {
+                for i in i0..=i1 {
+                    let p = DVec2::new(i as f64 * TEXEL_M - h, j as f64 * TEXEL_M - h);
                     let q = p - *c;
                     let ang = q.y.atan2(q.x);
                     let edge = r
@@ -309,20 +495,28 @@ impl Texture {
                     if dist < edge {
                         // A dark core with a narrow (4 mm) ragged rim.
                         let t = ((edge - dist) / 0.004).min(1.0);
-                        v -= d * t * (0.85 + 0.15 * (7.0 * ang + harm[3]).sin());
+                        data[j * n + i] -=
+                            (d * t * (0.85 + 0.15 * (7.0 * ang + harm[3]).sin())) as f32;
                     }
                 }
-                v += uniform(&mut grain, -amp, amp);
-                data.push(v as f32);
             }
         }
-        Texture { n, base, data }
+        let mut grain = Pcg64::seed_from_u64(seed ^ 0x6a1e ^ board as u64);
+        for v in data.iter_mut() {
+            *v += uniform(&mut grain, -amp, amp) as f32;
+        }
+        Texture {
+            n,
+            half,
+            base,
+            data,
+        }
     }
 
     /// Bilinear lookup at board coordinates (metres), inside the board.
     fn at(&self, u: f64, v: f64) -> f64 {
-        let fx = ((u + BOARD_HALF_M) / TEXEL_M).clamp(0.0, (self.n - 1) as f64 - 1e-9);
-        let fy = ((v + BOARD_HALF_M) / TEXEL_M).clamp(0.0, (self.n - 1) as f64 - 1e-9);
+        let fx = ((u + self.half) / TEXEL_M).clamp(0.0, (self.n - 1) as f64 - 1e-9);
+        let fy = ((v + self.half) / TEXEL_M).clamp(0.0, (self.n - 1) as f64 - 1e-9);
         let (i, j) = (fx as usize, fy as usize);
         let (ax, ay) = (fx - i as f64, fy - j as f64);
         let d = &self.data;
@@ -388,11 +582,18 @@ pub const PAINTS: [(&str, f64); 4] = [
     ("white", 245.0),
 ];
 
+/// The paints of the colours suite on the dark floor: those at least 20 grey levels from it
+/// (red and blue, Y 65-70 against the floor's 60, cannot be told from an anthracite floor in
+/// a grey image; 20 levels is the contrast the detector is specified for, as in the wear
+/// suite).
+pub const DARK_FLOOR_PAINTS: [(&str, f64); 2] = [("yellow", 180.0), ("white", 245.0)];
+
 /// A rig for one suite and board: the board raster and the per-sample rays, built once.
 pub struct Rig {
     suite: Suite,
     board: Board,
     seed: u64,
+    geometry: Geometry,
     texture: Texture,
     distortion: Distortion,
     rays: Vec<DVec2>,
@@ -401,14 +602,19 @@ pub struct Rig {
 const SUB: usize = 3;
 
 impl Rig {
-    /// Builds the rig (a few tens of milliseconds).
+    /// Builds the [`Geometry::LOW`] rig (a few tens of milliseconds).
     pub fn new(suite: Suite, board: Board, seed: u64) -> Rig {
+        Rig::with_geometry(suite, board, seed, Geometry::LOW)
+    }
+
+    /// Builds the rig of `geometry`.
+    pub fn with_geometry(suite: Suite, board: Board, seed: u64, geometry: Geometry) -> Rig {
         let distortion = if suite == Suite::Cell {
             CELL_DISTORTION
         } else {
             Distortion::default()
         };
-        let cam = camera(PITCH_DEG, 0.0, CAMERA_HEIGHT_M, distortion);
+        let cam = geometry.camera(PITCH_DEG, 0.0, geometry.camera_height_m, distortion);
         let mut rays = Vec::with_capacity((WIDTH * HEIGHT) as usize * SUB * SUB);
         for y in 0..HEIGHT {
             for x in 0..WIDTH {
@@ -431,7 +637,8 @@ impl Rig {
             suite,
             board,
             seed,
-            texture: Texture::new(board, seed),
+            geometry,
+            texture: Texture::new(board, seed, geometry.board_half_m),
             distortion,
             rays,
         }
@@ -447,9 +654,15 @@ impl Rig {
         self.board
     }
 
+    /// The geometry.
+    pub fn geometry(&self) -> &Geometry {
+        &self.geometry
+    }
+
     /// The camera the detector is given: nominal pose, the suite's lens model.
     pub fn calibrated_camera(&self) -> Camera {
-        camera(PITCH_DEG, 0.0, CAMERA_HEIGHT_M, self.distortion)
+        let g = &self.geometry;
+        g.camera(PITCH_DEG, 0.0, g.camera_height_m, self.distortion)
     }
 
     fn rng(&self, e: &Experiment, salt: u64) -> Pcg64 {
@@ -464,7 +677,7 @@ impl Rig {
 
     fn scene(&self, e: &Experiment) -> Scene {
         let mut rng = self.rng(e, 0x5c);
-        let hw = LINE_WIDTH_MM / 2000.0;
+        let hw = self.geometry.line_width_mm / 2000.0;
         let mut s = Scene {
             line_lum: 25.0,
             ..Default::default()
@@ -505,7 +718,7 @@ impl Rig {
                         centre: DVec2::new(0.0, uniform(&mut rng, -0.12, 0.12)),
                         dir: DVec2::new(a.sin(), a.cos()),
                         half_width: 0.006,
-                        half_length: BOARD_HALF_M * 2.0,
+                        half_length: self.geometry.board_half_m * 2.0,
                         lum: 25.0,
                     });
                 }
@@ -539,7 +752,7 @@ impl Rig {
                     // A cast shadow over part of the view.
                     let a = uniform(&mut rng, 0.0, std::f64::consts::TAU);
                     let n = DVec2::new(a.cos(), a.sin());
-                    let c = turntable_centre() + n * uniform(&mut rng, -0.1, 0.1);
+                    let c = self.geometry.turntable_centre() + n * uniform(&mut rng, -0.1, 0.1);
                     s.shadow = Some((
                         n,
                         n.dot(c),
@@ -548,7 +761,13 @@ impl Rig {
                     ));
                 }
             },
-            Suite::Colours => s.line_lum = PAINTS[e.index % 4].1,
+            Suite::Colours => {
+                s.line_lum = if self.board == Board::Dark {
+                    DARK_FLOOR_PAINTS[e.index % 2].1
+                } else {
+                    PAINTS[e.index % 4].1
+                }
+            }
             Suite::Wear => {
                 s.contrast = Some(uniform(&mut rng, 20.0, 100.0));
                 let n = 2 + rng.next_u32() % 3;
@@ -565,12 +784,14 @@ impl Rig {
     fn reflectance(&self, s: &Scene, g: DVec2, centre: DVec2, n: DVec2, d: DVec2) -> f64 {
         let q = g - centre;
         let (u, v) = (q.dot(n), q.dot(d));
-        let h = BOARD_HALF_M;
+        let h = self.geometry.board_half_m;
         let mut r = if u.abs() <= h && v.abs() <= h {
             let board = self.texture.at(u, v);
             let p = DVec2::new(u, v);
             let mut r = board;
-            if u.abs() <= LINE_WIDTH_MM / 2000.0 && !s.gaps.iter().any(|&(a, b)| v >= a && v <= b) {
+            if u.abs() <= self.geometry.line_width_mm / 2000.0
+                && !s.gaps.iter().any(|&(a, b)| v >= a && v <= b)
+            {
                 r = match s.contrast {
                     Some(c) => board - c,
                     None => s.line_lum + 0.2 * (board - self.texture.base),
@@ -616,7 +837,7 @@ impl Rig {
         let r: DMat3 = true_camera.rotation().transpose();
         let c3 = true_camera.centre();
         let psi = e.psi_deg.to_radians();
-        let centre = turntable_centre() + DVec2::new(e.rx_mm / 1000.0, 0.0);
+        let centre = self.geometry.turntable_centre() + DVec2::new(e.rx_mm / 1000.0, 0.0);
         let n = DVec2::new(psi.cos(), psi.sin());
         let d = DVec2::new(-psi.sin(), psi.cos());
         let (w, h) = (WIDTH as usize, HEIGHT as usize);
@@ -659,7 +880,7 @@ impl Rig {
         RigFrame {
             experiment: *e,
             image: Image::from_vec(WIDTH, HEIGHT, data).expect("rig size"),
-            truth: ground_truth(e),
+            truth: self.geometry.ground_truth(e),
             true_camera: *true_camera,
         }
     }
@@ -713,28 +934,7 @@ fn binomial(img: &[f64], w: usize, h: usize) -> Vec<f64> {
         .collect()
 }
 
-/// The image of an experiment's true floor line under `camera` (undistorted pixels,
-/// `a u + b v + c = 0`), when at least `min_px` pixels of the painted line's centre are in
-/// view; `None` otherwise.
+/// [`Geometry::true_image_line`] on the [`Geometry::LOW`] rig.
 pub fn true_image_line(e: &Experiment, camera: &Camera, min_px: f64) -> Option<DVec3> {
-    let psi = e.psi_deg.to_radians();
-    let centre = turntable_centre() + DVec2::new(e.rx_mm / 1000.0, 0.0);
-    let d = DVec2::new(-psi.sin(), psi.cos());
-    let mut first: Option<DVec2> = None;
-    let mut last = DVec2::ZERO;
-    for k in 0..=400 {
-        let t = (k as f64 / 400.0 - 0.5) * 2.0 * BOARD_HALF_M;
-        if let Some(p) = camera.ground_to_pixel(centre + d * t) {
-            if p.x >= 0.0 && p.y >= 0.0 && p.x <= WIDTH as f64 - 1.0 && p.y <= HEIGHT as f64 - 1.0 {
-                first.get_or_insert(p);
-                last = p;
-            }
-        }
-    }
-    let first = first?;
-    if (last - first).length() < min_px {
-        return None;
-    }
-    let t = ground_truth(e);
-    camera.ground_line_to_image(t.rho_mm / 1000.0, t.phi_deg.to_radians())
+    Geometry::LOW.true_image_line(e, camera, min_px)
 }
