@@ -2,10 +2,13 @@
 //! scan of a background-compensated floor-line frame; then the whole PISALA detector per
 //! frame at 176x144 (the rig) and 320x240 (the Pi-car frames), its kernel part (upload,
 //! compensation, row scan, readback: one submission) and its host part (RANSAC and fits)
-//! timed apart; and the evaluation's throughput (render + detect, one suite and board).
+//! timed apart, beside the baseline the evaluation compares it with (black hat, Otsu,
+//! largest component, fitLine); and the evaluation's throughput (render + detect + baseline,
+//! one suite and board).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use std::time::Duration;
+use vehicle_vision::pipelines::pisala::baseline::Baseline;
 use vehicle_vision::pipelines::pisala::{eval, rig, LineDetector, LineParams};
 
 mod common;
@@ -46,6 +49,11 @@ fn detector(c: &mut Criterion) {
             g.bench_function(BenchmarkId::new(format!("{name} host"), "1 frame"), |b| {
                 b.iter(|| det.fit(&cand))
             });
+            let base = Baseline::new(ctx, &cam, &LineParams::default()).unwrap();
+            g.bench_function(
+                BenchmarkId::new(format!("{name} baseline"), "1 frame"),
+                |b| b.iter(|| base.detect(&frame).unwrap()),
+            );
             let batch: Vec<_> = (0..16).map(|_| &frame).collect();
             g.throughput(Throughput::Elements(16));
             g.bench_function(

@@ -5,45 +5,180 @@ mod common;
 
 use common::*;
 use vehicle_vision::camera::Camera;
+use vehicle_vision::pipelines::pisala::baseline::Baseline;
 use vehicle_vision::pipelines::pisala::eval::{self, SuiteRun};
-use vehicle_vision::pipelines::pisala::rig::{self, Board, Suite};
-use vehicle_vision::pipelines::pisala::{LineDetector, LineParams, Polarity, Status};
+use vehicle_vision::pipelines::pisala::rig::{self, Board, Geometry, Suite};
+use vehicle_vision::pipelines::pisala::{LineDetector, LineParams, Polarity, Scan, Status};
 use vehicle_vision::{Context, Error, Image};
 
 fn run(suite: Suite, board: Board) -> SuiteRun {
     eval::run_suite(&Context::cpu(), suite, board, 0, &|_| ()).unwrap()
 }
 
+fn run_on(geometry: Geometry, suite: Suite, board: Board, seed: u64) -> SuiteRun {
+    let r = rig::Rig::with_geometry(suite, board, seed, geometry);
+    eval::run_rig(&Context::cpu(), &r, &|_| ()).unwrap()
+}
+
 #[test]
-fn nominal_suite_meets_the_targets_on_both_boards() {
-    for board in [Board::White, Board::Grey] {
-        let r = run(Suite::Nominal, board);
-        let s = r.stats("large");
-        eprintln!("nominal {}: {s:?}", board.name());
-        assert_eq!(s.n_images, 165);
-        assert_eq!(s.tp, 100.0, "nominal {}: TP {}", board.name(), s.tp);
-        assert!(s.strict_high >= 95.0, "strict high {}", s.strict_high);
-        assert!(s.p95_rho_mm <= 5.0 && s.p95_phi_deg <= 1.0, "{s:?}");
-        assert_eq!(r.stats("small").n_images, 9);
-        assert_eq!(r.stats("medium").n_images, 63);
+fn nominal_suite_meets_the_targets_on_both_boards_and_rigs() {
+    for g in Geometry::ALL {
+        for board in [Board::White, Board::Grey] {
+            let r = run_on(g, Suite::Nominal, board, 0);
+            let s = r.stats("large");
+            eprintln!("nominal {} {}: {s:?}", g.name, board.name());
+            assert_eq!(s.n_images, 165);
+            assert_eq!(
+                s.tp,
+                100.0,
+                "nominal {} {}: TP {}",
+                g.name,
+                board.name(),
+                s.tp
+            );
+            assert!(s.strict_high >= 95.0, "strict high {}", s.strict_high);
+            assert!(s.p95_rho_mm <= 5.0 && s.p95_phi_deg <= 1.0, "{s:?}");
+            assert_eq!(r.stats("small").n_images, 9);
+            assert_eq!(r.stats("medium").n_images, 63);
+            // The baseline ran on the same frames.
+            assert_eq!(r.baseline_stats("large").n_images, 165);
+        }
     }
 }
 
 #[test]
-fn error_suites_on_the_grey_board_keep_their_floors() {
-    // Measured 100 / 99.4 / 98.8 / 97.0 % TP (seed 0); the floors leave a little room for
-    // the rig's seed. Wear misses the 98 % target on near-horizontal lines (psi = ±70°)
-    // with long paint gaps, which a row scan sees on few rows.
-    for (suite, floor) in [
-        (Suite::Cell, 98.0),
-        (Suite::Clutter, 98.0),
-        (Suite::Colours, 98.0),
-        (Suite::Wear, 96.0),
-    ] {
-        let s = run(suite, Board::Grey).stats("large");
-        eprintln!("{} grey: {s:?}", suite.name());
-        assert!(s.tp >= floor, "{}: TP {} < {floor}", suite.name(), s.tp);
+fn every_suite_keeps_its_floor_and_the_baseline_never_leads() {
+    // Seed 5, not used in the design (seeds 0, 1, 11 were). Measured: 100 % TP everywhere
+    // but wear on the high rig's grey board (96.4 %, as the baseline's); the floors sit just
+    // under that. Wear on the stained board is the one suite under the 98 % target on some
+    // seeds (91.5-97.6 % on 4 of 10; the baseline 56-93 % there).
+    for g in Geometry::ALL {
+        for suite in Suite::ALL {
+            for board in suite.boards() {
+                let r = run_on(g, suite, board, 5);
+                let (s, b) = (r.stats("large"), r.baseline_stats("large"));
+                let name = format!("{} {} {}", g.name, suite.name(), board.name());
+                eprintln!(
+                    "{name}: detector {:.1} / {:.1}, baseline {:.1} / {:.1}",
+                    s.tp, s.strict_high, b.tp, b.strict_high
+                );
+                let floor = if suite == Suite::Wear && board == Board::Grey {
+                    96.0
+                } else {
+                    98.0
+                };
+                assert!(s.tp >= floor, "{name}: TP {} < {floor}", s.tp);
+                assert!(
+                    s.tp >= b.tp - 1.0,
+                    "{name}: TP {} against the baseline's {}",
+                    s.tp,
+                    b.tp
+                );
+                if let Some(o) = r.oracle_stats("large") {
+                    assert!(
+                        s.strict_high >= o.strict_high - 2.0,
+                        "{name}: strict high {} against the oracle's {}",
+                        s.strict_high,
+                        o.strict_high
+                    );
+                }
+            }
+        }
     }
+}
+
+#[test]
+fn steep_lines_on_the_stained_board_are_found() {
+    // The failure this detector was fixed for: with the row scan alone, lines turned by 60-70°
+    // on the grey board locked onto stain edges. Every such pose, on both rigs and three
+    // seeds, must now be a TP.
+    for g in Geometry::ALL {
+        for seed in [2, 3, 4] {
+            let r = run_on(g, Suite::Nominal, Board::Grey, seed);
+            for ((e, o), d) in r.experiments.iter().zip(&r.outcomes).zip(&r.detections) {
+                if e.psi_deg.abs() >= 60.0 {
+                    assert!(
+                        matches!(o, eval::Outcome::Found { tp: true, .. }),
+                        "{} seed {seed} #{} psi {}: {o:?} ({:?} scan)",
+                        g.name,
+                        e.index,
+                        e.psi_deg,
+                        d.scan
+                    );
+                }
+            }
+            // The column scan is what finds them.
+            let cols = r
+                .experiments
+                .iter()
+                .zip(&r.detections)
+                .filter(|(e, d)| e.psi_deg.abs() >= 60.0 && d.scan == Scan::Columns)
+                .count();
+            assert!(
+                cols >= 30,
+                "{} seed {seed}: {cols} of 44 steep poses by columns",
+                g.name
+            );
+        }
+    }
+}
+
+#[test]
+fn the_row_scan_alone_fails_where_the_issue_said() {
+    // The paper's detector (rows only, window up to 72°) on the steep poses of the frames of
+    // `steep_lines_on_the_stained_board_are_found`: it loses some of them, so that test is
+    // not vacuous.
+    let ctx = Context::cpu();
+    let (mut tp, mut n) = (0, 0);
+    for g in Geometry::ALL {
+        for seed in [2, 3, 4] {
+            let r = rig::Rig::with_geometry(Suite::Nominal, Board::Grey, seed, g);
+            let rows_only = LineParams {
+                columns: false,
+                max_angle_deg: 72.0,
+                ..eval::detector_params(Suite::Nominal, &g)
+            };
+            let det = LineDetector::new(&ctx, &r.calibrated_camera(), rows_only).unwrap();
+            let frames: Vec<_> = rig::experiments()
+                .iter()
+                .filter(|e| e.psi_deg.abs() >= 60.0)
+                .map(|e| r.frame(e))
+                .collect();
+            let imgs: Vec<&Image<u8>> = frames.iter().map(|f| &f.image).collect();
+            let got = det.detect_batch(&imgs).unwrap();
+            n += frames.len();
+            tp += frames
+                .iter()
+                .zip(&got)
+                .filter(|(f, d)| {
+                    matches!(
+                        eval::score(eval::centre_on_floor(d), &f.truth),
+                        eval::Outcome::Found { tp: true, .. }
+                    )
+                })
+                .count();
+        }
+    }
+    eprintln!("rows only, |psi| >= 60: {tp} of {n} TP");
+    assert!(tp < n, "rows alone found every steep line");
+}
+
+#[test]
+fn failures_are_listed_with_their_pose() {
+    let r = run_on(Geometry::LOW, Suite::Colours, Board::Grey, 0);
+    let text = eval::failures_text(std::slice::from_ref(&r));
+    // The baseline misses many bright paints on the grey board; each line names the pose.
+    let lines: Vec<&str> = text.lines().filter(|l| l.starts_with("baseline")).collect();
+    let fails = r
+        .baseline_outcomes
+        .iter()
+        .filter(|o| !matches!(o, eval::Outcome::Found { tp: true, .. }))
+        .count();
+    assert_eq!(lines.len(), fails);
+    assert!(fails > 0);
+    assert!(lines
+        .iter()
+        .all(|l| l.contains(" psi ") && l.contains(" Rx ")));
 }
 
 #[test]
@@ -249,6 +384,28 @@ fn bad_input_is_refused_or_not_detected() {
     }
     // An empty batch is fine and gives nothing.
     assert!(det.detect_batch(&[]).unwrap().is_empty());
+    // The baseline: wrong size refused, flat frames give nothing, a bad camera is refused.
+    let base = Baseline::new(&ctx, &cam, &LineParams::default()).unwrap();
+    assert!(matches!(
+        base.detect(&small),
+        Err(Error::InvalidInput { arg: "frame", .. })
+    ));
+    for v in [0u8, 255, 128] {
+        let f = Image::<u8>::filled(rig::WIDTH, rig::HEIGHT, v).unwrap();
+        assert!(base.detect(&f).unwrap().centre.is_none());
+    }
+    assert!(Baseline::new(&ctx, &up, &LineParams::default()).is_err());
+    let bad = LineParams {
+        min_column_angle_deg: 2.0,
+        ..Default::default()
+    };
+    assert!(matches!(
+        LineDetector::new(&ctx, &cam, bad),
+        Err(Error::InvalidInput {
+            arg: "min_column_angle_deg",
+            ..
+        })
+    ));
 }
 
 #[test]

@@ -225,14 +225,24 @@ pub fn scan_columns(img: &Image<u8>, table: &WidthTable, floor: u8) -> Result<Im
     let (w, h) = img.dimensions();
     let mut out = Image::<u32>::new(WORDS_PER_ROW, w)?;
     let data = out.as_mut_slice();
+    // Transposed once (in tiles, for the cache), then scanned as rows.
+    let (wu, hu) = (w as usize, h as usize);
     let px = img.as_slice();
-    let mut column = vec![0u8; h as usize];
-    for x in 0..w as usize {
-        for (y, v) in column.iter_mut().enumerate() {
-            *v = px[y * w as usize + x];
+    let mut t = vec![0u8; wu * hu];
+    const TILE: usize = 32;
+    for y0 in (0..hu).step_by(TILE) {
+        for x0 in (0..wu).step_by(TILE) {
+            for y in y0..(y0 + TILE).min(hu) {
+                let row = &px[y * wu..(y + 1) * wu];
+                for x in x0..(x0 + TILE).min(wu) {
+                    t[x * hu + y] = row[x];
+                }
+            }
         }
+    }
+    for (x, column) in t.chunks_exact(hu).enumerate() {
         let o = &mut data[x * WORDS_PER_ROW as usize..(x + 1) * WORDS_PER_ROW as usize];
-        scan_line(&column, floor, Window::AtCentre(&table.rows), o);
+        scan_line(column, floor, Window::AtCentre(&table.rows), o);
     }
     Ok(out)
 }

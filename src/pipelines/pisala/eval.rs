@@ -708,14 +708,8 @@ fn sweep_block(s: &Sweep, title: &str, maps: [&[Vec<f64>]; 3]) -> String {
     out += "\n";
     for (i, p) in s.pitch_deg.iter().enumerate() {
         out += &format!("{:>7}°", p);
-        for j in 0..s.yaw_deg.len() {
-            out += &format!(
-                " {:>17}",
-                format!(
-                    "{:.1}/{:.1}/{:.1}",
-                    maps[0][i][j], maps[1][i][j], maps[2][i][j]
-                )
-            );
+        for ((a, b), c) in maps[0][i].iter().zip(&maps[1][i]).zip(&maps[2][i]) {
+            out += &format!(" {:>17}", format!("{a:.1}/{b:.1}/{c:.1}"));
         }
         out += "\n";
     }

@@ -23,30 +23,32 @@
 //!    the image rows: rows cross it over 3-5 line widths, where stains and the board's
 //!    texture join the run, and few rows see it at all; every column crosses it over about
 //!    one width. Measured on the grey board of the rig (`vv pisala eval`), every false
-//!    positive of the row scan alone was at `|psi| >= 60°`; see the issue notes in the
-//!    repository history for the before/after tables.
+//!    positive of the row scan alone was at `|psi| >= 60°`.
 //! 3. **RANSAC** (on the row pairs and, separately, on the column pairs, where "left" is the
 //!    top edge and "right" the bottom edge) on the left edges, then on the right edges of the
-//!    pairs whose left edge is a left inlier (so both edges belong to the same line: with two lines in view the detector
-//!    keeps the most significant, the one with the most support): two random rows, the line
-//!    `rho = x cos phi + y sin phi` through them, orthogonal distances, inliers under
-//!    `threshold_px`, adaptive iteration count `N = log(p) / log(1 - w^2)`, `w` the best
-//!    inlier fraction so far; reaching `max_iterations` first, or fewer than `min_inliers`
-//!    inliers, is a failure. Seeded (`rand_pcg`), so deterministic.
+//!    pairs whose left edge is a left inlier (so both edges belong to the same line): two
+//!    random rows, the line `rho = x cos phi + y sin phi` through them, orthogonal
+//!    distances, inliers under `threshold_px`, adaptive iteration count
+//!    `N = log(p) / log(1 - w^2)`, `w` the best inlier fraction so far; reaching
+//!    `max_iterations` first, or fewer than `min_inliers` inliers, is a failure. Seeded
+//!    (`rand_pcg`), so deterministic.
 //! 4. **Orthogonal regression** on the inliers (eq. 1: `phi = atan2(-2 Sxy, Syy - Sxx) / 2`
-//!    about the centroid), extremes by projecting the first and last inliers on the line
-//!    (eq. 2), and the centre line as the bisector of the left and right lines.
+//!    about the centroid), extremes by projecting the extreme inliers on the line (eq. 2),
+//!    and the centre line as the bisector of the left and right lines.
 //! 5. **The most significant line**: sequential RANSAC gives up to [`MAX_HYPOTHESES`] lines
-//!    a scan and polarity, each checked against the line model (parallel edges, 0.75 to 1.4
-//!    line widths apart on the floor); a row result counts only when its line is within
-//!    `max_angle` of the vehicle's axis on the floor, a column result only when it is at
-//!    least `min_column_angle` from it (each scan's window admits nothing else of a true
-//!    line). Of the results that count, the one with the largest *strength* wins: the summed
-//!    response of the pairs that are inliers of both edges, about the line's painted area
-//!    times its contrast, the same whichever scan measures it. (The paper ranks by inlier
-//!    count; with two scans a count favours whichever scan crosses more lines of the image:
-//!    a thin marking line across the whole frame out-counted the real line in 12 of 165
-//!    clutter experiments of the high rig.)
+//!    a scan and polarity, each checked against the line model (parallel within 8°,
+//!    [`SEPARATION`] line widths apart on the floor). A row result counts only when its
+//!    line is within `max_angle` of the vehicle's axis on the floor, a column result only
+//!    when it is at least `min_column_angle` from it (each scan's window admits nothing else
+//!    of a true line), and only when its mean response over its width reaches
+//!    `min_contrast`. Of those, the one with the largest *score* wins: its inliers (left +
+//!    right, the paper's count) times its *strength*, the summed response of the pairs that
+//!    are inliers of both edges and about one line width across the line on the floor.
+//!    Our choice, measured: the paper's count alone lets a thin marking line across the
+//!    whole frame (more columns than the real line has rows) win 3-8 of 165 clutter frames
+//!    of the high rig; the strength alone lets chains of dark stain edges beat a worn,
+//!    low-contrast line with twice their inliers (wear, high rig, 2.4 % of frames on one
+//!    seed). Their product holds both (`vv pisala eval`, seeds 0, 1 and 11).
 //!
 //! Edge points are undistorted with the camera's lens model before the fit, so straight floor
 //! lines stay straight; lines are reported in the frame's own pixels (distortion put back on
@@ -138,6 +140,12 @@ pub struct LineParams {
     pub min_width_px: f64,
     /// Response (grey levels after compensation) a line pixel must exceed. Default 10.
     pub floor: u8,
+    /// Mean response a line needs over its width (the inlier pairs' summed run responses
+    /// over their summed half-peak widths), grey levels >= 0. Default 14. On blank,
+    /// defocused frames of the Pi car the column scan otherwise fitted soft shading (mean
+    /// 11-12, 11 inliers); real tape gives 120-175, the worn lines of the wear suite keep
+    /// every TP at 14 (seeds 0, 21, 33) and lose some from 16.
+    pub min_contrast: f64,
     /// Dark, bright or either polarity. Default dark.
     pub polarity: Polarity,
     /// Background compensation; `None` derives `n_large` from the widest accepted run
@@ -157,6 +165,7 @@ impl Default for LineParams {
             min_column_angle_deg: 30.0,
             min_width_px: 1.5,
             floor: 10,
+            min_contrast: 14.0,
             polarity: Polarity::Dark,
             background: None,
             ransac: RansacParams::default(),
@@ -178,6 +187,10 @@ impl LineParams {
         f("width_tolerance", self.width_tolerance)?;
         f("max_angle_deg", self.max_angle_deg)?;
         f("min_column_angle_deg", self.min_column_angle_deg)?;
+        f("min_contrast", self.min_contrast)?;
+        if self.min_contrast < 0.0 {
+            return Err(Error::invalid("min_contrast", "must be >= 0 grey levels"));
+        }
         f("min_width_px", self.min_width_px)?;
         f("threshold_px", self.ransac.threshold_px)?;
         f("p", self.ransac.p)?;
@@ -560,29 +573,15 @@ impl<'c> LineDetector<'c> {
             .iter()
             .map(|(_, _, s)| s.as_ref().map_or(0, |v| v.len()))
             .sum();
+        let jobs: Vec<(Polarity, Scan, &Vec<EdgePair>)> = sets
+            .iter()
+            .filter_map(|&(p, s, v)| v.as_ref().map(|v| (p, s, v)))
+            .collect();
+        let one =
+            |&(pol, scan, set): &(Polarity, Scan, &Vec<EdgePair>)| self.fit_set(pol, scan, set);
+        let results: Vec<LineDetection> = jobs.iter().map(one).collect();
         let mut best: Option<LineDetection> = None;
-        for (pol, scan, set) in sets {
-            let Some(set) = set else { continue };
-            let mut d = fit_pairs(
-                &self.camera,
-                &self.params.ransac,
-                self.params.line_width_mm,
-                set,
-                scan,
-            );
-            d.polarity = pol;
-            d.scan = scan;
-            if d.status == Status::Detected && !self.in_range(&d) {
-                d = LineDetection {
-                    left: None,
-                    right: None,
-                    centre: None,
-                    inliers: [0, 0],
-                    strength: 0,
-                    status: Status::RansacFailed,
-                    ..d
-                };
-            }
+        for d in results {
             let better = match &best {
                 None => true,
                 Some(b) => rank(&d) > rank(b),
@@ -593,6 +592,32 @@ impl<'c> LineDetector<'c> {
         }
         let mut d = best.expect("at least one polarity");
         d.pairs = pairs;
+        d
+    }
+
+    /// Steps 3 and 4 on one polarity and scan, with the angle-range check of step 5.
+    fn fit_set(&self, pol: Polarity, scan: Scan, set: &[EdgePair]) -> LineDetection {
+        let mut d = fit_pairs(
+            &self.camera,
+            &self.params.ransac,
+            self.params.line_width_mm,
+            self.params.min_contrast,
+            set,
+            scan,
+        );
+        d.polarity = pol;
+        d.scan = scan;
+        if d.status == Status::Detected && !self.in_range(&d) {
+            d = LineDetection {
+                left: None,
+                right: None,
+                centre: None,
+                inliers: [0, 0],
+                strength: 0,
+                status: Status::RansacFailed,
+                ..d
+            };
+        }
         d
     }
 
@@ -616,13 +641,41 @@ impl<'c> LineDetector<'c> {
     }
 
     /// Detects the line in several frames, their kernels in one submission.
+    /// Several frames' host parts run on parallel threads (in order; the result does not
+    /// depend on the thread count).
     pub fn detect_batch(&self, frames: &[&Image<u8>]) -> Result<Vec<LineDetection>> {
-        Ok(self.scan(frames)?.iter().map(|c| self.fit(c)).collect())
+        let cands = self.scan(frames)?;
+        let n = threads();
+        if n <= 1 || cands.len() < 2 {
+            return Ok(cands.iter().map(|c| self.fit(c)).collect());
+        }
+        let chunk = cands.len().div_ceil(n);
+        Ok(std::thread::scope(|sc| {
+            let handles: Vec<_> = cands
+                .chunks(chunk)
+                .map(|part| sc.spawn(move || part.iter().map(|c| self.fit(c)).collect::<Vec<_>>()))
+                .collect();
+            handles
+                .into_iter()
+                .flat_map(|h| h.join().expect("fit thread"))
+                .collect()
+        }))
     }
 }
 
-fn rank(d: &LineDetection) -> (bool, u64) {
-    (d.status == Status::Detected, d.strength)
+/// Host threads for the fits (the machine's cores).
+fn threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+fn rank(d: &LineDetection) -> (bool, u128) {
+    (d.status == Status::Detected, score(d.inliers, d.strength))
+}
+
+/// The significance of a line: its inliers (left + right, the paper's count) times its
+/// strength (see the module docs).
+fn score(inliers: [usize; 2], strength: u64) -> u128 {
+    (inliers[0] + inliers[1]) as u128 * strength as u128
 }
 
 /// A fitted image line in undistorted pixels: `x cos phi + y sin phi = rho`, and its extremes.
@@ -668,6 +721,9 @@ fn ransac_fit(
     }
     let mut rng = Pcg64::seed_from_u64(p.seed ^ salt);
     let thr = p.threshold_px;
+    // Structure of arrays: the inlier count of a hypothesis vectorises.
+    let xs: Vec<f64> = pts.iter().map(|q| q.x).collect();
+    let ys: Vec<f64> = pts.iter().map(|q| q.y).collect();
     let mut best: Option<(usize, DVec2, f64)> = None;
     let mut needed = p.max_iterations as f64;
     let mut it = 0u32;
@@ -681,10 +737,7 @@ fn ransac_fit(
         let d = pts[j] - pts[i];
         let normal = DVec2::new(-d.y, d.x) / d.length();
         let rho = normal.dot(pts[i]);
-        let count = pts
-            .iter()
-            .filter(|q| (normal.dot(**q) - rho).abs() <= thr)
-            .count();
+        let count = inliers(&xs, &ys, normal, rho, thr);
         if best.is_none_or(|b| count > b.0) {
             best = Some((count, normal, rho));
             let w = count as f64 / n as f64;
@@ -707,6 +760,29 @@ fn ransac_fit(
         .collect();
     let fit = regression(pts, &mask).ok_or(Status::RansacFailed)?;
     Ok((fit, mask))
+}
+
+/// The number of points within `thr` of the line `normal . p = rho` (the same arithmetic as
+/// `(normal.dot(p) - rho).abs() <= thr`, in lanes).
+fn inliers(xs: &[f64], ys: &[f64], normal: DVec2, rho: f64, thr: f64) -> usize {
+    const LANES: usize = 8;
+    let (nx, ny) = (normal.x, normal.y);
+    // Counted in f64 lanes (exact: at most 2^53 points) so the loop vectorises.
+    let mut acc = [0f64; LANES];
+    let cx = xs.chunks_exact(LANES);
+    let cy = ys.chunks_exact(LANES);
+    let (rx, ry) = (cx.remainder(), cy.remainder());
+    for (a, b) in cx.zip(cy) {
+        for k in 0..LANES {
+            let d = nx * a[k] + ny * b[k] - rho;
+            acc[k] += if d.abs() <= thr { 1.0 } else { 0.0 };
+        }
+    }
+    let mut n = acc.iter().sum::<f64>() as usize;
+    for (a, b) in rx.iter().zip(ry) {
+        n += ((nx * a + ny * b - rho).abs() <= thr) as usize;
+    }
+    n
 }
 
 /// Orthogonal regression (the paper's eq. 1) and extremes (eq. 2) over the masked points.
@@ -806,6 +882,7 @@ fn fit_pairs(
     cam: &Camera,
     p: &RansacParams,
     width_mm: f64,
+    min_contrast: f64,
     pairs: &[EdgePair],
     scan: Scan,
 ) -> LineDetection {
@@ -833,7 +910,16 @@ fn fit_pairs(
         .collect();
     let mut remaining: Vec<usize> = (0..pts.len()).collect();
     let mut best: Option<Hypothesis> = None;
+    // Undistorted pixels to the ground (metres).
+    let hinv = cam.ground_homography().inverse();
     for attempt in 0..MAX_HYPOTHESES {
+        if let Some(b) = &best {
+            // No later hypothesis can beat the best: all its pairs are among the remaining.
+            let all: u64 = remaining.iter().map(|&i| pts[i].3 as u64).sum();
+            if score([remaining.len(), remaining.len()], all) <= score(b.inliers, b.strength) {
+                break;
+            }
+        }
         let salt = attempt as u64 * 0x1000_0001;
         let rows: Vec<u32> = remaining.iter().map(|&i| pts[i].2).collect();
         let left: Vec<DVec2> = remaining.iter().map(|&i| pts[i].0).collect();
@@ -857,13 +943,45 @@ fn fit_pairs(
             let right = to_line(cam, rf.normal, rf.rho, rf.top, rf.bottom);
             let centre = to_line(cam, normal, rho, top, bottom);
             if check_model(width_mm, &left, &right, &centre) {
+                // Only pairs about one line width across the line on the floor count (the
+                // rim of a blotch wider than the line is as wide as the compensation fills,
+                // not as the line).
+                let normal_f = {
+                    let a = centre.phi_deg.to_radians();
+                    DVec2::new(a.cos(), a.sin())
+                };
+                let (lo, hi) = (
+                    SEPARATION.0 * width_mm / 1000.0,
+                    SEPARATION.1 * width_mm / 1000.0,
+                );
+                let to_ground = |q: DVec2| {
+                    let g = hinv * DVec3::new(q.x, q.y, 1.0);
+                    (g.z.abs() > 1e-12).then(|| DVec2::new(g.x / g.z, g.y / g.z))
+                };
                 let strength: u64 = sel
                     .iter()
                     .zip(&rmask)
                     .filter(|(_, &m)| m)
-                    .map(|(&k, _)| pts[remaining[k]].3 as u64)
+                    .map(|(&k, _)| &pts[remaining[k]])
+                    .filter(|q| match (to_ground(q.0), to_ground(q.1)) {
+                        (Some(a), Some(b)) => (lo..=hi).contains(&normal_f.dot(b - a).abs()),
+                        _ => false,
+                    })
+                    .map(|q| q.3 as u64)
                     .sum();
-                if best.as_ref().is_none_or(|b| strength > b.strength) {
+                let this = score([lf.inliers, rf.inliers], strength);
+                let (mut sum, mut width) = (0f64, 0f64);
+                for (&k, _) in sel.iter().zip(&rmask).filter(|(_, &m)| m) {
+                    let q = &pts[remaining[k]];
+                    sum += q.3 as f64;
+                    width += (q.1 - q.0).length();
+                }
+                let contrast = sum / width.max(1e-9);
+                if contrast >= min_contrast
+                    && best
+                        .as_ref()
+                        .is_none_or(|b| this > score(b.inliers, b.strength))
+                {
                     best = Some(Hypothesis {
                         left,
                         right,
@@ -935,6 +1053,7 @@ pub fn draw(frame: &Image<u8>, d: &LineDetection) -> Result<Image<[u8; 3]>> {
 }
 /// The edges' separation on the floor a line needs, in line widths. Measured on the rig:
 /// the 12 mm marking lines of the clutter suite, blurred, come out at 0.55-0.75 of a 25-30 mm
-/// line, the line itself within 10 % of its width; the calibration sweep (pitch errors up to
-/// 10°) gives the same TP as with 0.5-2.0.
-pub const SEPARATION: (f64, f64) = (0.75, 1.4);
+/// line, so the lower bound is 0.75 (it was 0.5); motion blur of 1-4 px (the cell suite)
+/// widens a 5 px line's half-peak separation up to about 1.7 times, so the upper bound stays
+/// at 2. The calibration sweep (pitch errors up to 10°) gives the same TP as with 0.5-2.0.
+pub const SEPARATION: (f64, f64) = (0.75, 2.0);
