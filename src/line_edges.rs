@@ -52,29 +52,9 @@ impl Recorder<'_> {
         table: &DeviceWidthTable,
         floor: u8,
     ) -> Result<DeviceImage> {
-        self.check_inputs(PixelFormat::U8, &[("img", img)])?;
-        self.check_inputs(PixelFormat::U32, &[("table", &table.image)])?;
-        table.table.check(img.height())?;
-        if let Some(c) = img.cpu::<u8>() {
-            return Ok(DeviceImage::from_cpu(cpu::scan(c, &table.table, floor)?));
-        }
-        let (w, h) = img.dimensions();
-        let out = self.alloc_image(WORDS_PER_ROW, h, PixelFormat::U32)?;
-        self.dispatch(
-            SCAN,
-            &[w, h, img.stride_words(), floor as u32, 0],
-            &[
-                (1, img.buffer().unwrap()),
-                (2, table.image.buffer().unwrap()),
-                (3, out.buffer().unwrap()),
-            ],
-            linear_groups(h as u64),
-        )?;
-        Ok(out)
+        self.scan_lines(img, table, floor, false)
     }
-}
 
-impl Recorder<'_> {
     /// The raw column scan (`u32`, [`WORDS_PER_ROW`] x width: one line a column) of a
     /// background-compensated `u8` image, each pair checked against the window of the row at
     /// its centre; see [`vehicle_vision_cpu::line_edges`]. Decode with [`decode`] (a pair's
@@ -85,27 +65,39 @@ impl Recorder<'_> {
         table: &DeviceWidthTable,
         floor: u8,
     ) -> Result<DeviceImage> {
+        self.scan_lines(img, table, floor, true)
+    }
+
+    fn scan_lines(
+        &mut self,
+        img: &DeviceImage,
+        table: &DeviceWidthTable,
+        floor: u8,
+        columns: bool,
+    ) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U8, &[("img", img)])?;
         self.check_inputs(PixelFormat::U32, &[("table", &table.image)])?;
         table.table.check(img.height())?;
         if let Some(c) = img.cpu::<u8>() {
-            return Ok(DeviceImage::from_cpu(cpu::scan_columns(
-                c,
-                &table.table,
-                floor,
-            )?));
+            let out = if columns {
+                cpu::scan_columns(c, &table.table, floor)?
+            } else {
+                cpu::scan(c, &table.table, floor)?
+            };
+            return Ok(DeviceImage::from_cpu(out));
         }
         let (w, h) = img.dimensions();
-        let out = self.alloc_image(WORDS_PER_ROW, w, PixelFormat::U32)?;
+        let lines = if columns { w } else { h };
+        let out = self.alloc_image(WORDS_PER_ROW, lines, PixelFormat::U32)?;
         self.dispatch(
             SCAN,
-            &[w, h, img.stride_words(), floor as u32, 1],
+            &[w, h, img.stride_words(), floor as u32, columns as u32],
             &[
                 (1, img.buffer().unwrap()),
                 (2, table.image.buffer().unwrap()),
                 (3, out.buffer().unwrap()),
             ],
-            linear_groups(w as u64),
+            linear_groups(lines as u64),
         )?;
         Ok(out)
     }
@@ -118,16 +110,7 @@ pub fn column_edge_pairs(
     table: &WidthTable,
     floor: u8,
 ) -> Result<Vec<EdgePair>> {
-    if !ctx.is_gpu() {
-        return cpu::column_edge_pairs(img, table, floor);
-    }
-    let t = ctx.upload_width_table(table)?;
-    let mut rec = ctx.recorder();
-    let i = rec.upload(img)?;
-    let raw = rec.line_edges_columns(&i, &t, floor)?;
-    let rb = rec.readback::<u32>(&raw)?;
-    rec.submit()?;
-    decode(&rb.wait()?)
+    pairs_on(ctx, img, table, floor, true)
 }
 
 /// The edge pairs of a host image on `ctx` (see [`Recorder::line_edges`]).
@@ -137,13 +120,27 @@ pub fn edge_pairs(
     table: &WidthTable,
     floor: u8,
 ) -> Result<Vec<EdgePair>> {
+    pairs_on(ctx, img, table, floor, false)
+}
+
+fn pairs_on(
+    ctx: &Context,
+    img: &Image<u8>,
+    table: &WidthTable,
+    floor: u8,
+    columns: bool,
+) -> Result<Vec<EdgePair>> {
     if !ctx.is_gpu() {
-        return cpu::edge_pairs(img, table, floor);
+        return if columns {
+            cpu::column_edge_pairs(img, table, floor)
+        } else {
+            cpu::edge_pairs(img, table, floor)
+        };
     }
     let t = ctx.upload_width_table(table)?;
     let mut rec = ctx.recorder();
     let i = rec.upload(img)?;
-    let raw = rec.line_edges(&i, &t, floor)?;
+    let raw = rec.scan_lines(&i, &t, floor, columns)?;
     let rb = rec.readback::<u32>(&raw)?;
     rec.submit()?;
     decode(&rb.wait()?)

@@ -17,11 +17,11 @@
 //! scored the same way. With [`Polarity::Either`] both hats run and the larger component
 //! wins.
 
-use super::{width_table, Line, LineParams, Polarity};
+use super::{to_line, width_table, Line, LineParams, Polarity};
 use crate::camera::Camera;
 use crate::morphology::{MorphOp, StructuringElement};
 use crate::{Context, Error, Image, Result};
-use glam::{DVec2, DVec3};
+use glam::DVec2;
 
 /// The threshold never goes below this many grey levels of hat response.
 pub const MIN_THRESHOLD: u8 = 10;
@@ -82,18 +82,7 @@ impl<'c> Baseline<'c> {
 
     /// Finds the line in one grey frame of the camera's size.
     pub fn detect(&self, frame: &Image<u8>) -> Result<BaselineDetection> {
-        if frame.dimensions() != (self.camera.width, self.camera.height) {
-            return Err(Error::invalid(
-                "frame",
-                format!(
-                    "{}x{} frame for a {}x{} camera",
-                    frame.width(),
-                    frame.height(),
-                    self.camera.width,
-                    self.camera.height
-                ),
-            ));
-        }
+        super::check_frame(&self.camera, frame)?;
         let se = StructuringElement::rect(self.kernel, self.kernel);
         let mut best: Option<BaselineDetection> = None;
         for (pol, op) in [
@@ -141,34 +130,14 @@ impl<'c> Baseline<'c> {
             .filter(|(_, &l)| l as usize == label)
             .filter_map(|(k, _)| undistorted(&self.camera, (k % w) as f64, (k / w) as f64))
             .collect();
-        out.centre = fit_line(&pts).map(|(normal, rho, a, b)| {
-            let l = DVec3::new(normal.x, normal.y, -rho);
-            let (rho_mm, phi_deg) = self
-                .camera
-                .image_line_to_ground(l)
-                .map(|(r, p)| (r * 1000.0, p.to_degrees()))
-                .unwrap_or((f64::NAN, f64::NAN));
-            let (a, b) = (distorted(&self.camera, a), distorted(&self.camera, b));
-            Line {
-                x1: a.x,
-                y1: a.y,
-                x2: b.x,
-                y2: b.y,
-                rho_mm,
-                phi_deg,
-                image_line: [l.x, l.y, l.z],
-            }
-        });
+        out.centre =
+            fit_line(&pts).map(|(normal, rho, a, b)| to_line(&self.camera, normal, rho, a, b));
         out
     }
 }
 
 fn undistorted(cam: &Camera, x: f64, y: f64) -> Option<DVec2> {
     super::undistorted(cam, x, y)
-}
-
-fn distorted(cam: &Camera, p: DVec2) -> DVec2 {
-    super::distorted(cam, p)
 }
 
 /// Otsu's threshold of an 8-bit image: the `t` that maximises the between-class variance of

@@ -343,24 +343,49 @@ pub struct LineDetector<'c> {
 
 /// The width window table of `camera` for `params` (see the module docs), 1/16 px.
 pub fn width_table(camera: &Camera, params: &LineParams) -> Result<WidthTable> {
+    // The column of the principal point, kept one pixel inside the image; the floor step
+    // of one pixel along the row.
+    let stretch = 1.0 / params.max_angle_deg.to_radians().cos();
+    window_table(camera, params, stretch, (0.5, 1.5), |u, v| {
+        (DVec2::new(u - 0.5, v), DVec2::new(u + 0.5, v))
+    })
+}
+
+/// The column scan's window table of `camera` for `params` (see the module docs), 1/16 px a
+/// row: the vertical thickness of a line across the view crossing that row, at the
+/// principal point's column.
+pub fn column_width_table(camera: &Camera, params: &LineParams) -> Result<WidthTable> {
+    let stretch = 1.0 / params.min_column_angle_deg.to_radians().sin();
+    window_table(camera, params, stretch, (0.0, 1.0), |u, v| {
+        (DVec2::new(u, v - 0.5), DVec2::new(u, v + 0.5))
+    })
+}
+
+/// One window a row: the line's width in pixels over the floor distance between the two
+/// pixels `step(u, v)` gives (at the principal point's column `u`, kept `inset` inside the
+/// image), `(1 - tol) w` to `(1 + tol) w stretch`; rows where `w` is under `min_width_px`
+/// or that see no floor are disabled.
+fn window_table(
+    camera: &Camera,
+    params: &LineParams,
+    stretch: f64,
+    inset: (f64, f64),
+    step: impl Fn(f64, f64) -> (DVec2, DVec2),
+) -> Result<WidthTable> {
     camera.validate()?;
     camera.check_ground_visible()?;
     params.validate()?;
-    // The column of the principal point, kept one pixel inside the image.
     let w = camera.width as f64;
     let u = if w >= 2.0 {
-        camera.intrinsics.cx.clamp(0.5, w - 1.5)
+        camera.intrinsics.cx.clamp(inset.0, w - inset.1)
     } else {
         0.0
     };
-    let stretch = 1.0 / params.max_angle_deg.to_radians().cos();
     let q = SUBPIXEL as f64;
     let rows = (0..camera.height)
         .map(|y| {
-            let v = y as f64;
-            let a = camera.pixel_to_ground(DVec2::new(u - 0.5, v));
-            let b = camera.pixel_to_ground(DVec2::new(u + 0.5, v));
-            match (a, b) {
+            let (pa, pb) = step(u, y as f64);
+            match (camera.pixel_to_ground(pa), camera.pixel_to_ground(pb)) {
                 (Some(a), Some(b)) => {
                     let m_per_px = (a - b).length();
                     let w = params.line_width_mm / 1000.0 / m_per_px;
@@ -381,45 +406,21 @@ pub fn width_table(camera: &Camera, params: &LineParams) -> Result<WidthTable> {
     Ok(WidthTable { rows })
 }
 
-/// The column scan's window table of `camera` for `params` (see the module docs), 1/16 px a
-/// row: the vertical thickness of a line across the view crossing that row, at the
-/// principal point's column.
-pub fn column_width_table(camera: &Camera, params: &LineParams) -> Result<WidthTable> {
-    camera.validate()?;
-    camera.check_ground_visible()?;
-    params.validate()?;
-    let w = camera.width as f64;
-    let u = if w >= 2.0 {
-        camera.intrinsics.cx.clamp(0.0, w - 1.0)
-    } else {
-        0.0
-    };
-    let stretch = 1.0 / params.min_column_angle_deg.to_radians().sin();
-    let q = SUBPIXEL as f64;
-    let rows = (0..camera.height)
-        .map(|y| {
-            let v = y as f64;
-            let a = camera.pixel_to_ground(DVec2::new(u, v - 0.5));
-            let b = camera.pixel_to_ground(DVec2::new(u, v + 0.5));
-            match (a, b) {
-                (Some(a), Some(b)) => {
-                    let m_per_px = (a - b).length();
-                    let t = params.line_width_mm / 1000.0 / m_per_px;
-                    if !t.is_finite() || t < params.min_width_px {
-                        return (1, 0);
-                    }
-                    let lo = (1.0 - params.width_tolerance) * t * q;
-                    let hi = (1.0 + params.width_tolerance) * t * stretch * q;
-                    (
-                        lo.floor() as u32,
-                        hi.ceil().min(u32::MAX as f64 / 2.0) as u32,
-                    )
-                }
-                _ => (1, 0),
-            }
-        })
-        .collect();
-    Ok(WidthTable { rows })
+/// Refuses a frame of another size than the camera's.
+pub(crate) fn check_frame(camera: &Camera, frame: &Image<u8>) -> Result<()> {
+    if frame.dimensions() != (camera.width, camera.height) {
+        return Err(Error::invalid(
+            "frame",
+            format!(
+                "{}x{} frame for a {}x{} camera",
+                frame.width(),
+                frame.height(),
+                camera.width,
+                camera.height
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// The widest accepted run of a table, 1/16 px (`None` when every row is disabled).
@@ -487,19 +488,7 @@ impl<'c> LineDetector<'c> {
     }
 
     fn check_frame(&self, frame: &Image<u8>) -> Result<()> {
-        if frame.dimensions() != (self.camera.width, self.camera.height) {
-            return Err(Error::invalid(
-                "frame",
-                format!(
-                    "{}x{} frame for a {}x{} camera",
-                    frame.width(),
-                    frame.height(),
-                    self.camera.width,
-                    self.camera.height
-                ),
-            ));
-        }
-        Ok(())
+        check_frame(&self.camera, frame)
     }
 
     /// Records steps 1 and 2 for a frame already on the device; returns the raw scans for
@@ -824,7 +813,7 @@ fn regression(pts: &[DVec2], mask: &[bool]) -> Option<Fit> {
     })
 }
 
-fn to_line(cam: &Camera, normal: DVec2, rho: f64, top: DVec2, bottom: DVec2) -> Line {
+pub(crate) fn to_line(cam: &Camera, normal: DVec2, rho: f64, top: DVec2, bottom: DVec2) -> Line {
     let l = DVec3::new(normal.x, normal.y, -rho);
     let (rho_mm, phi_deg) = cam
         .image_line_to_ground(l)
