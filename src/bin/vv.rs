@@ -634,7 +634,8 @@ enum PisalaCmd {
         /// accuracy_strict.png, robustness_baseline.png) here.
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Print the tables as JSON (`{suite: {board: {subset: ...}}}`, plus `sweep`).
+        /// Print the tables as JSON (`{suite: {board: {subset: {detector, baseline, oracle,
+        /// paper}}}}`, plus `sweep`).
         #[arg(long)]
         json: bool,
         /// Seed of the rig.

@@ -566,11 +566,11 @@ impl<'c> LineDetector<'c> {
             .iter()
             .filter_map(|&(p, s, v)| v.as_ref().map(|v| (p, s, v)))
             .collect();
-        let one =
-            |&(pol, scan, set): &(Polarity, Scan, &Vec<EdgePair>)| self.fit_set(pol, scan, set);
-        let results: Vec<LineDetection> = jobs.iter().map(one).collect();
         let mut best: Option<LineDetection> = None;
-        for d in results {
+        for &(pol, scan, set) in &jobs {
+            // Later scans only look for lines that could beat the best so far.
+            let beat = best.as_ref().map_or(0, |b| rank(b).1);
+            let d = self.fit_set(pol, scan, set, beat);
             let better = match &best {
                 None => true,
                 Some(b) => rank(&d) > rank(b),
@@ -585,7 +585,7 @@ impl<'c> LineDetector<'c> {
     }
 
     /// Steps 3 and 4 on one polarity and scan, with the angle-range check of step 5.
-    fn fit_set(&self, pol: Polarity, scan: Scan, set: &[EdgePair]) -> LineDetection {
+    fn fit_set(&self, pol: Polarity, scan: Scan, set: &[EdgePair], beat: u128) -> LineDetection {
         let mut d = fit_pairs(
             &self.camera,
             &self.params.ransac,
@@ -593,6 +593,7 @@ impl<'c> LineDetector<'c> {
             self.params.min_contrast,
             set,
             scan,
+            beat,
         );
         d.polarity = pol;
         d.scan = scan;
@@ -696,11 +697,17 @@ pub(crate) fn distorted(cam: &Camera, p: DVec2) -> DVec2 {
 
 /// RANSAC + orthogonal regression on points (undistorted px) with their rows; returns the fit
 /// and the inlier mask, or the failure.
+///
+/// `min_count` is the fewest inliers a line needs to matter (0: any): the adaptive count
+/// never asks for more iterations than finding such a line needs, `N = log(p) / log(1 -
+/// w^2)` with `w = min_count / n` (the paper's stopping rule at the smallest inlier fraction
+/// that could change the result), and a line under it is a failure.
 fn ransac_fit(
     pts: &[DVec2],
     rows: &[u32],
     p: &RansacParams,
     salt: u64,
+    min_count: usize,
 ) -> std::result::Result<(Fit, Vec<bool>), Status> {
     let n = pts.len();
     let mut distinct = rows.to_vec();
@@ -714,7 +721,19 @@ fn ransac_fit(
     let xs: Vec<f64> = pts.iter().map(|q| q.x).collect();
     let ys: Vec<f64> = pts.iter().map(|q| q.y).collect();
     let mut best: Option<(usize, DVec2, f64)> = None;
-    let mut needed = p.max_iterations as f64;
+    let needed_for = |count: usize| {
+        let w = count.max(min_count) as f64 / n as f64;
+        if w >= 1.0 {
+            0.0
+        } else {
+            (p.p.ln() / (1.0 - w * w).ln()).ceil()
+        }
+    };
+    let mut needed = if min_count > 0 {
+        needed_for(0).min(p.max_iterations as f64)
+    } else {
+        p.max_iterations as f64
+    };
     let mut it = 0u32;
     while (it as f64) < needed && it < p.max_iterations {
         it += 1;
@@ -729,18 +748,13 @@ fn ransac_fit(
         let count = inliers(&xs, &ys, normal, rho, thr);
         if best.is_none_or(|b| count > b.0) {
             best = Some((count, normal, rho));
-            let w = count as f64 / n as f64;
-            needed = if w >= 1.0 {
-                0.0
-            } else {
-                (p.p.ln() / (1.0 - w * w).ln()).ceil()
-            };
+            needed = needed_for(count);
         }
     }
     let Some((count, normal, rho)) = best else {
         return Err(Status::RansacFailed);
     };
-    if (it as f64) < needed || count < p.min_inliers {
+    if (it as f64) < needed || count < p.min_inliers.max(min_count) {
         return Err(Status::RansacFailed);
     }
     let mask: Vec<bool> = pts
@@ -874,6 +888,7 @@ fn fit_pairs(
     min_contrast: f64,
     pairs: &[EdgePair],
     scan: Scan,
+    beat: u128,
 ) -> LineDetection {
     let mut out = LineDetection {
         left: None,
@@ -902,17 +917,34 @@ fn fit_pairs(
     // Undistorted pixels to the ground (metres).
     let hinv = cam.ground_homography().inverse();
     for attempt in 0..MAX_HYPOTHESES {
-        if let Some(b) = &best {
-            // No later hypothesis can beat the best: all its pairs are among the remaining.
-            let all: u64 = remaining.iter().map(|&i| pts[i].3 as u64).sum();
-            if score([remaining.len(), remaining.len()], all) <= score(b.inliers, b.strength) {
-                break;
+        // The fewest left inliers a hypothesis needs to beat the best so far (of this scan or
+        // of the scans fitted before it): with `c` left inliers it has at most `c` right
+        // inliers and at most the `c` strongest remaining pairs, a score of at most `2 c P(c)`.
+        let to_beat = best
+            .as_ref()
+            .map_or(beat, |b| beat.max(score(b.inliers, b.strength)));
+        let mut strengths: Vec<u64> = remaining.iter().map(|&i| pts[i].3 as u64).collect();
+        strengths.sort_unstable_by(|a, b| b.cmp(a));
+        let mut prefix = 0u64;
+        let min_count = strengths.iter().enumerate().find_map(|(k, &st)| {
+            prefix += st;
+            (score([k + 1, k + 1], prefix) > to_beat).then_some(k + 1)
+        });
+        let Some(min_count) = min_count else {
+            // No hypothesis among the remaining pairs can win (or there are none).
+            if attempt == 0 {
+                out.status = if to_beat == 0 {
+                    Status::TooFewPoints
+                } else {
+                    Status::RansacFailed
+                };
             }
-        }
+            break;
+        };
         let salt = attempt as u64 * 0x1000_0001;
         let rows: Vec<u32> = remaining.iter().map(|&i| pts[i].2).collect();
         let left: Vec<DVec2> = remaining.iter().map(|&i| pts[i].0).collect();
-        let (lf, lmask) = match ransac_fit(&left, &rows, p, 0x4c45_4654 ^ salt) {
+        let (lf, lmask) = match ransac_fit(&left, &rows, p, 0x4c45_4654 ^ salt, min_count) {
             Ok(v) => v,
             Err(s) => {
                 if attempt == 0 {
@@ -924,7 +956,7 @@ fn fit_pairs(
         let sel: Vec<usize> = (0..remaining.len()).filter(|&k| lmask[k]).collect();
         let right: Vec<DVec2> = sel.iter().map(|&k| pts[remaining[k]].1).collect();
         let rrows: Vec<u32> = sel.iter().map(|&k| rows[k]).collect();
-        let fitted = ransac_fit(&right, &rrows, p, 0x5249_4748 ^ salt)
+        let fitted = ransac_fit(&right, &rrows, p, 0x5249_4748 ^ salt, 0)
             .ok()
             .and_then(|(rf, rmask)| centre_of(&lf, &rf).map(|c| (rf, rmask, c)));
         if let Some((rf, rmask, (normal, rho, top, bottom))) = fitted {
