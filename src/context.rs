@@ -258,6 +258,40 @@ impl fmt::Debug for Context {
 
 static CHOICE_LOGGED: Once = Once::new();
 
+/// The environment variable that lets [`Backend::Auto`] take a software rasteriser
+/// (lavapipe, llvmpipe, WARP, SwiftShader): `VV_ALLOW_SOFTWARE_GPU=1`.
+pub const ALLOW_SOFTWARE_GPU: &str = "VV_ALLOW_SOFTWARE_GPU";
+
+/// Whether `VV_ALLOW_SOFTWARE_GPU` is set to a true value (`1`, `true`, `yes`).
+pub fn software_gpu_allowed() -> bool {
+    std::env::var(ALLOW_SOFTWARE_GPU)
+        .map(|v| matches!(v.trim().to_lowercase().as_str(), "1" | "true" | "yes"))
+        .unwrap_or(false)
+}
+
+/// Whether [`Backend::Auto`] may take this adapter: a hardware (or unnamed-kind) GPU, or a
+/// software rasteriser when `allow_software`; never the CPU reference entry of
+/// [`Context::adapters`].
+///
+/// Software rasterisers run the kernels on the host's cores through a GPU driver: measured
+/// on 2 cores, lavapipe is 10-50x slower than the CPU reference on every family (Canny at
+/// 640x480 14 ms against 1.3 ms, StereoBM 320 ms against 23 ms), so Auto skips them unless
+/// named (`Backend::Vulkan`, `Backend::Gl`) or allowed.
+pub fn auto_accepts(adapter: &AdapterInfo, allow_software: bool) -> bool {
+    match adapter.kind {
+        DeviceKind::CpuReference => false,
+        DeviceKind::SoftwareGpu => allow_software,
+        _ => true,
+    }
+}
+
+/// The adapter [`Backend::Auto`] takes from a list ranked best first (as
+/// [`Context::adapters`] gives it): the first that [`auto_accepts`]; `None` means the CPU
+/// reference.
+pub fn auto_choice(ranked: &[AdapterInfo], allow_software: bool) -> Option<usize> {
+    ranked.iter().position(|a| auto_accepts(a, allow_software))
+}
+
 fn instance(backends: wgpu::Backends) -> wgpu::Instance {
     let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
     desc.backends = backends;
@@ -292,15 +326,24 @@ fn candidates(backend: Backend) -> Vec<wgpu::Adapter> {
 }
 
 impl Context {
-    /// Opens `backend`. [`Backend::Auto`] never fails: without a usable GPU adapter it runs
-    /// on the CPU reference and logs so once (target `vehicle_vision`). An explicit GPU
-    /// backend without a usable adapter is [`Error::NoAdapter`].
+    /// Opens `backend`. [`Backend::Auto`] never fails: it takes the best hardware GPU
+    /// adapter, else the CPU reference, and logs its choice and the reason once (target
+    /// `vehicle_vision`); software rasterisers only with `VV_ALLOW_SOFTWARE_GPU=1` (see
+    /// [`auto_accepts`]). An explicit GPU backend takes its best adapter, software or not,
+    /// and without a usable one is [`Error::NoAdapter`].
     pub fn new(backend: Backend) -> Result<Context> {
         if backend == Backend::Cpu {
             return Ok(Context::cpu());
         }
         let mut reasons = Vec::new();
+        let allow_software = software_gpu_allowed();
+        let mut skipped = Vec::new();
         for adapter in candidates(backend) {
+            let info = AdapterInfo::from_wgpu(&adapter.get_info());
+            if backend == Backend::Auto && !auto_accepts(&info, allow_software) {
+                skipped.push(format!("{} ({})", info.name, info.backend));
+                continue;
+            }
             match Self::open(&adapter) {
                 Ok(ctx) => {
                     if backend == Backend::Auto {
@@ -315,14 +358,28 @@ impl Context {
         }
         if backend == Backend::Auto {
             CHOICE_LOGGED.call_once(|| {
-                log::warn!(
-                    "vehicle-vision: no GPU adapter found{}; running on the CPU reference",
-                    if reasons.is_empty() {
-                        String::new()
-                    } else {
-                        format!(" ({})", reasons.join("; "))
-                    }
-                );
+                if skipped.is_empty() {
+                    log::warn!(
+                        "vehicle-vision: no GPU adapter found{}; running on the CPU reference",
+                        if reasons.is_empty() {
+                            String::new()
+                        } else {
+                            format!(" ({})", reasons.join("; "))
+                        }
+                    );
+                } else {
+                    log::info!(
+                        "vehicle-vision: running on the CPU reference: no hardware GPU{}, and \
+                         the software rasterisers ({}) are slower than it; name the backend \
+                         or set {ALLOW_SOFTWARE_GPU}=1 to use them",
+                        if reasons.is_empty() {
+                            String::new()
+                        } else {
+                            format!(" could be opened ({})", reasons.join("; "))
+                        },
+                        skipped.join(", ")
+                    );
+                }
             });
             return Ok(Context::cpu());
         }

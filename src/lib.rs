@@ -43,7 +43,10 @@ pub mod stereo;
 pub mod symmetry;
 
 pub use buffers::{DeviceImage, Readback, Recorder};
-pub use context::{AdapterInfo, Backend, Context, DeviceKind};
+pub use context::{
+    auto_accepts, auto_choice, software_gpu_allowed, AdapterInfo, Backend, Context, DeviceKind,
+    ALLOW_SOFTWARE_GPU,
+};
 pub use vehicle_vision_cpu as cpu;
 pub use vehicle_vision_cpu::camera;
 pub use vehicle_vision_cpu::{

@@ -2,7 +2,10 @@
 
 mod common;
 
-use vehicle_vision::{Backend, Context, DeviceKind, Error};
+use vehicle_vision::{
+    auto_accepts, auto_choice, software_gpu_allowed, AdapterInfo, Backend, Context, DeviceKind,
+    Error,
+};
 
 #[test]
 fn backend_names_parse() {
@@ -30,23 +33,62 @@ fn cpu_context_is_the_reference() {
     assert_eq!(ctx.adapter_info().kind, DeviceKind::CpuReference);
 }
 
+fn adapter(name: &str, backend: Backend, kind: DeviceKind) -> AdapterInfo {
+    AdapterInfo {
+        name: name.into(),
+        backend,
+        kind,
+        driver: String::new(),
+        driver_info: String::new(),
+    }
+}
+
 #[test]
-fn auto_never_fails_and_prefers_a_gpu() {
+fn auto_takes_hardware_else_the_cpu_reference() {
+    let cpu = adapter(
+        "vehicle-vision CPU reference",
+        Backend::Cpu,
+        DeviceKind::CpuReference,
+    );
+    let lvp = adapter("llvmpipe", Backend::Vulkan, DeviceKind::SoftwareGpu);
+    let gl = adapter("llvmpipe", Backend::Gl, DeviceKind::SoftwareGpu);
+    let hw = adapter("NVIDIA H100", Backend::Vulkan, DeviceKind::DiscreteGpu);
+    let igpu = adapter("Intel UHD", Backend::Gl, DeviceKind::IntegratedGpu);
+    // Only software GPUs: the CPU reference, unless they are allowed.
+    let soft = [lvp.clone(), gl.clone(), cpu.clone()];
+    assert_eq!(auto_choice(&soft, false), None);
+    assert_eq!(auto_choice(&soft, true), Some(0));
+    // A hardware GPU wins wherever it is ranked; the CPU entry is never "chosen".
+    assert_eq!(
+        auto_choice(&[hw.clone(), lvp.clone(), cpu.clone()], false),
+        Some(0)
+    );
+    assert_eq!(auto_choice(&[lvp, igpu, cpu.clone()], false), Some(1));
+    assert_eq!(auto_choice(&[cpu], true), None);
+    assert!(auto_accepts(&hw, false) && !auto_accepts(&gl, false) && auto_accepts(&gl, true));
+}
+
+#[test]
+fn auto_never_fails_and_follows_the_policy() {
     let ctx = Context::new(Backend::Auto).unwrap();
     let listed = Context::adapters(Backend::Auto);
     assert_eq!(listed.last().unwrap().kind, DeviceKind::CpuReference);
-    if common::env_flag("VV_REQUIRE_GPU") {
-        assert!(
-            ctx.is_gpu(),
-            "a GPU adapter exists but Auto chose {}",
-            ctx.adapter_info()
-        );
+    match auto_choice(&listed, software_gpu_allowed()) {
+        Some(i) => assert_eq!(
+            &listed[i],
+            ctx.adapter_info(),
+            "Auto takes the first it accepts"
+        ),
+        None => assert_eq!(
+            ctx.adapter_info().kind,
+            DeviceKind::CpuReference,
+            "only software GPUs ({listed:?}): Auto must run on the CPU reference"
+        ),
     }
-    assert_eq!(
-        &listed[0],
-        ctx.adapter_info(),
-        "Auto takes the best-ranked adapter"
-    );
+    // Named backends still reach a software GPU (the GPU tests run on lavapipe so).
+    if common::env_flag("VV_REQUIRE_GPU") {
+        assert!(Context::new(Backend::Vulkan).unwrap().is_gpu());
+    }
 }
 
 #[test]

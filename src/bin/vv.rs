@@ -22,7 +22,7 @@ struct Cli {
 
 #[derive(Args, Clone)]
 struct BackendArg {
-    /// Where kernels run: auto picks a GPU, else the CPU reference.
+    /// Where kernels run: auto picks a hardware GPU, else the CPU reference (software GPUs only with VV_ALLOW_SOFTWARE_GPU=1).
     #[arg(long, default_value = "auto", value_parser = parse_backend)]
     backend: Backend,
 }
