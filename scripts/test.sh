@@ -5,7 +5,7 @@
 # Mesa's EGL/GL (llvmpipe, for the GL backend) — points the Vulkan loader at lavapipe alone,
 # prints the adapters, then runs `cargo test --release --workspace`.
 # Environment: VV_REQUIRE_GPU=1 / VV_REQUIRE_GL=1 make a missing Vulkan / GL adapter fail the
-# GPU tests instead of skipping them; VV_DATA_DIR (default ../shared/data) holds the real
+# GPU tests instead of skipping them (VV_REQUIRE_GPU defaults to 1 once lavapipe is found); VV_DATA_DIR (default ../shared/data) holds the real
 # images, and VV_REQUIRE_DATA=1 makes their absence fail; VV_SEED replays a random test.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -26,6 +26,9 @@ fi
 icd=$(ls /usr/share/vulkan/icd.d/lvp_icd.*.json 2>/dev/null | head -n 1 || true)
 if [ -n "$icd" ]; then
     export VK_DRIVER_FILES="$icd" VK_ICD_FILENAMES="$icd"
+    # lavapipe is there: a run with every GPU test skipped is a failure, not a pass
+    # (VV_REQUIRE_GPU=0 turns that off).
+    export VV_REQUIRE_GPU="${VV_REQUIRE_GPU:-1}"
 fi
 if [ -z "${XDG_RUNTIME_DIR:-}" ] || [ ! -d "${XDG_RUNTIME_DIR}" ]; then
     XDG_RUNTIME_DIR=$(mktemp -d)

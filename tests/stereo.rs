@@ -74,10 +74,14 @@ fn opencv_fixtures_equal_on_every_backend() {
     let cases = fixture_cases("stereo");
     assert!(cases.len() >= 8);
     let mut checked = 0;
+    let mut available = 0;
     for row in &cases {
+        // A scene from the shared data may be missing (and then says so); the bundled aloe
+        // fixtures are always checked.
         let Some((l, r)) = scene(&row[1]) else {
-            return;
+            continue;
         };
+        available += 1;
         let p = fixture_params(row);
         let want_hash = u64::from_str_radix(&row[17], 16).unwrap();
         let masked: u32 = row[18].parse().unwrap();
@@ -112,6 +116,12 @@ fn opencv_fixtures_equal_on_every_backend() {
         }
     }
     eprintln!("stereo: {checked} fixture maps equal cv2.StereoBM");
+    let aloe = cases.iter().filter(|r| r[1] == "aloe").count();
+    assert!(
+        aloe >= 1 && available >= aloe,
+        "{available} scenes available"
+    );
+    assert_eq!(checked, available * all_contexts().len());
 }
 
 /// A random texture and a left view of it shifted by a random piecewise-constant disparity
