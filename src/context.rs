@@ -292,7 +292,48 @@ pub fn auto_choice(ranked: &[AdapterInfo], allow_software: bool) -> Option<usize
     ranked.iter().position(|a| auto_accepts(a, allow_software))
 }
 
+static RUNTIME_DIR: Once = Once::new();
+
+/// Mesa's drivers print `error: XDG_RUNTIME_DIR is invalid or not set in the environment.`
+/// (twice, on every run) when the variable is unset or names no directory, as under cron,
+/// `sudo` and in containers; they only need some private directory. Before the first
+/// instance, point it at a private one (mode 0700) in the temporary folder.
+fn ensure_runtime_dir() {
+    RUNTIME_DIR.call_once(|| {
+        let ok = std::env::var_os("XDG_RUNTIME_DIR")
+            .map(std::path::PathBuf::from)
+            .is_some_and(|p| p.is_dir());
+        if ok {
+            return;
+        }
+        // One directory a user, reused across runs; one a process if that one is not ours.
+        let user = std::env::var("USER")
+            .or_else(|_| std::env::var("LOGNAME"))
+            .unwrap_or_else(|_| "user".into());
+        let tmp = std::env::temp_dir();
+        let shared = tmp.join(format!("vehicle-vision-runtime-{user}"));
+        let own = tmp.join(format!("vehicle-vision-runtime-{}", std::process::id()));
+        for dir in [shared, own] {
+            if std::fs::create_dir_all(&dir).is_err() {
+                continue;
+            }
+            #[cfg(unix)]
+            {
+                use std::os::unix::fs::PermissionsExt;
+                let private = std::fs::Permissions::from_mode(0o700);
+                if std::fs::set_permissions(&dir, private).is_err() {
+                    continue;
+                }
+            }
+            // Set once, before any instance (and so before any driver thread) exists.
+            std::env::set_var("XDG_RUNTIME_DIR", &dir);
+            return;
+        }
+    });
+}
+
 fn instance(backends: wgpu::Backends) -> wgpu::Instance {
+    ensure_runtime_dir();
     let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
     desc.backends = backends;
     desc.flags = wgpu::InstanceFlags::empty().with_env();

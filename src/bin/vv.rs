@@ -571,13 +571,13 @@ enum Cmd {
         #[command(flatten)]
         backend: BackendArg,
     },
-    /// Benchmark every backend in one run and print a markdown table of MPix/s.
     /// PISALA floor lines: `detect` on frames, `eval` on the synthetic rig (Tables 1-2 and
     /// the calibration maps).
     Pisala {
         #[command(subcommand)]
         cmd: PisalaCmd,
     },
+    /// Benchmark every backend in one run and print a markdown table of MPix/s.
     Bench {
         /// Kernel family (default: all).
         #[arg(long)]
