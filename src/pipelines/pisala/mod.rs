@@ -717,9 +717,6 @@ fn ransac_fit(
     }
     let mut rng = Pcg64::seed_from_u64(p.seed ^ salt);
     let thr = p.threshold_px;
-    // Structure of arrays: the inlier count of a hypothesis vectorises.
-    let xs: Vec<f64> = pts.iter().map(|q| q.x).collect();
-    let ys: Vec<f64> = pts.iter().map(|q| q.y).collect();
     let mut best: Option<(usize, DVec2, f64)> = None;
     let needed_for = |count: usize| {
         let w = count.max(min_count) as f64 / n as f64;
@@ -745,7 +742,10 @@ fn ransac_fit(
         let d = pts[j] - pts[i];
         let normal = DVec2::new(-d.y, d.x) / d.length();
         let rho = normal.dot(pts[i]);
-        let count = inliers(&xs, &ys, normal, rho, thr);
+        let count = pts
+            .iter()
+            .filter(|q| (normal.dot(**q) - rho).abs() <= thr)
+            .count();
         if best.is_none_or(|b| count > b.0) {
             best = Some((count, normal, rho));
             needed = needed_for(count);
@@ -763,29 +763,6 @@ fn ransac_fit(
         .collect();
     let fit = regression(pts, &mask).ok_or(Status::RansacFailed)?;
     Ok((fit, mask))
-}
-
-/// The number of points within `thr` of the line `normal . p = rho` (the same arithmetic as
-/// `(normal.dot(p) - rho).abs() <= thr`, in lanes).
-fn inliers(xs: &[f64], ys: &[f64], normal: DVec2, rho: f64, thr: f64) -> usize {
-    const LANES: usize = 8;
-    let (nx, ny) = (normal.x, normal.y);
-    // Counted in f64 lanes (exact: at most 2^53 points) so the loop vectorises.
-    let mut acc = [0f64; LANES];
-    let cx = xs.chunks_exact(LANES);
-    let cy = ys.chunks_exact(LANES);
-    let (rx, ry) = (cx.remainder(), cy.remainder());
-    for (a, b) in cx.zip(cy) {
-        for k in 0..LANES {
-            let d = nx * a[k] + ny * b[k] - rho;
-            acc[k] += if d.abs() <= thr { 1.0 } else { 0.0 };
-        }
-    }
-    let mut n = acc.iter().sum::<f64>() as usize;
-    for (a, b) in rx.iter().zip(ry) {
-        n += ((nx * a + ny * b - rho).abs() <= thr) as usize;
-    }
-    n
 }
 
 /// Orthogonal regression (the paper's eq. 1) and extremes (eq. 2) over the masked points.
