@@ -485,34 +485,11 @@ enum Cmd {
         #[command(flatten)]
         backend: BackendArg,
     },
-    /// IVVI traffic signs: red-border models correlated with the red-enhanced image, then
-    /// classification against a database folder (GTSRB format: labels.csv + images).
+    /// IVVI traffic signs: detect and classify in frames, evaluate on labelled scenes
+    /// (GTSDB), build a database from labelled scenes.
     Signs {
-        /// Input RGB frame.
-        input: PathBuf,
-        /// The database folder.
-        #[arg(long)]
-        db: Option<PathBuf>,
-        /// Least correlation of a detection (0..1).
-        #[arg(long, default_value_t = 0.5)]
-        threshold: f64,
-        /// Correlate circles with the achromatic mask too (end-of-prohibition signs).
-        #[arg(long)]
-        achromatic: bool,
-        /// The vehicle's speed, km/h: run the speed supervisor on the recognised signs.
-        #[arg(long)]
-        speed: Option<f64>,
-        /// Warning signs alert above this speed, km/h.
-        #[arg(long, default_value_t = 50.0)]
-        warning_speed: f64,
-        /// Print the detections as JSON.
-        #[arg(long)]
-        json: bool,
-        /// Draw the boxes over the frame (circles red, triangles yellow, classified white).
-        #[arg(long)]
-        draw: Option<PathBuf>,
-        #[command(flatten)]
-        backend: BackendArg,
+        #[command(subcommand)]
+        cmd: SignsCmd,
     },
     /// IVVI vehicles: a genetic search over the seven-parameter vehicle model on a frame
     /// (a road camera: `--camera camera.json` or the flags of `vv birdseye`).
@@ -589,6 +566,170 @@ enum Cmd {
         #[arg(long, default_value_t = 300)]
         budget_ms: u64,
     },
+}
+
+#[derive(Subcommand)]
+enum SignsCmd {
+    /// Red-border models correlated with the red-enhanced image, then classification
+    /// against a database folder (GTSRB format: labels.csv + images).
+    Detect {
+        /// Input RGB frame.
+        input: PathBuf,
+        /// The database folder.
+        #[arg(long)]
+        db: Option<PathBuf>,
+        /// Least correlation of a detection (0..1); the detector's default when left out.
+        #[arg(long)]
+        threshold: Option<f64>,
+        /// Correlate circles with the achromatic mask too (end-of-prohibition signs).
+        #[arg(long)]
+        achromatic: bool,
+        /// The vehicle's speed, km/h: run the speed supervisor on the recognised signs.
+        #[arg(long)]
+        speed: Option<f64>,
+        /// Warning signs alert above this speed, km/h.
+        #[arg(long, default_value_t = 50.0)]
+        warning_speed: f64,
+        /// Print the detections as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Draw the boxes over the frame (circles red, triangles yellow, classified white).
+        #[arg(long)]
+        draw: Option<PathBuf>,
+        #[command(flatten)]
+        backend: BackendArg,
+    },
+    /// Evaluate the detector and the colour-threshold baseline on labelled scenes (GTSDB
+    /// gt.txt): recall at IoU >= 0.5, false detections a frame, precision, top-1, by
+    /// category and size, for the design half, the report half and all frames.
+    Eval {
+        /// The folder of frames.
+        dir: PathBuf,
+        /// The ground truth (GTSDB format: FILE;x1;y1;x2;y2;ClassId).
+        #[arg(long)]
+        gt: PathBuf,
+        /// The classification database (GTSRB format); without it nothing is classified and
+        /// no candidate is verified by the classifier.
+        #[arg(long)]
+        db: Option<PathBuf>,
+        /// design, report or all frames.
+        #[arg(long, value_enum, default_value = "all")]
+        half: HalfArg,
+        /// Only every n-th frame (a quick look).
+        #[arg(long, default_value_t = 1)]
+        every: usize,
+        /// Print the result as JSON (the detector's tallies, the baseline's under "baseline").
+        #[arg(long)]
+        json: bool,
+        /// Write an overlay a frame here: labelled signs green, the detector's finds white and
+        /// false detections red, the baseline's boxes blue.
+        #[arg(long)]
+        draw: Option<PathBuf>,
+        /// List the missed signs and the false detections of both methods.
+        #[arg(long)]
+        failures: bool,
+        #[command(flatten)]
+        tune: SignTuneArgs,
+        #[command(flatten)]
+        backend: BackendArg,
+    },
+    /// Write a GTSRB-format database folder (labels.csv + PNG crops) from labelled scenes.
+    Db {
+        /// The folder of frames.
+        #[arg(long = "from-gtsdb")]
+        from_gtsdb: PathBuf,
+        /// Their ground truth (GTSDB format).
+        #[arg(long)]
+        gt: PathBuf,
+        /// The output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Also copy the entries of this GTSRB-format folder (e.g. traffic_sign_gtsrb).
+        #[arg(long)]
+        with: Option<PathBuf>,
+        /// Which frames give crops: the design half (default; the report half stays unseen).
+        #[arg(long, value_enum, default_value = "design")]
+        half: HalfArg,
+        /// Mine this many non-signs a frame with the detector and train the learned
+        /// classifier (classifier.txt); 0 writes the crops only (the paper's correlation
+        /// classifier).
+        #[arg(long, default_value_t = 20)]
+        negatives: usize,
+        /// Training passes of the learned classifier.
+        #[arg(long, default_value_t = 30)]
+        epochs: usize,
+        /// Its L2 penalty.
+        #[arg(long, default_value_t = vehicle_vision::pipelines::signs::linear::TRAIN_LAMBDA)]
+        lambda: f64,
+        #[command(flatten)]
+        backend: BackendArg,
+    },
+}
+
+/// Overrides of the detector's fitted parameters (to refit them on other data).
+#[derive(Args)]
+struct SignTuneArgs {
+    /// Least correlation of a detection (0..1).
+    #[arg(long)]
+    threshold: Option<f64>,
+    /// Least correlation of a classification (0..1).
+    #[arg(long)]
+    class_threshold: Option<f64>,
+    /// The gate's least red level on the half-resolution map.
+    #[arg(long)]
+    gate: Option<u8>,
+    /// Half-width of the red hue window, OpenCV hue units (2 degrees).
+    #[arg(long)]
+    hue_window: Option<u8>,
+    /// Least HSI saturation of a red pixel.
+    #[arg(long)]
+    sat_min: Option<u8>,
+    /// The suppression's bonus for larger models, score units per octave.
+    #[arg(long)]
+    size_bonus: Option<f64>,
+}
+
+impl SignTuneArgs {
+    fn params(&self) -> vehicle_vision::pipelines::signs::SignParams {
+        let mut p = vehicle_vision::pipelines::signs::SignParams::default();
+        if let Some(v) = self.threshold {
+            p.detect_threshold = v;
+        }
+        if let Some(v) = self.class_threshold {
+            p.class_threshold = v;
+        }
+        if let Some(v) = self.gate {
+            p.gate = v;
+        }
+        if let Some(v) = self.hue_window {
+            p.red.hue_window = v;
+        }
+        if let Some(v) = self.sat_min {
+            p.red.sat_min = v;
+        }
+        if let Some(v) = self.size_bonus {
+            p.size_bonus = v;
+        }
+        p
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum HalfArg {
+    Design,
+    Report,
+    All,
+}
+
+impl HalfArg {
+    fn admits(self, file: &str) -> bool {
+        use vehicle_vision::pipelines::signs::eval::Half;
+        match self {
+            HalfArg::All => true,
+            HalfArg::Design => Half::of(file) == Half::Design,
+            HalfArg::Report => Half::of(file) == Half::Report,
+        }
+    }
 }
 
 #[derive(Subcommand)]
@@ -1630,88 +1771,7 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Cmd::Signs {
-            input,
-            db,
-            threshold,
-            achromatic,
-            speed,
-            warning_speed,
-            json,
-            draw,
-            backend,
-        } => {
-            use vehicle_vision::pipelines::signs::*;
-            let ctx = context(&backend)?;
-            let frame = Image::<[u8; 3]>::open_rgb(&input)?;
-            let db = db.map(SignDatabase::load).transpose()?;
-            let det = SignDetector::new(SignParams {
-                detect_threshold: threshold,
-                achromatic,
-                ..Default::default()
-            })?;
-            let t = Instant::now();
-            let found = det.detect(&ctx, &frame, db.as_ref())?;
-            let ms = t.elapsed().as_secs_f64() * 1e3;
-            let ids: Vec<u32> = found
-                .iter()
-                .filter_map(|d| d.class.as_ref().map(|c| c.class_id))
-                .collect();
-            let alerts = match speed {
-                Some(v) => SpeedSupervisor::new(warning_speed)?.update(&ids, v)?,
-                None => Vec::new(),
-            };
-            if json {
-                let v: Vec<serde_json::Value> = found
-                    .iter()
-                    .map(|d| {
-                        serde_json::json!({
-                            "x": d.x, "y": d.y, "size": d.size,
-                            "shape": format!("{:?}", d.shape),
-                            "channel": format!("{:?}", d.channel),
-                            "score": d.score,
-                            "class_id": d.class.as_ref().map(|c| c.class_id),
-                            "confidence": d.class.as_ref().map(|c| c.confidence),
-                        })
-                    })
-                    .collect();
-                let a: Vec<String> = alerts.iter().map(|a| format!("{a:?}")).collect();
-                println!("{}", serde_json::json!({"signs": v, "alerts": a}));
-            } else {
-                println!(
-                    "{} signs in {ms:.1} ms on {}",
-                    found.len(),
-                    ctx.adapter_info()
-                );
-                for d in &found {
-                    let class = d
-                        .class
-                        .as_ref()
-                        .map(|c| format!("class {} ({:.2})", c.class_id, c.confidence))
-                        .unwrap_or_else(|| "unclassified".into());
-                    println!(
-                        "{:?} {}x{} at ({}, {}) score {:.2}: {class}",
-                        d.shape, d.size, d.size, d.x, d.y, d.score
-                    );
-                }
-                for a in &alerts {
-                    println!("alert: {a:?}");
-                }
-            }
-            if let Some(p) = draw {
-                let mut out = frame.clone();
-                for d in &found {
-                    let col = match (d.class.is_some(), d.shape) {
-                        (true, _) => [255, 255, 255],
-                        (false, Shape::Circle) => [255, 0, 0],
-                        _ => [255, 220, 0],
-                    };
-                    out.draw_rect(d.bbox(), col);
-                }
-                out.save(&p)?;
-            }
-            Ok(())
-        }
+        Cmd::Signs { cmd } => signs(cmd),
         Cmd::Vehicles {
             input,
             camera,
@@ -1987,6 +2047,277 @@ fn line_json(l: &Option<vehicle_vision::pipelines::pisala::Line>) -> serde_json:
             "rho_mm": l.rho_mm, "phi_deg": l.phi_deg,
         }),
     }
+}
+
+fn signs(cmd: SignsCmd) -> Result<()> {
+    use vehicle_vision::pipelines::signs::baseline::Baseline;
+    use vehicle_vision::pipelines::signs::eval::*;
+    use vehicle_vision::pipelines::signs::*;
+    match cmd {
+        SignsCmd::Detect {
+            input,
+            db,
+            threshold,
+            achromatic,
+            speed,
+            warning_speed,
+            json,
+            draw,
+            backend,
+        } => {
+            let ctx = context(&backend)?;
+            let frame = Image::<[u8; 3]>::open_rgb(&input)?;
+            let db = db.map(SignDatabase::load).transpose()?;
+            let d = SignParams::default();
+            let det = SignDetector::new(SignParams {
+                detect_threshold: threshold.unwrap_or(d.detect_threshold),
+                achromatic,
+                ..d
+            })?;
+            let t = Instant::now();
+            let found = det.detect(&ctx, &frame, db.as_ref())?;
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            let ids: Vec<u32> = found
+                .iter()
+                .filter_map(|d| d.class.as_ref().map(|c| c.class_id))
+                .collect();
+            let alerts = match speed {
+                Some(v) => SpeedSupervisor::new(warning_speed)?.update(&ids, v)?,
+                None => Vec::new(),
+            };
+            if json {
+                let v: Vec<serde_json::Value> = found.iter().map(sign_json).collect();
+                let a: Vec<String> = alerts.iter().map(|a| format!("{a:?}")).collect();
+                println!("{}", serde_json::json!({"signs": v, "alerts": a}));
+            } else {
+                println!(
+                    "{} signs in {ms:.1} ms on {}",
+                    found.len(),
+                    ctx.adapter_info()
+                );
+                for d in &found {
+                    let class = d
+                        .class
+                        .as_ref()
+                        .map(|c| format!("class {} ({:.2})", c.class_id, c.confidence))
+                        .unwrap_or_else(|| "unclassified".into());
+                    println!(
+                        "{:?} {}x{} at ({}, {}) score {:.2}: {class}",
+                        d.shape, d.size, d.size, d.x, d.y, d.score
+                    );
+                }
+                for a in &alerts {
+                    println!("alert: {a:?}");
+                }
+            }
+            if let Some(p) = draw {
+                let mut out = frame.clone();
+                for d in &found {
+                    let col = match (d.class.is_some(), d.shape) {
+                        (true, _) => [255, 255, 255],
+                        (false, Shape::Circle) => [255, 0, 0],
+                        _ => [255, 220, 0],
+                    };
+                    out.draw_rect(d.bbox(), col);
+                }
+                out.save(&p)?;
+            }
+            Ok(())
+        }
+        SignsCmd::Eval {
+            dir,
+            gt,
+            db,
+            half,
+            every,
+            json,
+            draw,
+            failures,
+            tune,
+            backend,
+        } => {
+            let ctx = context(&backend)?;
+            if every == 0 {
+                return Err(Error::invalid("every", "must be at least 1"));
+            }
+            let labels = load_gt(&gt)?;
+            let frames: Vec<_> = frames_of(&dir, &labels)?
+                .into_iter()
+                .filter(|(f, _)| half.admits(f))
+                .step_by(every)
+                .collect();
+            let db = db.map(SignDatabase::load).transpose()?;
+            let det = SignDetector::new(tune.params())?;
+            let base = Baseline::default();
+            if let Some(d) = &draw {
+                std::fs::create_dir_all(d)
+                    .map_err(|e| Error::Io(format!("{}: {e}", d.display())))?;
+            }
+            let mut sum = Summary::new(2);
+            let mut fails = String::new();
+            let (mut t_det, mut t_base) = (0.0, 0.0);
+            for (file, signs) in &frames {
+                let frame = Image::<[u8; 3]>::open_rgb(dir.join(file))?;
+                check_boxes(signs, frame.width(), frame.height())?;
+                let t = Instant::now();
+                let found = det.detect(&ctx, &frame, db.as_ref())?;
+                t_det += t.elapsed().as_secs_f64();
+                let t = Instant::now();
+                let bfound =
+                    base.detect(&ctx, &frame, db.as_ref(), det.params().class_threshold)?;
+                t_base += t.elapsed().as_secs_f64();
+                let m = sum.add(0, file, signs, &found);
+                let bm = sum.add(1, file, signs, &bfound);
+                if failures {
+                    for (name, dets, mm) in [("detector", &found, &m), ("baseline", &bfound, &bm)] {
+                        for (g, f) in signs.iter().zip(&mm.found) {
+                            if is_red(g.class_id) && f.is_none() {
+                                fails.push_str(&format!(
+                                    "{file} {name}: missed class {} {:?} ({} px)\n",
+                                    g.class_id,
+                                    g.bbox,
+                                    g.size()
+                                ));
+                            }
+                        }
+                        for (d, &f) in dets.iter().zip(&mm.false_detection) {
+                            if f {
+                                fails.push_str(&format!(
+                                    "{file} {name}: false {:?} {:?} score {:.2} class {:?}\n",
+                                    d.shape,
+                                    d.bbox(),
+                                    d.score,
+                                    d.class.as_ref().map(|c| (
+                                        c.class_id,
+                                        (c.confidence * 100.0).round() / 100.0
+                                    ))
+                                ));
+                            }
+                        }
+                    }
+                }
+                if let Some(d) = &draw {
+                    let mut out = frame.clone();
+                    for g in signs {
+                        let b = g.bbox;
+                        out.draw_rect(
+                            (
+                                b.0.saturating_sub(2),
+                                b.1.saturating_sub(2),
+                                b.2 + 2,
+                                b.3 + 2,
+                            ),
+                            [0, 255, 0],
+                        );
+                    }
+                    for b in &bfound {
+                        let r = b.bbox();
+                        out.draw_rect(
+                            (
+                                r.0.saturating_sub(1),
+                                r.1.saturating_sub(1),
+                                r.2 + 1,
+                                r.3 + 1,
+                            ),
+                            [40, 80, 255],
+                        );
+                    }
+                    for (x, &f) in found.iter().zip(&m.false_detection) {
+                        out.draw_rect(x.bbox(), if f { [255, 0, 0] } else { [255, 255, 255] });
+                    }
+                    let stem = file.rsplit_once('.').map(|p| p.0).unwrap_or(file);
+                    out.save(d.join(format!("{stem}.png")))?;
+                }
+            }
+            let n = frames.len().max(1) as f64;
+            if json {
+                let mut j = sum.all[0].to_json();
+                j["design"] = sum.design[0].to_json();
+                j["report"] = sum.report[0].to_json();
+                j["ms_per_frame"] = serde_json::json!(1e3 * t_det / n);
+                j["baseline"] = sum.all[1].to_json();
+                j["baseline"]["design"] = sum.design[1].to_json();
+                j["baseline"]["report"] = sum.report[1].to_json();
+                j["baseline"]["ms_per_frame"] = serde_json::json!(1e3 * t_base / n);
+                println!("{j}");
+            } else {
+                println!(
+                    "{} frames of {} on {} (database: {}); red-bordered signs, IoU >= 0.5",
+                    frames.len(),
+                    dir.display(),
+                    ctx.adapter_info(),
+                    db.as_ref()
+                        .map(|d| format!("{} entries", d.len()))
+                        .unwrap_or_else(|| "none".into())
+                );
+                print!("{}", sum.table(&["detector", "baseline"]));
+                println!(
+                    "time a frame: detector {:.1} ms, baseline {:.1} ms",
+                    1e3 * t_det / n,
+                    1e3 * t_base / n
+                );
+                if failures {
+                    print!("{fails}");
+                }
+            }
+            Ok(())
+        }
+        SignsCmd::Db {
+            from_gtsdb,
+            gt,
+            out,
+            with,
+            half,
+            negatives,
+            epochs,
+            lambda,
+            backend,
+        } => {
+            let labels = load_gt(&gt)?;
+            let frames = frames_of(&from_gtsdb, &labels)?;
+            let ctx = context(&backend)?;
+            let det = SignDetector::new(SignParams::default())?;
+            let miner = (negatives > 0).then_some(Miner {
+                ctx: &ctx,
+                detector: &det,
+                per_frame: negatives,
+            });
+            let n = write_database(
+                &from_gtsdb,
+                &frames,
+                |f| half.admits(f),
+                miner.as_ref(),
+                with.as_deref(),
+                &out,
+            )?;
+            println!("{n} entries written to {}", out.display());
+            if negatives > 0 {
+                let t = Instant::now();
+                let c = train_classifier_with(&out, 1, epochs, lambda)?;
+                let p = out.join(CLASSIFIER_FILE);
+                std::fs::write(&p, c.to_text())
+                    .map_err(|e| Error::Io(format!("{}: {e}", p.display())))?;
+                println!(
+                    "classifier of {} classes trained in {:.1} s: {}",
+                    c.classes.len(),
+                    t.elapsed().as_secs_f64(),
+                    p.display()
+                );
+            }
+            Ok(())
+        }
+    }
+}
+
+fn sign_json(d: &vehicle_vision::pipelines::signs::Detection) -> serde_json::Value {
+    serde_json::json!({
+        "x": d.x, "y": d.y, "size": d.size, "box": d.bbox(),
+        "shape": format!("{:?}", d.shape),
+        "channel": format!("{:?}", d.channel),
+        "score": d.score,
+        "class_id": d.class.as_ref().map(|c| c.class_id),
+        "confidence": d.class.as_ref().map(|c| c.confidence),
+    })
 }
 
 fn pisala(cmd: PisalaCmd) -> Result<()> {

@@ -19,6 +19,10 @@
 //! **Speed supervisor.** Given the recognised signs and the vehicle's speed, it reports a
 //! speed over the last limit seen and a warning sign passed while above a threshold speed.
 
+pub mod baseline;
+pub mod eval;
+pub mod linear;
+
 use crate::correlation::{find_peaks, Method, Template, SCORE_ONE};
 use crate::cpu::color::RedParams;
 use crate::{Context, Error, Image, Result};
@@ -54,7 +58,8 @@ pub enum Channel {
 /// Detector and classifier parameters.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SignParams {
-    /// Model sides, px (each at least 12 and at most 181).
+    /// Model sides on the frame, px (each within 16..=256; the models are drawn at half
+    /// this side, for the half-resolution red map, so odd sides round down).
     pub sizes: Vec<u32>,
     /// Border thickness as a fraction of the side.
     pub border: f64,
@@ -72,33 +77,54 @@ pub struct SignParams {
     pub achromatic_threshold: u32,
     /// Most detections kept.
     pub max_signs: usize,
+    /// The gate: least level of the half-resolution red map where a region starts.
+    pub gate: u8,
+    /// Most regions correlated a frame (the largest red components).
+    pub max_regions: usize,
+    /// Grey-world white balance of the frame before the red enhancement (see
+    /// [`grey_world`]): dusk and overcast frames turn blue, and their dim red borders turn
+    /// magenta, outside the red hue window.
+    pub white_balance: bool,
+    /// The suppression's bonus for larger models, score units per octave of size (see
+    /// [`suppress`]).
+    pub size_bonus: f64,
 }
 
 impl Default for SignParams {
     fn default() -> Self {
         SignParams {
-            sizes: vec![20, 24, 28, 33, 39, 46, 54, 64, 76],
+            sizes: vec![20, 24, 28, 34, 40, 48, 56, 68, 80, 96, 114, 136],
             border: 0.14,
             sigma: 0.035,
             detect_threshold: 0.5,
             class_threshold: 0.35,
             red: RedParams {
-                hue_window: 6,
-                sat_min: 25,
+                hue_window: 14,
+                sat_min: 30,
             },
             achromatic: false,
             achromatic_threshold: 30,
             max_signs: 16,
+            gate: 30,
+            max_regions: 48,
+            white_balance: true,
+            size_bonus: 0.1,
         }
     }
 }
 
 impl SignParams {
     fn check(&self) -> Result<()> {
-        if self.sizes.is_empty() || self.sizes.iter().any(|&s| !(12..=181).contains(&s)) {
+        if self.sizes.is_empty() || self.sizes.iter().any(|&s| !(16..=256).contains(&s)) {
             return Err(Error::invalid(
                 "sizes",
-                "give model sides within 12..=181 px",
+                "give model sides within 16..=256 px",
+            ));
+        }
+        if self.max_signs == 0 || self.max_regions == 0 {
+            return Err(Error::invalid(
+                "max_signs",
+                "max_signs and max_regions must be at least 1",
             ));
         }
         for (arg, v, lo, hi) in [
@@ -203,9 +229,19 @@ pub struct Detection {
 }
 
 impl Detection {
-    /// The box as `(x0, y0, x1, y1)`, px (x1, y1 exclusive).
+    /// The sign's box as `(x0, y0, x1, y1)`, px (x1, y1 exclusive): the model's square for
+    /// a circle, the rows the triangle covers (8% to 92% of the side) for a triangle.
     pub fn bbox(&self) -> (u32, u32, u32, u32) {
-        (self.x, self.y, self.x + self.size, self.y + self.size)
+        let s = self.size;
+        match self.shape {
+            Shape::Circle => (self.x, self.y, self.x + s, self.y + s),
+            Shape::TriangleUp | Shape::TriangleDown => (
+                self.x,
+                self.y + (2 * s + 12) / 25,
+                self.x + s,
+                self.y + (23 * s + 12) / 25,
+            ),
+        }
     }
 }
 
@@ -218,6 +254,16 @@ pub fn iou(a: (u32, u32, u32, u32), b: (u32, u32, u32, u32)) -> f64 {
     inter / (area(a) + area(b) - inter).max(1.0)
 }
 
+/// The classifiers of a [`SignDatabase`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Classifier {
+    /// The paper's: the grey patch correlated with every entry; confidence = the best
+    /// normalised correlation.
+    Correlation,
+    /// The HOG and colour softmax of [`linear`]; confidence = the class probability.
+    Linear,
+}
+
 /// A classification result.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Classification {
@@ -225,8 +271,11 @@ pub struct Classification {
     pub class_id: u32,
     /// The best entry's normalised correlation, in [-1, 1].
     pub confidence: f64,
-    /// The index of the best entry in the database.
+    /// The index of the best entry in the database (the correlation classifier), or of the
+    /// class in [`linear::LinearClassifier::classes`] (the learned one).
     pub entry: usize,
+    /// Which classifier decided.
+    pub by: Classifier,
 }
 
 /// Integer area reduction of the `w x h` block at `(x, y)` of `img` to `out x out`: output
@@ -268,6 +317,7 @@ pub fn area_resize(img: &Image<u8>, x: u32, y: u32, w: u32, h: u32, out: u32) ->
 #[derive(Debug, Clone)]
 pub struct SignDatabase {
     entries: Vec<(u32, Template)>,
+    linear: Option<linear::LinearClassifier>,
 }
 
 impl SignDatabase {
@@ -292,14 +342,53 @@ impl SignDatabase {
                 Ok((*c, Template::new(&e, Some(&disk))?))
             })
             .collect::<Result<Vec<_>>>()?;
-        Ok(SignDatabase { entries })
+        Ok(SignDatabase {
+            entries,
+            linear: None,
+        })
     }
 
     /// Loads a folder in GTSRB's ground-truth format: `labels.csv` (semicolon-separated,
     /// `Filename;Width;Height;Roi.X1;Roi.Y1;Roi.X2;Roi.Y2;ClassId[;...]`, a header line) and
     /// the images it names; each entry is the sign's ROI (inclusive corners) in grey.
+    ///
+    /// Rows of class [`linear::BACKGROUND`] (mined non-signs) are not correlation entries.
+    /// When the folder holds [`CLASSIFIER_FILE`] (written by `vv signs db`), the learned
+    /// classifier is loaded too and [`SignDatabase::classifier`] prefers it.
     pub fn load(dir: impl AsRef<Path>) -> Result<SignDatabase> {
-        SignDatabase::from_images(&load_labelled(dir.as_ref())?)
+        let dir = dir.as_ref();
+        let rows: Vec<(u32, Image<u8>)> = load_labelled(dir)?
+            .into_iter()
+            .filter(|r| r.0 != linear::BACKGROUND)
+            .collect();
+        let mut db = SignDatabase::from_images(&rows)?;
+        let cf = dir.join(CLASSIFIER_FILE);
+        if cf.exists() {
+            let text = std::fs::read_to_string(&cf)
+                .map_err(|e| Error::Io(format!("{}: {e}", cf.display())))?;
+            db.linear = Some(linear::LinearClassifier::from_text(&text)?);
+        }
+        Ok(db)
+    }
+
+    /// The database with the learned classifier `c` (replacing any).
+    pub fn with_linear(mut self, c: Option<linear::LinearClassifier>) -> SignDatabase {
+        self.linear = c;
+        self
+    }
+
+    /// The classifier [`classify_detections`] uses: the learned one when loaded.
+    pub fn classifier(&self) -> Classifier {
+        if self.linear.is_some() {
+            Classifier::Linear
+        } else {
+            Classifier::Correlation
+        }
+    }
+
+    /// The learned classifier, when loaded.
+    pub fn linear(&self) -> Option<&linear::LinearClassifier> {
+        self.linear.as_ref()
     }
 
     /// The number of entries.
@@ -329,7 +418,10 @@ impl SignDatabase {
         if entries.is_empty() {
             return Err(Error::invalid("i", "the database would be empty"));
         }
-        Ok(SignDatabase { entries })
+        Ok(SignDatabase {
+            entries,
+            linear: self.linear.clone(),
+        })
     }
 
     /// Classifies grey patches of [`PATCH`]² (from [`candidate_patch`]): for each, the best
@@ -382,15 +474,48 @@ impl SignDatabase {
                         class_id: self.entries[i].0,
                         confidence: s as f64 / SCORE_ONE as f64,
                         entry: i,
+                        by: Classifier::Correlation,
                     }))
             })
             .collect()
     }
 }
 
+/// The file of the learned classifier in a database folder.
+pub const CLASSIFIER_FILE: &str = "classifier.txt";
+
 /// The grey sign ROIs of a GTSRB-format folder with their class ids (see
 /// [`SignDatabase::load`]).
 pub fn load_labelled(dir: &Path) -> Result<Vec<(u32, Image<u8>)>> {
+    load_rows(dir)?
+        .into_iter()
+        .map(|r| {
+            let g = crate::cpu::color::to_gray(&r.image)?;
+            let (x0, y0, x1, y1) = r.roi;
+            Ok((
+                r.class_id,
+                Image::from_fn(x1 - x0, y1 - y0, |x, y| g.get(x0 + x, y0 + y).unwrap())?,
+            ))
+        })
+        .collect()
+}
+
+/// A row of a GTSRB-format folder: the whole image, its ROI and class.
+#[derive(Debug, Clone)]
+pub struct LabelledImage {
+    /// The file named by the row, relative to the folder.
+    pub file: String,
+    /// The image.
+    pub image: Image<[u8; 3]>,
+    /// The sign's box `(x0, y0, x1, y1)`, exclusive ends.
+    pub roi: (u32, u32, u32, u32),
+    /// The class id.
+    pub class_id: u32,
+}
+
+/// Every row of a GTSRB-format folder with its image (see [`SignDatabase::load`]); a missing
+/// image or a malformed row is an error naming the line.
+pub fn load_rows(dir: &Path) -> Result<Vec<LabelledImage>> {
     let csv = dir.join("labels.csv");
     let text = std::fs::read_to_string(&csv).map_err(|e| {
         Error::Io(format!(
@@ -420,7 +545,8 @@ pub fn load_labelled(dir: &Path) -> Result<Vec<(u32, Image<u8>)>> {
             num(6)?,
             num(7)?,
         );
-        let rgb = Image::<[u8; 3]>::open_rgb(dir.join(f[0]))?;
+        let rgb = Image::<[u8; 3]>::open_rgb(dir.join(f[0]))
+            .map_err(|e| bad(&format!("{}: {e}", f[0])))?;
         if rgb.dimensions() != (w, h) {
             return Err(bad(&format!(
                 "{} is {}x{}, labels.csv says {w}x{h}",
@@ -432,11 +558,12 @@ pub fn load_labelled(dir: &Path) -> Result<Vec<(u32, Image<u8>)>> {
         if x2 < x1 || y2 < y1 || x2 >= w || y2 >= h {
             return Err(bad("the ROI is not inside the image"));
         }
-        let g = crate::cpu::color::to_gray(&rgb)?;
-        let roi = Image::from_fn(x2 - x1 + 1, y2 - y1 + 1, |x, y| {
-            g.get(x1 + x, y1 + y).unwrap()
-        })?;
-        out.push((class, roi));
+        out.push(LabelledImage {
+            file: f[0].to_string(),
+            image: rgb,
+            roi: (x1, y1, x2 + 1, y2 + 1),
+            class_id: class,
+        });
     }
     if out.is_empty() {
         return Err(Error::Io(format!("{}: no entry", csv.display())));
@@ -487,9 +614,19 @@ pub fn equalize(img: &Image<u8>) -> Image<u8> {
     .expect("same size")
 }
 
+/// A region of the half-resolution red map where a sign may lie (see [`SignDetector`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Region {
+    /// `(x0, y0, x1, y1)` on the half-resolution map, px, exclusive ends.
+    pub bbox: (u32, u32, u32, u32),
+    /// The red component's side (the larger of its box's sides), half-resolution px.
+    pub side: u32,
+}
+
 /// The traffic-sign detector (see the module docs). Models are drawn once.
 pub struct SignDetector {
     params: SignParams,
+    /// `(shape, half-resolution side, template)`, triangles first, large to small.
     models: Vec<(Shape, u32, Template)>,
 }
 
@@ -503,8 +640,8 @@ impl SignDetector {
         sizes.dedup();
         for shape in [Shape::TriangleUp, Shape::TriangleDown, Shape::Circle] {
             for &s in &sizes {
-                let m = model(shape, s, params.border, params.sigma);
-                models.push((shape, s, Template::new(&m, None)?));
+                let m = model(shape, s / 2, params.border, params.sigma);
+                models.push((shape, s / 2, Template::new(&m, None)?));
             }
         }
         Ok(SignDetector { params, models })
@@ -515,91 +652,404 @@ impl SignDetector {
         &self.params
     }
 
+    /// The regions worth a correlation: the 8-connected components of the dilated gate
+    /// mask (half-resolution red map at least [`SignParams::gate`]), each enlarged by half
+    /// its side (4..=24 px) and clamped to the map; regions over [`REGION_TILE`] px are
+    /// cut into overlapping tiles. The [`SignParams::max_regions`] with the largest red
+    /// components are kept.
+    pub fn regions(&self, gate: &Image<u8>) -> Vec<Region> {
+        let (w, h) = gate.dimensions();
+        let (_, blobs) = baseline::blobs(gate);
+        let smallest = self.models.iter().map(|m| m.1).min().unwrap_or(1);
+        let mut blobs: Vec<_> = blobs
+            .into_iter()
+            .filter(|b| (b.bbox.2 - b.bbox.0).max(b.bbox.3 - b.bbox.1) + 2 >= smallest / 2)
+            .collect();
+        blobs.sort_by(|a, b| b.area.cmp(&a.area).then(a.label.cmp(&b.label)));
+        let mut out = Vec::new();
+        for b in blobs.iter().take(self.params.max_regions) {
+            let side = (b.bbox.2 - b.bbox.0).max(b.bbox.3 - b.bbox.1);
+            let pad = (side / 2).clamp(4, 24);
+            let x0 = b.bbox.0.saturating_sub(pad);
+            let y0 = b.bbox.1.saturating_sub(pad);
+            let x1 = (b.bbox.2 + pad).min(w);
+            let y1 = (b.bbox.3 + pad).min(h);
+            let tiles = |a: u32, b: u32| -> Vec<(u32, u32)> {
+                if b - a <= REGION_TILE {
+                    return vec![(a, b)];
+                }
+                let step = REGION_TILE / 2;
+                let mut v = Vec::new();
+                let mut t = a;
+                loop {
+                    let e = (t + REGION_TILE).min(b);
+                    v.push((e.saturating_sub(REGION_TILE).max(a), e));
+                    if e == b {
+                        break;
+                    }
+                    t += step;
+                }
+                v
+            };
+            for &(ty0, ty1) in &tiles(y0, y1) {
+                for &(tx0, tx1) in &tiles(x0, x1) {
+                    out.push(Region {
+                        bbox: (tx0, ty0, tx1, ty1),
+                        side,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    /// Every candidate before the suppression (each region's best peaks of each model at
+    /// least [`SignParams::detect_threshold`]), with the regions and the grey frame.
+    pub fn candidates(
+        &self,
+        ctx: &Context,
+        frame: &Image<[u8; 3]>,
+    ) -> Result<(Vec<Detection>, Vec<Region>, Image<u8>)> {
+        crate::image::ensure_not_empty("frame", frame)?;
+        let (w, h) = frame.dimensions();
+        let smallest = self.models.iter().map(|m| m.1).min().unwrap_or(1);
+        if w / 2 < smallest || h / 2 < smallest {
+            return Err(Error::invalid(
+                "frame",
+                format!("a {w}x{h} frame is smaller than every model"),
+            ));
+        }
+        // Submission 1: the red map at half resolution, its gate mask, the grey frame.
+        let mut rec = ctx.recorder();
+        let f = rec.upload(frame)?;
+        let balanced;
+        let fb = if self.params.white_balance {
+            balanced = grey_world(frame)?;
+            rec.upload(&balanced)?
+        } else {
+            f.clone()
+        };
+        let red = rec.red_enhance(&fb, self.params.red)?;
+        let red1 = rec.pyr_down(&red)?;
+        let gate = rec.in_range_gray(&red1, self.params.gate, 255)?;
+        let gate = rec.dilate(
+            &gate,
+            crate::cpu::morphology::StructuringElement::rect(3, 3),
+            1,
+        )?;
+        let gray = rec.rgb_to_gray(&f)?;
+        let (red_rb, gate_rb, gray_rb) = (
+            rec.readback::<u8>(&red1)?,
+            rec.readback::<u8>(&gate)?,
+            rec.readback::<u8>(&gray)?,
+        );
+        rec.submit()?;
+        let (red1, gate) = (red_rb.wait()?, gate_rb.wait()?);
+        let regions = self.regions(&gate);
+        // Submission 2: every fitting model on every region of the red map.
+        let mut rec = ctx.recorder();
+        let mut jobs = Vec::new();
+        for r in &regions {
+            let (x0, y0, x1, y1) = r.bbox;
+            let (rw, rh) = (x1 - x0, y1 - y0);
+            let fits: Vec<&(Shape, u32, Template)> = self
+                .models
+                .iter()
+                .filter(|m| m.1 <= rw && m.1 <= rh && 4 * m.1 + 8 >= r.side)
+                .collect();
+            if fits.is_empty() {
+                continue;
+            }
+            let crop = Image::from_fn(rw, rh, |x, y| red1.get(x0 + x, y0 + y).unwrap())?;
+            let d = rec.upload(&crop)?;
+            let ts: Vec<Template> = fits.iter().map(|m| m.2.clone()).collect();
+            let maps = rec.match_templates(&d, &ts, Method::CCoeffNormed)?;
+            for (m, map) in fits.iter().zip(maps) {
+                jobs.push((*r, m.0, m.1, rec.readback::<i32>(&map)?));
+            }
+        }
+        rec.submit()?;
+        let thr = (self.params.detect_threshold * SCORE_ONE as f64).ceil() as i32;
+        let mut cands = Vec::new();
+        for (r, shape, s, rb) in jobs {
+            let m = rb.wait()?;
+            for p in find_peaks(&m, Method::CCoeffNormed, thr, s / 2, 4) {
+                cands.push(Detection {
+                    x: 2 * (r.bbox.0 + p.x),
+                    y: 2 * (r.bbox.1 + p.y),
+                    size: 2 * s,
+                    shape,
+                    channel: Channel::Red,
+                    score: p.score as f64 / SCORE_ONE as f64,
+                    class: None,
+                });
+            }
+        }
+        Ok((cands, regions, gray_rb.wait()?))
+    }
+
+    /// The candidates the classifier sees: the best places of each shape (see
+    /// [`suppress`], at most [`MAX_CANDIDATES`] a shape), with the grey frame.
+    pub fn proposals(
+        &self,
+        ctx: &Context,
+        frame: &Image<[u8; 3]>,
+    ) -> Result<(Vec<Detection>, Image<u8>)> {
+        let (cands, _, g) = self.candidates(ctx, frame)?;
+        let mut per_shape = Vec::new();
+        for shape in [Shape::TriangleUp, Shape::TriangleDown, Shape::Circle] {
+            let c: Vec<Detection> = cands.iter().filter(|d| d.shape == shape).cloned().collect();
+            per_shape.extend(suppress(c, MAX_CANDIDATES, self.params.size_bonus));
+        }
+        if self.params.achromatic {
+            per_shape.extend(self.achromatic(ctx, frame, &[])?);
+        }
+        Ok((per_shape, g))
+    }
+
     /// Detects signs in an RGB frame, and classifies them when `db` is given.
+    ///
+    /// Without a database the candidates compete across shapes by correlation ([`suppress`]).
+    /// With one, the classifier verifies and decides the shape: the [`proposals`] of each
+    /// shape are classified, a candidate is dropped when no class is accepted or when the
+    /// class's sign has another shape ([`class_shape`]), and the rest compete by the
+    /// classifier's confidence.
+    ///
+    /// [`proposals`]: SignDetector::proposals
     pub fn detect(
         &self,
         ctx: &Context,
         frame: &Image<[u8; 3]>,
         db: Option<&SignDatabase>,
     ) -> Result<Vec<Detection>> {
-        crate::image::ensure_not_empty("frame", frame)?;
-        let (w, h) = frame.dimensions();
-        let fitting: Vec<&(Shape, u32, Template)> = self
-            .models
-            .iter()
-            .filter(|m| m.1 <= w && m.1 <= h)
-            .collect();
-        if fitting.is_empty() {
-            return Err(Error::invalid(
-                "frame",
-                format!("a {w}x{h} frame is smaller than every model"),
-            ));
-        }
-        // One submission: colour images, every model on the red image, circles on the
-        // achromatic mask.
+        let p = &self.params;
+        let Some(db) = db else {
+            let (cands, _, _) = self.candidates(ctx, frame)?;
+            let mut found = suppress(cands, p.max_signs, p.size_bonus);
+            if p.achromatic {
+                found.extend(self.achromatic(ctx, frame, &found)?);
+            }
+            return Ok(found);
+        };
+        let (mut props, g) = self.proposals(ctx, frame)?;
+        classify_detections(ctx, frame, &g, db, p.class_threshold, &mut props)?;
+        props.retain(|d| {
+            d.class
+                .as_ref()
+                .is_some_and(|c| class_shape(c.class_id).is_none_or(|s| s == d.shape))
+        });
+        Ok(suppress_by(props, p.max_signs, |d| {
+            d.class.as_ref().map_or(0.0, |c| c.confidence)
+        }))
+    }
+
+    /// End-of-prohibition signs: circles on the whole half-resolution achromatic mask
+    /// (grey is everywhere, so no red gate applies), away from the red finds.
+    fn achromatic(
+        &self,
+        ctx: &Context,
+        frame: &Image<[u8; 3]>,
+        taken: &[Detection],
+    ) -> Result<Vec<Detection>> {
         let mut rec = ctx.recorder();
         let f = rec.upload(frame)?;
-        let red = rec.red_enhance(&f, self.params.red)?;
-        let red_t: Vec<Template> = fitting.iter().map(|m| m.2.clone()).collect();
-        let red_maps = rec.match_templates(&red, &red_t, Method::CCoeffNormed)?;
-        let mut jobs: Vec<(Channel, Shape, u32)> =
-            fitting.iter().map(|m| (Channel::Red, m.0, m.1)).collect();
-        let mut maps = red_maps;
-        if self.params.achromatic {
-            let achro = rec.achromatic_mask(&f, self.params.achromatic_threshold)?;
-            let circles: Vec<&&(Shape, u32, Template)> =
-                fitting.iter().filter(|m| m.0 == Shape::Circle).collect();
-            let ct: Vec<Template> = circles.iter().map(|m| m.2.clone()).collect();
-            maps.extend(rec.match_templates(&achro, &ct, Method::CCoeffNormed)?);
-            jobs.extend(circles.iter().map(|m| (Channel::Achromatic, m.0, m.1)));
-        }
-        let gray = rec.rgb_to_gray(&f)?;
+        let a = rec.achromatic_mask(&f, self.params.achromatic_threshold)?;
+        let a1 = rec.pyr_down(&a)?;
+        let (w, h) = a1.dimensions();
+        let circles: Vec<&(Shape, u32, Template)> = self
+            .models
+            .iter()
+            .filter(|m| m.0 == Shape::Circle && m.1 <= w && m.1 <= h)
+            .collect();
+        let ts: Vec<Template> = circles.iter().map(|m| m.2.clone()).collect();
+        let maps = rec.match_templates(&a1, &ts, Method::CCoeffNormed)?;
         let rbs = maps
             .iter()
             .map(|m| rec.readback::<i32>(m))
             .collect::<Result<Vec<_>>>()?;
-        let grb = rec.readback::<u8>(&gray)?;
         rec.submit()?;
         let thr = (self.params.detect_threshold * SCORE_ONE as f64).ceil() as i32;
-        let mut found: Vec<Detection> = Vec::new();
-        for ((channel, shape, s), rb) in jobs.into_iter().zip(rbs) {
-            let m = rb.wait()?;
-            for p in find_peaks(&m, Method::CCoeffNormed, thr, s / 2, self.params.max_signs) {
-                let b = (p.x, p.y, p.x + s, p.y + s);
-                // Skip places already claimed (centre inside a kept box, or a large overlap).
-                let (cx, cy) = (p.x + s / 2, p.y + s / 2);
-                let claimed = found.iter().any(|d| {
-                    let k = d.bbox();
-                    (k.0..k.2).contains(&cx) && (k.1..k.3).contains(&cy) || iou(k, b) > 0.3
-                });
-                if !claimed && found.len() < self.params.max_signs {
-                    found.push(Detection {
-                        x: p.x,
-                        y: p.y,
-                        size: s,
-                        shape,
-                        channel,
-                        score: p.score as f64 / SCORE_ONE as f64,
-                        class: None,
-                    });
+        let mut cands = Vec::new();
+        for (m, rb) in circles.iter().zip(rbs) {
+            let map = rb.wait()?;
+            for p in find_peaks(
+                &map,
+                Method::CCoeffNormed,
+                thr,
+                m.1 / 2,
+                self.params.max_signs,
+            ) {
+                let d = Detection {
+                    x: 2 * p.x,
+                    y: 2 * p.y,
+                    size: 2 * m.1,
+                    shape: Shape::Circle,
+                    channel: Channel::Achromatic,
+                    score: p.score as f64 / SCORE_ONE as f64,
+                    class: None,
+                };
+                if !taken.iter().any(|t| overlaps(t, &d)) {
+                    cands.push(d);
                 }
             }
         }
-        if let Some(db) = db {
-            let g = grb.wait()?;
-            let patches = found
-                .iter()
-                .map(|d| candidate_patch(&g, d.x, d.y, d.size, d.size))
-                .collect::<Result<Vec<_>>>()?;
-            if !patches.is_empty() {
-                let classes = db.classify(ctx, &patches, self.params.class_threshold)?;
-                for (d, c) in found.iter_mut().zip(classes) {
-                    d.class = c;
-                }
-            }
-        }
-        Ok(found)
+        Ok(suppress(
+            cands,
+            self.params.max_signs,
+            self.params.size_bonus,
+        ))
     }
+}
+
+/// Grey-world white balance: each channel scaled by `mean grey / mean of the channel` (the
+/// means over the whole frame; gains in Q8, within 0.5..=2), through one 256-entry table a
+/// channel, rounded and saturated. Integers only: the same on every backend.
+pub fn grey_world(frame: &Image<[u8; 3]>) -> Result<Image<[u8; 3]>> {
+    crate::image::ensure_not_empty("frame", frame)?;
+    let mut sum = [0u64; 3];
+    for p in frame.as_slice() {
+        for c in 0..3 {
+            sum[c] += p[c] as u64;
+        }
+    }
+    let total = sum[0] + sum[1] + sum[2];
+    let mut lut = [[0u8; 256]; 3];
+    for c in 0..3 {
+        // gain = (total / 3) / sum[c], in Q8.
+        let gain = if sum[c] == 0 {
+            256
+        } else {
+            ((total * 256 + 3 * sum[c] / 2) / (3 * sum[c])).clamp(128, 512)
+        };
+        for v in 0..256u64 {
+            lut[c][v as usize] = ((v * gain + 128) >> 8).min(255) as u8;
+        }
+    }
+    Image::from_vec(
+        frame.width(),
+        frame.height(),
+        frame
+            .as_slice()
+            .iter()
+            .map(|p| {
+                [
+                    lut[0][p[0] as usize],
+                    lut[1][p[1] as usize],
+                    lut[2][p[2] as usize],
+                ]
+            })
+            .collect(),
+    )
+}
+
+/// The largest side of a region the correlation runs on, half-resolution px: larger
+/// regions are cut into tiles of this side overlapping by half.
+pub const REGION_TILE: u32 = 128;
+
+/// True when two detections claim one place: IoU above 0.3, or the centre of either inside
+/// the other's box.
+fn overlaps(a: &Detection, b: &Detection) -> bool {
+    let (ka, kb) = (a.bbox(), b.bbox());
+    let inside = |k: (u32, u32, u32, u32), d: &Detection| {
+        let (cx, cy) = (d.x + d.size / 2, d.y + d.size / 2);
+        (k.0..k.2).contains(&cx) && (k.1..k.3).contains(&cy)
+    };
+    iou(ka, kb) > 0.3 || inside(ka, b) || inside(kb, a)
+}
+
+/// Non-maximum suppression across shapes and sizes: candidates ranked by `score +
+/// size_bonus * log2(size)` (a part of a large sign matches a small model well — a
+/// triangle's corner, an arc of a ring — so the larger model gets a bonus, as the paper
+/// takes large models first); see [`suppress_by`].
+pub fn suppress(cands: Vec<Detection>, max: usize, size_bonus: f64) -> Vec<Detection> {
+    suppress_by(cands, max, |d| {
+        d.score + size_bonus * (d.size as f64).log2()
+    })
+}
+
+/// The most candidates of one shape a frame that go on to the classifier.
+pub const MAX_CANDIDATES: usize = 24;
+
+/// The shape of a GTSRB class's sign: danger signs are triangles pointing up, yield (13)
+/// points down, the other ids up to 42 are round (stop, 14, is an octagon, matched by the
+/// circle); `None` for ids GTSRB does not have.
+pub fn class_shape(class_id: u32) -> Option<Shape> {
+    match class_id {
+        11 | 18..=31 => Some(Shape::TriangleUp),
+        13 => Some(Shape::TriangleDown),
+        0..=42 => Some(Shape::Circle),
+        _ => None,
+    }
+}
+
+/// Non-maximum suppression by `key` (larger first; ties: the earlier candidate): each
+/// candidate kept unless it claims the place of one kept before (see `overlaps`); at most
+/// `max` kept, returned in the order kept.
+pub fn suppress_by(
+    mut cands: Vec<Detection>,
+    max: usize,
+    key: impl Fn(&Detection) -> f64,
+) -> Vec<Detection> {
+    let key: Vec<f64> = cands.iter().map(&key).collect();
+    let mut order: Vec<usize> = (0..cands.len()).collect();
+    order.sort_by(|&a, &b| key[b].total_cmp(&key[a]).then(a.cmp(&b)));
+    let mut keep: Vec<usize> = Vec::new();
+    for i in order {
+        if keep.len() >= max {
+            break;
+        }
+        if !keep.iter().any(|&k| overlaps(&cands[k], &cands[i])) {
+            keep.push(i);
+        }
+    }
+    let mut slots: Vec<Option<Detection>> = cands.drain(..).map(Some).collect();
+    keep.into_iter().filter_map(|i| slots[i].take()).collect()
+}
+
+/// Classifies detections in place with [`SignDatabase::classifier`]: `class` is `None`
+/// where the confidence is below `threshold` (the correlation classifier: the best entry's
+/// correlation; the learned one: the probability that it is a sign at all, `1 -
+/// P(BACKGROUND)`, its class the most probable sign class). The correlation classifier runs in one submission on the grey
+/// frame; the learned one on the host on the RGB frame.
+pub fn classify_detections(
+    ctx: &Context,
+    frame: &Image<[u8; 3]>,
+    gray: &Image<u8>,
+    db: &SignDatabase,
+    threshold: f64,
+    found: &mut [Detection],
+) -> Result<()> {
+    if found.is_empty() {
+        return Ok(());
+    }
+    if let Some(lc) = db.linear() {
+        for d in found.iter_mut() {
+            let f = linear::descriptor(frame, d.bbox())?;
+            d.class = lc
+                .sign_class(&f)
+                .filter(|c| c.1 >= threshold)
+                .map(|(class_id, p)| Classification {
+                    class_id,
+                    confidence: p,
+                    entry: lc.classes.binary_search(&class_id).unwrap_or(0),
+                    by: Classifier::Linear,
+                });
+        }
+        return Ok(());
+    }
+    let patches = found
+        .iter()
+        .map(|d| {
+            let (x0, y0, x1, y1) = d.bbox();
+            let (x1, y1) = (x1.min(gray.width()), y1.min(gray.height()));
+            candidate_patch(gray, x0, y0, x1 - x0, y1 - y0)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let classes = db.classify(ctx, &patches, threshold)?;
+    for (d, c) in found.iter_mut().zip(classes) {
+        d.class = c;
+    }
+    Ok(())
 }
 
 /// What a GTSRB class means to the speed supervisor.

@@ -1,0 +1,636 @@
+//! Evaluation of the sign detector on labelled road scenes (GTSDB's `gt.txt` format) beside
+//! the [`baseline`](super::baseline) in the same run.
+//!
+//! A detection *finds* a ground-truth sign when their boxes overlap with IoU >= 0.5 (each
+//! sign and each detection matched once, greedily by detection score); a detection that
+//! overlaps no labelled sign at all is a *false detection*. Detections on labelled signs out
+//! of scope (blue mandatory signs, white "other" signs) are neither found nor false: the
+//! frame is labelled there, and this detector does not look for them. Precision is found /
+//! (found + false). Sizes are `max(width, height)` of the labelled box, px.
+//!
+//! GTSDB's categories (class ids in GTSRB numbering): prohibitory 0-5, 7-10, 15, 16; danger
+//! 11, 18-31; mandatory 33-40; other 6, 12, 13, 14, 17, 32, 41, 42. The red-bordered scope
+//! is prohibitory + danger + yield (13), stop (14) and no entry (17).
+//!
+//! The shared frames are split by number into a *design* half (to fit thresholds) and a
+//! *report* half ([`Half`]); `vv signs eval` prints both.
+
+use super::linear::BACKGROUND;
+use super::Detection;
+use crate::{Error, Result};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// A labelled sign.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct GtSign {
+    /// The frame's file name (e.g. `00300.jpg`).
+    pub file: String,
+    /// The box `(x0, y0, x1, y1)`, px, `x1`/`y1` exclusive (GTSDB's inclusive corners + 1).
+    pub bbox: (u32, u32, u32, u32),
+    /// The class id (GTSRB numbering).
+    pub class_id: u32,
+}
+
+impl GtSign {
+    /// The sign's size: the larger side of its box, px.
+    pub fn size(&self) -> u32 {
+        (self.bbox.2 - self.bbox.0).max(self.bbox.3 - self.bbox.1)
+    }
+}
+
+/// Reads a GTSDB `gt.txt`: one `NNNNN.jpg;x1;y1;x2;y2;ClassId` line a sign (inclusive
+/// corners). A malformed line is an error naming it.
+pub fn load_gt(path: &Path) -> Result<Vec<GtSign>> {
+    let text =
+        std::fs::read_to_string(path).map_err(|e| Error::Io(format!("{}: {e}", path.display())))?;
+    parse_gt(&text).map_err(|(n, why)| Error::Io(format!("{}:{n}: {why}", path.display())))
+}
+
+/// [`load_gt`] on text; the error gives the 1-based line number and why.
+pub fn parse_gt(text: &str) -> std::result::Result<Vec<GtSign>, (usize, String)> {
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split(';').collect();
+        if f.len() != 6 || f[0].is_empty() {
+            return Err((
+                n + 1,
+                format!("expected FILE;x1;y1;x2;y2;ClassId, got {line:?}"),
+            ));
+        }
+        let mut v = [0u32; 5];
+        for (i, s) in f[1..].iter().enumerate() {
+            v[i] = s
+                .trim()
+                .parse()
+                .map_err(|_| (n + 1, format!("{s:?} is not a non-negative integer")))?;
+        }
+        let [x1, y1, x2, y2, class_id] = v;
+        if x2 < x1 || y2 < y1 {
+            return Err((n + 1, format!("the box ({x1}, {y1})-({x2}, {y2}) is empty")));
+        }
+        out.push(GtSign {
+            file: f[0].to_string(),
+            bbox: (x1, y1, x2 + 1, y2 + 1),
+            class_id,
+        });
+    }
+    Ok(out)
+}
+
+/// GTSDB's sign categories.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Category {
+    /// Red-bordered circles (speed limits, no overtaking, ...).
+    Prohibitory,
+    /// Red triangles pointing up.
+    Danger,
+    /// Blue circles (out of this detector's scope).
+    Mandatory,
+    /// The rest: yield, stop, no entry (red) and the white end-of and priority signs.
+    Other,
+}
+
+impl Category {
+    /// The category of a GTSRB class id.
+    pub fn of(class_id: u32) -> Category {
+        match class_id {
+            0..=5 | 7..=10 | 15 | 16 => Category::Prohibitory,
+            11 | 18..=31 => Category::Danger,
+            33..=40 => Category::Mandatory,
+            _ => Category::Other,
+        }
+    }
+
+    /// The category's name as printed.
+    pub fn name(self) -> &'static str {
+        match self {
+            Category::Prohibitory => "prohibitory",
+            Category::Danger => "danger",
+            Category::Mandatory => "mandatory",
+            Category::Other => "other",
+        }
+    }
+}
+
+/// True for the red signs this detector looks for (see the module docs).
+pub fn is_red(class_id: u32) -> bool {
+    matches!(
+        Category::of(class_id),
+        Category::Prohibitory | Category::Danger
+    ) || matches!(class_id, 13 | 14 | 17)
+}
+
+/// The two halves of the shared frames, split by frame number.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Half {
+    /// Frames numbered below [`Half::SPLIT`]: thresholds are fitted on these.
+    Design,
+    /// Frames numbered [`Half::SPLIT`] and above: reported, never tuned on.
+    Report,
+}
+
+impl Half {
+    /// The first frame number of the report half (GTSDB frames 00300..00599 are shared).
+    pub const SPLIT: u32 = 450;
+
+    /// The half of a frame file named by its number (`00450.jpg`); names without a number
+    /// are in the report half.
+    pub fn of(file: &str) -> Half {
+        let stem = file.split('.').next().unwrap_or("");
+        match stem.parse::<u32>() {
+            Ok(n) if n < Half::SPLIT => Half::Design,
+            _ => Half::Report,
+        }
+    }
+}
+
+/// Size bins of the recall table, px (`max(w, h)` of the labelled box).
+pub const SIZE_BINS: [(&str, u32, u32); 3] =
+    [("<24", 0, 24), ("24-40", 24, 41), (">40", 41, u32::MAX)];
+
+/// Counts of one method over a set of frames.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Tally {
+    /// Frames evaluated.
+    pub frames: usize,
+    /// Red signs labelled (in scope), and of them found, by category name (and "red").
+    pub signs: BTreeMap<String, (usize, usize)>,
+    /// Red signs labelled and found by size bin.
+    pub by_size: BTreeMap<String, (usize, usize)>,
+    /// Red signs of at least 20 px: labelled, found.
+    pub target: (usize, usize),
+    /// Detections matching no labelled sign.
+    pub false_detections: usize,
+    /// Found red signs with a class, and of them the right class.
+    pub classified: (usize, usize),
+    /// Detections in frames without any labelled sign.
+    pub false_in_empty_frames: usize,
+}
+
+/// The outcome of one frame: which labelled signs were found (index of the detection) and
+/// which detections were false.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameMatch {
+    /// For each labelled sign of the frame, the detection that found it.
+    pub found: Vec<Option<usize>>,
+    /// For each detection, true when it overlaps no labelled sign.
+    pub false_detection: Vec<bool>,
+}
+
+/// Matches one frame's detections with its labelled signs (see the module docs).
+pub fn match_frame(gt: &[&GtSign], dets: &[Detection]) -> FrameMatch {
+    let mut order: Vec<usize> = (0..dets.len()).collect();
+    order.sort_by(|&a, &b| dets[b].score.total_cmp(&dets[a].score).then(a.cmp(&b)));
+    let mut found = vec![None; gt.len()];
+    let mut false_detection = vec![false; dets.len()];
+    for &d in &order {
+        let b = dets[d].bbox();
+        let best = (0..gt.len())
+            .filter(|&g| found[g].is_none())
+            .map(|g| (super::iou(b, gt[g].bbox), g))
+            .filter(|&(v, _)| v >= 0.5)
+            .max_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)));
+        match best {
+            Some((_, g)) => found[g] = Some(d),
+            None => {
+                // Not false when it lies on a labelled sign (taken, or out of scope).
+                false_detection[d] = !gt.iter().any(|s| super::iou(b, s.bbox) >= 0.5)
+            }
+        }
+    }
+    FrameMatch {
+        found,
+        false_detection,
+    }
+}
+
+impl Tally {
+    /// Adds one frame: its labelled signs (all categories) and the method's detections.
+    pub fn add(&mut self, gt: &[&GtSign], dets: &[Detection]) -> FrameMatch {
+        let m = match_frame(gt, dets);
+        self.frames += 1;
+        for (g, f) in gt.iter().zip(&m.found) {
+            if !is_red(g.class_id) {
+                continue;
+            }
+            let hit = f.is_some() as usize;
+            for key in [Category::of(g.class_id).name(), "red"] {
+                let e = self.signs.entry(key.to_string()).or_default();
+                e.0 += 1;
+                e.1 += hit;
+            }
+            let s = g.size();
+            for (name, lo, hi) in SIZE_BINS {
+                if (lo..hi).contains(&s) {
+                    let e = self.by_size.entry(name.to_string()).or_default();
+                    e.0 += 1;
+                    e.1 += hit;
+                }
+            }
+            if s >= 20 {
+                self.target.0 += 1;
+                self.target.1 += hit;
+            }
+            if let Some(d) = f {
+                if let Some(c) = &dets[*d].class {
+                    self.classified.0 += 1;
+                    self.classified.1 += (c.class_id == g.class_id) as usize;
+                }
+            }
+        }
+        let falses = m.false_detection.iter().filter(|&&f| f).count();
+        self.false_detections += falses;
+        if gt.is_empty() {
+            self.false_in_empty_frames += falses;
+        }
+        m
+    }
+
+    /// Red signs found, of labelled.
+    pub fn red(&self) -> (usize, usize) {
+        self.signs.get("red").copied().unwrap_or_default()
+    }
+
+    /// Recall of the red signs (0 without any).
+    pub fn recall(&self) -> f64 {
+        ratio(self.red().1, self.red().0)
+    }
+
+    /// False detections a frame.
+    pub fn false_per_frame(&self) -> f64 {
+        ratio(self.false_detections, self.frames)
+    }
+
+    /// found / (found + false).
+    pub fn precision(&self) -> f64 {
+        let f = self.red().1;
+        ratio(f, f + self.false_detections)
+    }
+
+    /// Top-1 class among the found red signs (unclassified ones count as wrong).
+    pub fn top1(&self) -> f64 {
+        ratio(self.classified.1, self.red().1)
+    }
+
+    /// The JSON object of the layout.
+    pub fn to_json(&self) -> serde_json::Value {
+        let table = |m: &BTreeMap<String, (usize, usize)>| {
+            m.iter()
+                .map(|(k, &(n, f))| {
+                    (
+                        k.clone(),
+                        serde_json::json!({"signs": n, "found": f, "recall": ratio(f, n)}),
+                    )
+                })
+                .collect::<serde_json::Map<_, _>>()
+        };
+        serde_json::json!({
+            "frames": self.frames,
+            "signs": self.red().0,
+            "found": self.red().1,
+            "recall": self.recall(),
+            "false_per_frame": self.false_per_frame(),
+            "precision": self.precision(),
+            "classified": self.classified.0,
+            "top1": self.top1(),
+            "target_20px": {"signs": self.target.0, "found": self.target.1,
+                            "recall": ratio(self.target.1, self.target.0)},
+            "false_in_empty_frames": self.false_in_empty_frames,
+            "by_category": table(&self.signs),
+            "by_size": table(&self.by_size),
+        })
+    }
+}
+
+fn ratio(a: usize, b: usize) -> f64 {
+    if b == 0 {
+        0.0
+    } else {
+        a as f64 / b as f64
+    }
+}
+
+/// The table of `vv signs eval`: one block per half, the methods side by side.
+pub fn table(rows: &[(&str, &str, &Tally)]) -> String {
+    let mut s = String::new();
+    s.push_str(&format!(
+        "| {:<7} | {:<9} | {:>6} | {:>5} | {:>6} | {:>9} | {:>7} | {:>10} | {:>5} | {:>11} | {:>11} | {:>11} | {:>11} | {:>11} |\n",
+        "half", "method", "frames", "signs", "recall", "false/frm", "precis.", ">=20px rec", "top-1",
+        "prohibitory", "danger", "other red", "<24 px", "24-40 / >40"
+    ));
+    s.push_str(&format!("|{}|\n", ["---"; 14].join("|")));
+    for (half, method, t) in rows {
+        let cell = |m: &BTreeMap<String, (usize, usize)>, k: &str| {
+            let (n, f) = m.get(k).copied().unwrap_or_default();
+            format!("{f}/{n}")
+        };
+        s.push_str(&format!(
+            "| {:<7} | {:<9} | {:>6} | {:>5} | {:>5.1}% | {:>9.2} | {:>6.1}% | {:>9.1}% | {:>4.1}% | {:>11} | {:>11} | {:>11} | {:>11} | {:>11} |\n",
+            half,
+            method,
+            t.frames,
+            t.red().0,
+            100.0 * t.recall(),
+            t.false_per_frame(),
+            100.0 * t.precision(),
+            100.0 * ratio(t.target.1, t.target.0),
+            100.0 * t.top1(),
+            cell(&t.signs, "prohibitory"),
+            cell(&t.signs, "danger"),
+            cell(&t.signs, "other"),
+            cell(&t.by_size, "<24"),
+            format!("{} {}", cell(&t.by_size, "24-40"), cell(&t.by_size, ">40")),
+        ));
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gt_lines_parse_and_bad_lines_are_named() {
+        let g = parse_gt("00300.jpg;680;430;710;458;25\n\n00301.jpg;1;2;3;4;2\n").unwrap();
+        assert_eq!(g.len(), 2);
+        assert_eq!(g[0].bbox, (680, 430, 711, 459));
+        assert_eq!(g[0].size(), 31);
+        assert_eq!(
+            parse_gt("a.jpg;1;2;3;4;5\nb.jpg;1;2;x;4;5").unwrap_err().0,
+            2
+        );
+        assert_eq!(parse_gt("a.jpg;1;2;3;4").unwrap_err().0, 1);
+        assert_eq!(parse_gt("a.jpg;5;2;3;4;1").unwrap_err().0, 1);
+    }
+
+    #[test]
+    fn categories_and_halves() {
+        assert_eq!(Category::of(2), Category::Prohibitory);
+        assert_eq!(Category::of(25), Category::Danger);
+        assert_eq!(Category::of(38), Category::Mandatory);
+        assert!(is_red(13) && is_red(14) && is_red(17) && !is_red(12) && !is_red(38));
+        assert_eq!(Half::of("00449.jpg"), Half::Design);
+        assert_eq!(Half::of("00450.jpg"), Half::Report);
+    }
+}
+
+/// The frames of a folder with their labelled signs: every `.jpg`, `.jpeg`, `.png` or
+/// `.ppm` file, sorted by name (frames without a row in `gt` have no sign). A `gt` row
+/// naming a file that is not in the folder is an error.
+pub fn frames_of(dir: &Path, gt: &[GtSign]) -> Result<Vec<(String, Vec<GtSign>)>> {
+    let rd = std::fs::read_dir(dir).map_err(|e| Error::Io(format!("{}: {e}", dir.display())))?;
+    let mut names: Vec<String> = rd
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| {
+            let l = n.to_ascii_lowercase();
+            [".jpg", ".jpeg", ".png", ".ppm"]
+                .iter()
+                .any(|x| l.ends_with(x))
+        })
+        .collect();
+    names.sort();
+    if names.is_empty() {
+        return Err(Error::Io(format!(
+            "{}: no frame (jpg, png, ppm)",
+            dir.display()
+        )));
+    }
+    let mut by_file: BTreeMap<&str, Vec<GtSign>> = BTreeMap::new();
+    for g in gt {
+        by_file.entry(g.file.as_str()).or_default().push(g.clone());
+    }
+    if let Some(missing) = by_file
+        .keys()
+        .find(|f| names.binary_search_by(|n| n.as_str().cmp(f)).is_err())
+    {
+        return Err(Error::Io(format!(
+            "the ground truth names {missing}, which is not in {}",
+            dir.display()
+        )));
+    }
+    Ok(names
+        .into_iter()
+        .map(|n| {
+            let g = by_file.remove(n.as_str()).unwrap_or_default();
+            (n, g)
+        })
+        .collect())
+}
+
+/// Checks that every labelled box lies inside its `w x h` frame (an error naming the sign).
+pub fn check_boxes(gt: &[GtSign], w: u32, h: u32) -> Result<()> {
+    for g in gt {
+        if g.bbox.2 > w || g.bbox.3 > h {
+            return Err(Error::invalid(
+                "gt",
+                format!(
+                    "{}: the box {:?} of class {} is outside the {w}x{h} frame",
+                    g.file, g.bbox, g.class_id
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The tallies of a run: per half and over all frames, one per method.
+#[derive(Debug, Clone, Default)]
+pub struct Summary {
+    /// The design half, per method (in the order the methods were given).
+    pub design: Vec<Tally>,
+    /// The report half.
+    pub report: Vec<Tally>,
+    /// All frames.
+    pub all: Vec<Tally>,
+}
+
+impl Summary {
+    /// A summary of `methods` methods.
+    pub fn new(methods: usize) -> Summary {
+        Summary {
+            design: vec![Tally::default(); methods],
+            report: vec![Tally::default(); methods],
+            all: vec![Tally::default(); methods],
+        }
+    }
+
+    /// Adds one frame's detections of method `m`.
+    pub fn add(&mut self, m: usize, file: &str, gt: &[GtSign], dets: &[Detection]) -> FrameMatch {
+        let refs: Vec<&GtSign> = gt.iter().collect();
+        match Half::of(file) {
+            Half::Design => self.design[m].add(&refs, dets),
+            Half::Report => self.report[m].add(&refs, dets),
+        };
+        self.all[m].add(&refs, dets)
+    }
+
+    /// The table of every half that has frames, the methods named by `names`.
+    pub fn table(&self, names: &[&str]) -> String {
+        let mut rows = Vec::new();
+        for (half, ts) in [
+            ("design", &self.design),
+            ("report", &self.report),
+            ("all", &self.all),
+        ] {
+            for (n, t) in names.iter().zip(ts.iter()) {
+                if t.frames > 0 {
+                    rows.push((half, *n, t));
+                }
+            }
+        }
+        table(&rows)
+    }
+}
+
+/// How `vv signs db` mines non-signs: the detector whose [`proposals`] on the admitted
+/// frames overlap no labelled sign (IoU < 0.3) become [`BACKGROUND`] entries, the
+/// `per_frame` best by correlation.
+///
+/// [`proposals`]: super::SignDetector::proposals
+pub struct Miner<'a> {
+    /// The context the detector runs on.
+    pub ctx: &'a crate::Context,
+    /// The detector.
+    pub detector: &'a super::SignDetector,
+    /// Most negatives a frame.
+    pub per_frame: usize,
+}
+
+/// A crop of `frame` around `b` with a margin of `m` px each side (clamped), as a database
+/// row: the crop and the row's text after the file name.
+fn crop_row(
+    frame: &crate::Image<[u8; 3]>,
+    b: (u32, u32, u32, u32),
+    m: u32,
+    class_id: u32,
+) -> Result<(crate::Image<[u8; 3]>, String)> {
+    let (x0, y0) = (b.0.saturating_sub(m), b.1.saturating_sub(m));
+    let (x1, y1) = ((b.2 + m).min(frame.width()), (b.3 + m).min(frame.height()));
+    let crop = crate::Image::from_fn(x1 - x0, y1 - y0, |x, y| frame.get(x0 + x, y0 + y).unwrap())?;
+    let row = format!(
+        "{};{};{};{};{};{};{}",
+        x1 - x0,
+        y1 - y0,
+        b.0 - x0,
+        b.1 - y0,
+        b.2.min(x1) - 1 - x0,
+        b.3.min(y1) - 1 - y0,
+        class_id
+    );
+    Ok((crop, row))
+}
+
+/// Writes a GTSRB-format database folder at `out`: a PNG crop of every labelled sign of the
+/// frames `admit` accepts (the box with a margin of 10% of its size each side, at least
+/// 2 px, clamped to the frame, the sign's box as the ROI), the mined non-signs when a
+/// [`Miner`] is given, then the entries of the GTSRB-format folder `with`, copied with
+/// their rows. Returns the number of entries.
+pub fn write_database(
+    dir: &Path,
+    frames: &[(String, Vec<GtSign>)],
+    admit: impl Fn(&str) -> bool,
+    mine: Option<&Miner>,
+    with: Option<&Path>,
+    out: &Path,
+) -> Result<usize> {
+    let io = |p: &Path, e: std::io::Error| Error::Io(format!("{}: {e}", p.display()));
+    std::fs::create_dir_all(out.join("gtsdb")).map_err(|e| io(out, e))?;
+    std::fs::create_dir_all(out.join("negatives")).map_err(|e| io(out, e))?;
+    let mut csv = String::from("Filename;Width;Height;Roi.X1;Roi.Y1;Roi.X2;Roi.Y2;ClassId\n");
+    let mut n = 0;
+    for (file, signs) in frames.iter().filter(|(f, _)| admit(f)) {
+        if signs.is_empty() && mine.is_none() {
+            continue;
+        }
+        let frame = crate::Image::<[u8; 3]>::open_rgb(dir.join(file))?;
+        check_boxes(signs, frame.width(), frame.height())?;
+        let stem = file.rsplit_once('.').map(|p| p.0).unwrap_or(file);
+        for (k, g) in signs.iter().enumerate() {
+            let (crop, row) = crop_row(&frame, g.bbox, (g.size() / 10).max(2), g.class_id)?;
+            let name = format!("gtsdb/{stem}_{k}.png");
+            crop.save(out.join(&name))?;
+            csv.push_str(&format!("{name};{row}\n"));
+            n += 1;
+        }
+        if let Some(m) = mine {
+            let (mut props, _) = m.detector.proposals(m.ctx, &frame)?;
+            props.retain(|d| signs.iter().all(|g| super::iou(d.bbox(), g.bbox) < 0.3));
+            props.sort_by(|a, b| b.score.total_cmp(&a.score));
+            for (k, d) in props.iter().take(m.per_frame).enumerate() {
+                let b = d.bbox();
+                let (b2, _) = (b.2.min(frame.width()), ());
+                let b3 = b.3.min(frame.height());
+                let b = (b.0, b.1, b2, b3);
+                let (crop, row) = crop_row(
+                    &frame,
+                    b,
+                    ((b.2 - b.0) / 4).max(2),
+                    super::linear::BACKGROUND,
+                )?;
+                let name = format!("negatives/{stem}_{k}.png");
+                crop.save(out.join(&name))?;
+                csv.push_str(&format!("{name};{row}\n"));
+                n += 1;
+            }
+        }
+    }
+    if let Some(w) = with {
+        let src = w.join("labels.csv");
+        let text = std::fs::read_to_string(&src).map_err(|e| io(&src, e))?;
+        for line in text.lines().skip(1).filter(|l| !l.trim().is_empty()) {
+            let f: Vec<&str> = line.split(';').collect();
+            if f.len() < 8 {
+                return Err(Error::Io(format!(
+                    "{}: malformed row {line:?}",
+                    src.display()
+                )));
+            }
+            let name = format!("gtsrb/{}", f[0]);
+            let to = out.join(&name);
+            if let Some(parent) = to.parent() {
+                std::fs::create_dir_all(parent).map_err(|e| io(parent, e))?;
+            }
+            std::fs::copy(w.join(f[0]), &to).map_err(|e| io(&w.join(f[0]), e))?;
+            csv.push_str(&format!("{name};{}\n", f[1..8].join(";")));
+            n += 1;
+        }
+    }
+    let p = out.join("labels.csv");
+    std::fs::write(&p, csv).map_err(|e| io(&p, e))?;
+    Ok(n)
+}
+
+/// Trains the learned classifier on a database folder: every sign row at each of the
+/// [`JITTERS`](super::linear::JITTERS), every [`BACKGROUND`] row as it is; 30 epochs, seed
+/// `seed`.
+pub fn train_classifier(db_dir: &Path, seed: u64) -> Result<super::linear::LinearClassifier> {
+    train_classifier_with(db_dir, seed, 30, super::linear::TRAIN_LAMBDA)
+}
+
+/// [`train_classifier`] with `epochs` and the L2 penalty `lambda`.
+pub fn train_classifier_with(
+    db_dir: &Path,
+    seed: u64,
+    epochs: usize,
+    lambda: f64,
+) -> Result<super::linear::LinearClassifier> {
+    use super::linear::{descriptor, jitter, LinearClassifier, JITTERS};
+    let mut samples = Vec::new();
+    for r in super::load_rows(db_dir)? {
+        let (w, h) = r.image.dimensions();
+        if r.class_id == BACKGROUND {
+            samples.push((r.class_id, descriptor(&r.image, r.roi)?));
+        } else {
+            for j in JITTERS {
+                samples.push((r.class_id, descriptor(&r.image, jitter(r.roi, j, w, h))?));
+            }
+        }
+    }
+    LinearClassifier::train_with(&samples, epochs, seed, lambda)
+}
