@@ -15,6 +15,11 @@ fn main() -> vehicle_vision::Result<()> {
     if std::env::args().nth(2).as_deref() == Some("--diagnose") {
         return diagnose(&dir);
     }
+    if std::env::args().nth(2).as_deref() == Some("--near") {
+        let a: Vec<String> = std::env::args().skip(3).collect();
+        let n = |i: usize| a[i].parse::<u32>().expect("a number");
+        return near(&dir, &a[0], (n(1), n(2), n(3) + 1, n(4) + 1));
+    }
     let gt = load_gt(&dir.join("gt.txt"))?;
     let frames: Vec<_> = frames_of(&dir, &gt)?
         .into_iter()
@@ -77,11 +82,25 @@ fn main() -> vehicle_vision::Result<()> {
 /// correlates at IoU >= 0.5 above the threshold, or suppressed by a better neighbour.
 #[allow(dead_code)]
 pub fn diagnose(dir: &std::path::Path) -> vehicle_vision::Result<()> {
-    use vehicle_vision::pipelines::signs::{suppress, SignDetector, SignParams};
+    use vehicle_vision::pipelines::signs::{SignDetector, SignParams};
     let ctx = vehicle_vision::Context::new(vehicle_vision::Backend::Cpu)?;
+    let env = |k: &str, d: f64| {
+        std::env::var(k)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(d)
+    };
+    let d = SignParams::default();
     let p = SignParams {
-        detect_threshold: 0.2,
-        ..Default::default()
+        detect_threshold: env("VV_FIT_THRESHOLD", 0.3),
+        border: env("VV_FIT_BORDER", d.border),
+        sigma: env("VV_FIT_SIGMA", d.sigma),
+        gate: env("VV_FIT_GATE", d.gate as f64) as u8,
+        red: vehicle_vision::cpu::color::RedParams {
+            hue_window: env("VV_FIT_HUE", d.red.hue_window as f64) as u8,
+            sat_min: env("VV_FIT_SAT", d.red.sat_min as f64) as u8,
+        },
+        ..d
     };
     let det = SignDetector::new(p)?;
     let gt = load_gt(&dir.join("gt.txt"))?;
@@ -94,7 +113,7 @@ pub fn diagnose(dir: &std::path::Path) -> vehicle_vision::Result<()> {
     for (file, signs) in &frames {
         let frame = Image::<[u8; 3]>::open_rgb(dir.join(file))?;
         let (cands, regions, _) = det.candidates(&ctx, &frame)?;
-        let kept_d = suppress(cands.clone(), 16, 0.1);
+        let (kept_d, _) = det.proposals(&ctx, &frame)?;
         for g in signs.iter().filter(|g| is_red(g.class_id)) {
             n += 1;
             let (cx, cy) = ((g.bbox.0 + g.bbox.2) / 4, (g.bbox.1 + g.bbox.3) / 4);
@@ -142,5 +161,78 @@ pub fn diagnose(dir: &std::path::Path) -> vehicle_vision::Result<()> {
             .map(|k| (best_scores[k * best_scores.len() / 10] * 100.0).round() / 100.0)
             .collect::<Vec<_>>()
     );
+    Ok(())
+}
+
+/// Prints the regions and candidates near one labelled box (`--near FILE X0 Y0 X1 Y1`).
+#[allow(dead_code)]
+pub fn near(
+    dir: &std::path::Path,
+    file: &str,
+    b: (u32, u32, u32, u32),
+) -> vehicle_vision::Result<()> {
+    use vehicle_vision::pipelines::signs::{SignDetector, SignParams};
+    let ctx = vehicle_vision::Context::new(vehicle_vision::Backend::Cpu)?;
+    let det = SignDetector::new(SignParams {
+        detect_threshold: 0.1,
+        ..Default::default()
+    })?;
+    let frame = Image::<[u8; 3]>::open_rgb(dir.join(file))?;
+    let (cands, regions, _) = det.candidates(&ctx, &frame)?;
+    let (cx, cy) = ((b.0 + b.2) / 4, (b.1 + b.3) / 4);
+    for r in &regions {
+        if (r.bbox.0..r.bbox.2).contains(&cx) && (r.bbox.1..r.bbox.3).contains(&cy) {
+            println!("region {:?} side {}", r.bbox, r.side);
+        }
+    }
+    {
+        use vehicle_vision::cpu::correlation::{match_template, Method};
+        use vehicle_vision::pipelines::signs::{grey_world, model, Shape};
+        let p = det.params();
+        let red = vehicle_vision::cpu::color::red_enhance(&grey_world(&frame)?, p.red)?;
+        let red1 = vehicle_vision::cpu::filter::pyr_down(&red)?;
+        let (x0, y0) = (b.0 / 2 - 8, b.1 / 2 - 8);
+        let (w, h) = ((b.2 - b.0) / 2 + 16, (b.3 - b.1) / 2 + 16);
+        let crop = Image::from_fn(w, h, |x, y| red1.get(x0 + x, y0 + y).unwrap())?;
+        for y in (0..h).step_by(2) {
+            let row: String = (0..w)
+                .step_by(1)
+                .map(|x| {
+                    let v = crop.get(x, y).unwrap();
+                    [' ', '.', ':', '+', '#'][(v as usize * 5 / 256).min(4)]
+                })
+                .collect();
+            println!("|{row}|");
+        }
+        for shape in [Shape::TriangleUp, Shape::Circle] {
+            for s in [17u32, 20, 24] {
+                let m = model(shape, s, p.border, p.sigma);
+                let r = match_template(&crop, &m, Method::CCoeffNormed, None)?;
+                let (i, v) = r
+                    .as_slice()
+                    .iter()
+                    .enumerate()
+                    .max_by_key(|e| *e.1)
+                    .unwrap();
+                println!(
+                    "{shape:?} {s}: best {:.2} at {:?}",
+                    *v as f64 / vehicle_vision::correlation::SCORE_ONE as f64,
+                    (i as u32 % r.width(), i as u32 / r.width())
+                );
+            }
+        }
+    }
+    let mut near: Vec<_> = cands.iter().filter(|d| iou(d.bbox(), b) > 0.2).collect();
+    near.sort_by(|a, b| b.score.total_cmp(&a.score));
+    for d in near.iter().take(15) {
+        println!(
+            "{:?} {:?} size {} score {:.2} iou {:.2}",
+            d.shape,
+            d.bbox(),
+            d.size,
+            d.score,
+            iou(d.bbox(), b)
+        );
+    }
     Ok(())
 }

@@ -94,18 +94,18 @@ impl Default for SignParams {
     fn default() -> Self {
         SignParams {
             sizes: vec![20, 24, 28, 34, 40, 48, 56, 68, 80, 96, 114, 136],
-            border: 0.14,
+            border: 0.08,
             sigma: 0.035,
-            detect_threshold: 0.5,
+            detect_threshold: 0.3,
             class_threshold: 0.35,
             red: RedParams {
-                hue_window: 14,
-                sat_min: 30,
+                hue_window: 18,
+                sat_min: 25,
             },
             achromatic: false,
             achromatic_threshold: 30,
             max_signs: 16,
-            gate: 30,
+            gate: 15,
             max_regions: 48,
             white_balance: true,
             size_bonus: 0.1,
@@ -755,7 +755,11 @@ impl SignDetector {
             let fits: Vec<&(Shape, u32, Template)> = self
                 .models
                 .iter()
-                .filter(|m| m.1 <= rw && m.1 <= rh && 4 * m.1 + 8 >= r.side)
+                // A component of one sign is no more than about four times the model (a ring
+                // with speckle around it); larger ones are clutter merged with anything.
+                .filter(|m| {
+                    m.1 <= rw && m.1 <= rh && (r.side > REGION_TILE || 4 * m.1 + 8 >= r.side)
+                })
                 .collect();
             if fits.is_empty() {
                 continue;
@@ -773,7 +777,10 @@ impl SignDetector {
         let mut cands = Vec::new();
         for (r, shape, s, rb) in jobs {
             let m = rb.wait()?;
-            for p in find_peaks(&m, Method::CCoeffNormed, thr, s / 2, 4) {
+            // A peak for each place a sign of this size could take, at least 4.
+            let (rw, rh) = (r.bbox.2 - r.bbox.0, r.bbox.3 - r.bbox.1);
+            let places = ((rw * rh) / (s * s)).clamp(4, 64) as usize;
+            for p in find_peaks(&m, Method::CCoeffNormed, thr, s / 2, places) {
                 cands.push(Detection {
                     x: 2 * (r.bbox.0 + p.x),
                     y: 2 * (r.bbox.1 + p.y),
@@ -799,7 +806,13 @@ impl SignDetector {
         let mut per_shape = Vec::new();
         for shape in [Shape::TriangleUp, Shape::TriangleDown, Shape::Circle] {
             let c: Vec<Detection> = cands.iter().filter(|d| d.shape == shape).cloned().collect();
-            per_shape.extend(suppress(c, MAX_CANDIDATES, self.params.size_bonus));
+            // Only near-duplicates go: the classifier picks among overlapping sizes.
+            per_shape.extend(suppress_where(
+                c,
+                MAX_CANDIDATES,
+                |d| d.score,
+                |a, b| iou(a.bbox(), b.bbox()) > PROPOSAL_IOU,
+            ));
         }
         if self.params.achromatic {
             per_shape.extend(self.achromatic(ctx, frame, &[])?);
@@ -968,7 +981,7 @@ pub fn suppress(cands: Vec<Detection>, max: usize, size_bonus: f64) -> Vec<Detec
 }
 
 /// The most candidates of one shape a frame that go on to the classifier.
-pub const MAX_CANDIDATES: usize = 24;
+pub const MAX_CANDIDATES: usize = 64;
 
 /// The shape of a GTSRB class's sign: danger signs are triangles pointing up, yield (13)
 /// points down, the other ids up to 42 are round (stop, 14, is an octagon, matched by the
@@ -982,13 +995,27 @@ pub fn class_shape(class_id: u32) -> Option<Shape> {
     }
 }
 
+/// Two proposals of one shape with boxes overlapping more than this (IoU) are one.
+pub const PROPOSAL_IOU: f64 = 0.5;
+
 /// Non-maximum suppression by `key` (larger first; ties: the earlier candidate): each
-/// candidate kept unless it claims the place of one kept before (see `overlaps`); at most
-/// `max` kept, returned in the order kept.
+/// candidate kept unless it claims the place of one kept before (IoU above 0.3, or the
+/// centre of either inside the other's box); at most `max` kept, returned in the order
+/// kept.
 pub fn suppress_by(
+    cands: Vec<Detection>,
+    max: usize,
+    key: impl Fn(&Detection) -> f64,
+) -> Vec<Detection> {
+    suppress_where(cands, max, key, overlaps)
+}
+
+/// [`suppress_by`] with the rule `same(kept, candidate)` for one place.
+pub fn suppress_where(
     mut cands: Vec<Detection>,
     max: usize,
     key: impl Fn(&Detection) -> f64,
+    same: impl Fn(&Detection, &Detection) -> bool,
 ) -> Vec<Detection> {
     let key: Vec<f64> = cands.iter().map(&key).collect();
     let mut order: Vec<usize> = (0..cands.len()).collect();
@@ -998,7 +1025,7 @@ pub fn suppress_by(
         if keep.len() >= max {
             break;
         }
-        if !keep.iter().any(|&k| overlaps(&cands[k], &cands[i])) {
+        if !keep.iter().any(|&k| same(&cands[k], &cands[i])) {
             keep.push(i);
         }
     }
