@@ -15,6 +15,15 @@ fn main() -> vehicle_vision::Result<()> {
     if std::env::args().nth(2).as_deref() == Some("--diagnose") {
         return diagnose(&dir);
     }
+    if std::env::args().nth(2).as_deref() == Some("--time") {
+        return time(
+            &dir,
+            std::env::args()
+                .nth(3)
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(20),
+        );
+    }
     if std::env::args().nth(2).as_deref() == Some("--near") {
         let a: Vec<String> = std::env::args().skip(3).collect();
         let n = |i: usize| a[i].parse::<u32>().expect("a number");
@@ -96,6 +105,7 @@ pub fn diagnose(dir: &std::path::Path) -> vehicle_vision::Result<()> {
         border: env("VV_FIT_BORDER", d.border),
         sigma: env("VV_FIT_SIGMA", d.sigma),
         gate: env("VV_FIT_GATE", d.gate as f64) as u8,
+        max_regions: env("VV_FIT_REGIONS", d.max_regions as f64) as usize,
         red: vehicle_vision::cpu::color::RedParams {
             hue_window: env("VV_FIT_HUE", d.red.hue_window as f64) as u8,
             sat_min: env("VV_FIT_SAT", d.red.sat_min as f64) as u8,
@@ -234,5 +244,35 @@ pub fn near(
             iou(d.bbox(), b)
         );
     }
+    Ok(())
+}
+
+/// Times the stages on the first `n` design frames (`--time N`).
+#[allow(dead_code)]
+pub fn time(dir: &std::path::Path, n: usize) -> vehicle_vision::Result<()> {
+    use std::time::Instant;
+    use vehicle_vision::pipelines::signs::{SignDatabase, SignDetector, SignParams};
+    let ctx = vehicle_vision::Context::new(vehicle_vision::Backend::Cpu)?;
+    let det = SignDetector::new(SignParams::default())?;
+    let db = SignDatabase::load("/tmp/db")?;
+    let gt = load_gt(&dir.join("gt.txt"))?;
+    let frames = frames_of(dir, &gt)?;
+    let (mut tc, mut tp, mut td, mut nc, mut nr) = (0.0, 0.0, 0.0, 0, 0);
+    for (file, _) in frames.iter().take(n) {
+        let frame = Image::<[u8; 3]>::open_rgb(dir.join(file))?;
+        let t = Instant::now();
+        let (c, r, _) = det.candidates(&ctx, &frame)?;
+        tc += t.elapsed().as_secs_f64();
+        nc += c.len();
+        nr += r.len();
+        let t = Instant::now();
+        det.proposals(&ctx, &frame)?;
+        tp += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        det.detect(&ctx, &frame, Some(&db))?;
+        td += t.elapsed().as_secs_f64();
+    }
+    let k = 1e3 / n as f64;
+    println!("candidates {:.1} ms ({} regions, {} candidates a frame), proposals {:.1} ms, detect {:.1} ms", tc * k, nr / n, nc / n, tp * k, td * k);
     Ok(())
 }

@@ -653,7 +653,7 @@ enum SignsCmd {
         /// Mine this many non-signs a frame with the detector and train the learned
         /// classifier (classifier.txt); 0 writes the crops only (the paper's correlation
         /// classifier).
-        #[arg(long, default_value_t = 20)]
+        #[arg(long, default_value_t = 30)]
         negatives: usize,
         /// Training passes of the learned classifier.
         #[arg(long, default_value_t = 30)]
@@ -687,6 +687,21 @@ struct SignTuneArgs {
     /// The suppression's bonus for larger models, score units per octave.
     #[arg(long)]
     size_bonus: Option<f64>,
+    /// The Gaussian sigma of the models' borders as a fraction of the side (0: sharp).
+    #[arg(long)]
+    sigma: Option<f64>,
+    /// The red enhancement's colour space (the paper compares the two).
+    #[arg(long, value_enum)]
+    space: Option<SpaceArg>,
+    /// No grey-world white balance before the red enhancement.
+    #[arg(long)]
+    no_white_balance: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SpaceArg {
+    Hsi,
+    NormalisedRgb,
 }
 
 impl SignTuneArgs {
@@ -709,6 +724,20 @@ impl SignTuneArgs {
         }
         if let Some(v) = self.size_bonus {
             p.size_bonus = v;
+        }
+        if let Some(v) = self.sigma {
+            p.sigma = v;
+        }
+        if let Some(v) = self.space {
+            p.space = match v {
+                SpaceArg::Hsi => vehicle_vision::pipelines::signs::RedSpace::Hsi,
+                SpaceArg::NormalisedRgb => {
+                    vehicle_vision::pipelines::signs::RedSpace::NormalisedRgb
+                }
+            };
+        }
+        if self.no_white_balance {
+            p.white_balance = false;
         }
         p
     }

@@ -28,8 +28,10 @@ use rand::SeedableRng;
 pub const SIDE: usize = 32;
 /// The class id of a database entry that is not a sign (a mined false detection).
 pub const BACKGROUND: u32 = 255;
-/// The descriptor's length: 324 HOG values and 32 colour values.
-pub const DIMS: usize = 9 * 36 + 32;
+/// The side of a HOG cell, px.
+pub const CELL: usize = 4;
+/// The descriptor's length: the HOG values (2x2-cell blocks of 9 bins) and 32 colour values.
+pub const DIMS: usize = (SIDE / CELL - 1) * (SIDE / CELL - 1) * 36 + 32;
 
 /// The descriptor of the box `(x0, y0, x1, y1)` (exclusive ends) of `rgb` (see the module
 /// docs).
@@ -97,7 +99,7 @@ pub fn descriptor(rgb: &Image<[u8; 3]>, bbox: (u32, u32, u32, u32)) -> Result<Ve
 }
 
 fn hog(img: &[f64], out: &mut Vec<f64>) {
-    let cells = SIDE / 8;
+    let cells = SIDE / CELL;
     let mut hist = vec![0f64; cells * cells * 9];
     for y in 0..SIDE {
         for x in 0..SIDE {
@@ -117,7 +119,7 @@ fn hog(img: &[f64], out: &mut Vec<f64>) {
             let f = pos - lo;
             let b0 = (lo as i64).rem_euclid(9) as usize;
             let b1 = (b0 + 1) % 9;
-            let c = (y / 8) * cells + x / 8;
+            let c = (y / CELL) * cells + x / CELL;
             hist[c * 9 + b0] += m * (1.0 - f);
             hist[c * 9 + b1] += m * f;
         }
@@ -361,7 +363,7 @@ impl LinearClassifier {
 }
 
 /// The L2 penalty of [`LinearClassifier::train`].
-pub const TRAIN_LAMBDA: f64 = 1e-3;
+pub const TRAIN_LAMBDA: f64 = 1e-2;
 
 /// The jitters of a labelled box used as training samples: `(dx, dy, scale)` with shifts as
 /// fractions of the box's side — what a detection box that found the sign may look like.

@@ -88,6 +88,18 @@ pub struct SignParams {
     /// The suppression's bonus for larger models, score units per octave of size (see
     /// [`suppress`]).
     pub size_bonus: f64,
+    /// The colour space of the red enhancement: the paper's HSI (default), or normalised
+    /// RGB (the paper's alternative, kept for the ablation; see [`red_normalised_rgb`]).
+    pub space: RedSpace,
+}
+
+/// The colour space of the red enhancement.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum RedSpace {
+    /// HSI: the `red_enhance` kernel (hue window, least saturation).
+    Hsi,
+    /// Normalised RGB on the host ([`red_normalised_rgb`]).
+    NormalisedRgb,
 }
 
 impl Default for SignParams {
@@ -97,7 +109,7 @@ impl Default for SignParams {
             border: 0.08,
             sigma: 0.035,
             detect_threshold: 0.3,
-            class_threshold: 0.35,
+            class_threshold: 0.5,
             red: RedParams {
                 hue_window: 18,
                 sat_min: 25,
@@ -106,9 +118,10 @@ impl Default for SignParams {
             achromatic_threshold: 30,
             max_signs: 16,
             gate: 15,
-            max_regions: 48,
+            max_regions: 32,
             white_balance: true,
             size_bonus: 0.1,
+            space: RedSpace::Hsi,
         }
     }
 }
@@ -623,11 +636,33 @@ pub struct Region {
     pub side: u32,
 }
 
+/// Model sides on the frame above this (px) are correlated on the quarter-resolution red
+/// map, the rest on the half-resolution one.
+pub const QUARTER_FROM: u32 = 40;
+
+/// A drawn model.
+#[derive(Debug, Clone)]
+struct ModelEntry {
+    shape: Shape,
+    /// 1: the half-resolution map, 2: the quarter-resolution one.
+    level: u32,
+    /// The side on its map, px.
+    side: u32,
+    template: Template,
+}
+
+impl ModelEntry {
+    /// The side on the half-resolution map, px.
+    fn half_side(&self) -> u32 {
+        self.side << (self.level - 1)
+    }
+}
+
 /// The traffic-sign detector (see the module docs). Models are drawn once.
 pub struct SignDetector {
     params: SignParams,
-    /// `(shape, half-resolution side, template)`, triangles first, large to small.
-    models: Vec<(Shape, u32, Template)>,
+    /// Triangles first, large to small.
+    models: Vec<ModelEntry>,
 }
 
 impl SignDetector {
@@ -640,8 +675,15 @@ impl SignDetector {
         sizes.dedup();
         for shape in [Shape::TriangleUp, Shape::TriangleDown, Shape::Circle] {
             for &s in &sizes {
-                let m = model(shape, s / 2, params.border, params.sigma);
-                models.push((shape, s / 2, Template::new(&m, None)?));
+                let level = if s > QUARTER_FROM { 2 } else { 1 };
+                let side = s >> level;
+                let m = model(shape, side, params.border, params.sigma);
+                models.push(ModelEntry {
+                    shape,
+                    level,
+                    side,
+                    template: Template::new(&m, None)?,
+                });
             }
         }
         Ok(SignDetector { params, models })
@@ -660,7 +702,7 @@ impl SignDetector {
     pub fn regions(&self, gate: &Image<u8>) -> Vec<Region> {
         let (w, h) = gate.dimensions();
         let (_, blobs) = baseline::blobs(gate);
-        let smallest = self.models.iter().map(|m| m.1).min().unwrap_or(1);
+        let smallest = self.models.iter().map(|m| m.half_side()).min().unwrap_or(1);
         let mut blobs: Vec<_> = blobs
             .into_iter()
             .filter(|b| (b.bbox.2 - b.bbox.0).max(b.bbox.3 - b.bbox.1) + 2 >= smallest / 2)
@@ -691,8 +733,22 @@ impl SignDetector {
                 }
                 v
             };
+            let tiled = x1 - x0 > REGION_TILE || y1 - y0 > REGION_TILE;
             for &(ty0, ty1) in &tiles(y0, y1) {
                 for &(tx0, tx1) in &tiles(x0, x1) {
+                    // A tile of a large component is kept where the gate holds at least the
+                    // ring of the smallest model.
+                    let lit: usize = (ty0..ty1)
+                        .map(|y| {
+                            gate.row(y)[tx0 as usize..tx1 as usize]
+                                .iter()
+                                .filter(|&&v| v > 0)
+                                .count()
+                        })
+                        .sum();
+                    if tiled && lit < 3 * smallest as usize {
+                        continue;
+                    }
                     out.push(Region {
                         bbox: (tx0, ty0, tx1, ty1),
                         side,
@@ -712,7 +768,7 @@ impl SignDetector {
     ) -> Result<(Vec<Detection>, Vec<Region>, Image<u8>)> {
         crate::image::ensure_not_empty("frame", frame)?;
         let (w, h) = frame.dimensions();
-        let smallest = self.models.iter().map(|m| m.1).min().unwrap_or(1);
+        let smallest = self.models.iter().map(|m| m.half_side()).min().unwrap_or(1);
         if w / 2 < smallest || h / 2 < smallest {
             return Err(Error::invalid(
                 "frame",
@@ -722,15 +778,24 @@ impl SignDetector {
         // Submission 1: the red map at half resolution, its gate mask, the grey frame.
         let mut rec = ctx.recorder();
         let f = rec.upload(frame)?;
-        let balanced;
-        let fb = if self.params.white_balance {
-            balanced = grey_world(frame)?;
-            rec.upload(&balanced)?
+        let balanced = if self.params.white_balance {
+            Some(grey_world(frame)?)
         } else {
-            f.clone()
+            None
         };
-        let red = rec.red_enhance(&fb, self.params.red)?;
+        let fb = match &balanced {
+            Some(b) => rec.upload(b)?,
+            None => f.clone(),
+        };
+        let red = match self.params.space {
+            RedSpace::Hsi => rec.red_enhance(&fb, self.params.red)?,
+            RedSpace::NormalisedRgb => rec.upload(&red_normalised_rgb(
+                balanced.as_ref().unwrap_or(frame),
+                self.params.red.sat_min,
+            )?)?,
+        };
         let red1 = rec.pyr_down(&red)?;
+        let red2 = rec.pyr_down(&red1)?;
         let gate = rec.in_range_gray(&red1, self.params.gate, 255)?;
         let gate = rec.dilate(
             &gate,
@@ -738,53 +803,69 @@ impl SignDetector {
             1,
         )?;
         let gray = rec.rgb_to_gray(&f)?;
-        let (red_rb, gate_rb, gray_rb) = (
+        let (red_rb, red2_rb, gate_rb, gray_rb) = (
             rec.readback::<u8>(&red1)?,
+            rec.readback::<u8>(&red2)?,
             rec.readback::<u8>(&gate)?,
             rec.readback::<u8>(&gray)?,
         );
         rec.submit()?;
-        let (red1, gate) = (red_rb.wait()?, gate_rb.wait()?);
+        let (red1, red2, gate) = (red_rb.wait()?, red2_rb.wait()?, gate_rb.wait()?);
         let regions = self.regions(&gate);
-        // Submission 2: every fitting model on every region of the red map.
+        // Submission 2: every fitting model on every region of its map.
         let mut rec = ctx.recorder();
         let mut jobs = Vec::new();
         for r in &regions {
-            let (x0, y0, x1, y1) = r.bbox;
-            let (rw, rh) = (x1 - x0, y1 - y0);
-            let fits: Vec<&(Shape, u32, Template)> = self
-                .models
-                .iter()
-                // A component of one sign is no more than about four times the model (a ring
-                // with speckle around it); larger ones are clutter merged with anything.
-                .filter(|m| {
-                    m.1 <= rw && m.1 <= rh && (r.side > REGION_TILE || 4 * m.1 + 8 >= r.side)
-                })
-                .collect();
-            if fits.is_empty() {
-                continue;
-            }
-            let crop = Image::from_fn(rw, rh, |x, y| red1.get(x0 + x, y0 + y).unwrap())?;
-            let d = rec.upload(&crop)?;
-            let ts: Vec<Template> = fits.iter().map(|m| m.2.clone()).collect();
-            let maps = rec.match_templates(&d, &ts, Method::CCoeffNormed)?;
-            for (m, map) in fits.iter().zip(maps) {
-                jobs.push((*r, m.0, m.1, rec.readback::<i32>(&map)?));
+            for (level, map) in [(1u32, &red1), (2, &red2)] {
+                let sh = level - 1;
+                let x0 = r.bbox.0 >> sh;
+                let y0 = r.bbox.1 >> sh;
+                let x1 = r.bbox.2.div_ceil(1 << sh).min(map.width());
+                let y1 = r.bbox.3.div_ceil(1 << sh).min(map.height());
+                let (rw, rh) = (x1 - x0, y1 - y0);
+                let fits: Vec<&ModelEntry> = self
+                    .models
+                    .iter()
+                    // A component of one sign is no more than about four times the model (a
+                    // ring with speckle around it); larger ones are clutter merged with
+                    // anything.
+                    .filter(|m| {
+                        m.level == level
+                            && m.side <= rw
+                            && m.side <= rh
+                            && (r.side > REGION_TILE || 4 * m.half_side() + 8 >= r.side)
+                    })
+                    .collect();
+                if fits.is_empty() {
+                    continue;
+                }
+                let crop = Image::from_fn(rw, rh, |x, y| map.get(x0 + x, y0 + y).unwrap())?;
+                let d = rec.upload(&crop)?;
+                let ts: Vec<Template> = fits.iter().map(|m| m.template.clone()).collect();
+                let maps = rec.match_templates(&d, &ts, Method::CCoeffNormed)?;
+                for (m, sm) in fits.iter().zip(maps) {
+                    jobs.push((
+                        (x0, y0, rw, rh),
+                        level,
+                        m.shape,
+                        m.side,
+                        rec.readback::<i32>(&sm)?,
+                    ));
+                }
             }
         }
         rec.submit()?;
         let thr = (self.params.detect_threshold * SCORE_ONE as f64).ceil() as i32;
         let mut cands = Vec::new();
-        for (r, shape, s, rb) in jobs {
+        for ((x0, y0, rw, rh), level, shape, s, rb) in jobs {
             let m = rb.wait()?;
             // A peak for each place a sign of this size could take, at least 4.
-            let (rw, rh) = (r.bbox.2 - r.bbox.0, r.bbox.3 - r.bbox.1);
             let places = ((rw * rh) / (s * s)).clamp(4, 64) as usize;
             for p in find_peaks(&m, Method::CCoeffNormed, thr, s / 2, places) {
                 cands.push(Detection {
-                    x: 2 * (r.bbox.0 + p.x),
-                    y: 2 * (r.bbox.1 + p.y),
-                    size: 2 * s,
+                    x: (x0 + p.x) << level,
+                    y: (y0 + p.y) << level,
+                    size: s << level,
                     shape,
                     channel: Channel::Red,
                     score: p.score as f64 / SCORE_ONE as f64,
@@ -869,12 +950,22 @@ impl SignDetector {
         let a = rec.achromatic_mask(&f, self.params.achromatic_threshold)?;
         let a1 = rec.pyr_down(&a)?;
         let (w, h) = a1.dimensions();
-        let circles: Vec<&(Shape, u32, Template)> = self
+        let circles: Vec<(u32, Template)> = self
             .models
             .iter()
-            .filter(|m| m.0 == Shape::Circle && m.1 <= w && m.1 <= h)
-            .collect();
-        let ts: Vec<Template> = circles.iter().map(|m| m.2.clone()).collect();
+            .filter(|m| m.shape == Shape::Circle && m.half_side() <= w && m.half_side() <= h)
+            .map(|m| {
+                let s = m.half_side();
+                Ok((
+                    s,
+                    Template::new(
+                        &model(Shape::Circle, s, self.params.border, self.params.sigma),
+                        None,
+                    )?,
+                ))
+            })
+            .collect::<Result<_>>()?;
+        let ts: Vec<Template> = circles.iter().map(|m| m.1.clone()).collect();
         let maps = rec.match_templates(&a1, &ts, Method::CCoeffNormed)?;
         let rbs = maps
             .iter()
@@ -889,13 +980,13 @@ impl SignDetector {
                 &map,
                 Method::CCoeffNormed,
                 thr,
-                m.1 / 2,
+                m.0 / 2,
                 self.params.max_signs,
             ) {
                 let d = Detection {
                     x: 2 * p.x,
                     y: 2 * p.y,
-                    size: 2 * m.1,
+                    size: 2 * m.0,
                     shape: Shape::Circle,
                     channel: Channel::Achromatic,
                     score: p.score as f64 / SCORE_ONE as f64,
@@ -912,6 +1003,30 @@ impl SignDetector {
             self.params.size_bonus,
         ))
     }
+}
+
+/// The normalised-RGB red enhancement of the ablation: `255 (R - max(G, B)) / (R + G + B)`
+/// (integer division) where that is at least `min`, else 0.
+pub fn red_normalised_rgb(frame: &Image<[u8; 3]>, min: u8) -> Result<Image<u8>> {
+    crate::image::ensure_not_empty("frame", frame)?;
+    Image::from_vec(
+        frame.width(),
+        frame.height(),
+        frame
+            .as_slice()
+            .iter()
+            .map(|p| {
+                let (r, g, b) = (p[0] as u32, p[1] as u32, p[2] as u32);
+                let d = r.saturating_sub(g.max(b));
+                let v = (255 * d).checked_div(r + g + b).unwrap_or(0);
+                if v >= min as u32 {
+                    v as u8
+                } else {
+                    0
+                }
+            })
+            .collect(),
+    )
 }
 
 /// Grey-world white balance: each channel scaled by `mean grey / mean of the channel` (the
