@@ -520,3 +520,192 @@ fn bad_input_is_refused() {
         .unwrap()
         .is_empty());
 }
+
+fn gtsdb() -> Option<std::path::PathBuf> {
+    Some(require_data("signs")?.join("traffic_sign_gtsdb"))
+}
+
+/// A database of the design half of GTSDB (every `step`-th frame mined for non-signs)
+/// plus the GTSRB crops, with its learned classifier, in a fresh temporary folder.
+fn design_database(
+    dir: &std::path::Path,
+    step: usize,
+    tag: &str,
+) -> (std::path::PathBuf, SignDatabase) {
+    use vehicle_vision::pipelines::signs::eval::*;
+    let gt = load_gt(&dir.join("gt.txt")).unwrap();
+    let frames: Vec<_> = frames_of(dir, &gt)
+        .unwrap()
+        .into_iter()
+        .filter(|(f, _)| Half::of(f) == Half::Design)
+        .step_by(step)
+        .collect();
+    let out = std::env::temp_dir().join(format!("vv-signs-db-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let ctx = Context::cpu();
+    let det = SignDetector::new(SignParams::default()).unwrap();
+    let miner = Miner {
+        ctx: &ctx,
+        detector: &det,
+        per_frame: 30,
+    };
+    let n = write_database(
+        dir,
+        &frames,
+        |_| true,
+        Some(&miner),
+        gtsrb().as_deref(),
+        &out,
+    )
+    .unwrap();
+    assert!(n > 300, "{n} entries");
+    let c = train_classifier(&out, 1).unwrap();
+    std::fs::write(out.join(CLASSIFIER_FILE), c.to_text()).unwrap();
+    let db = SignDatabase::load(&out).unwrap();
+    assert_eq!(db.classifier(), Classifier::Linear);
+    assert_eq!(
+        db.linear(),
+        Some(&c),
+        "the classifier reads back bit for bit"
+    );
+    (out, db)
+}
+
+/// The CI slice of `vv signs eval`: a database from half of the design frames, every
+/// third frame of the report half. Floors a little under what this slice reaches (see the
+/// issue's note for the full run).
+#[test]
+fn gtsdb_report_slice_beats_the_baseline() {
+    use vehicle_vision::pipelines::signs::baseline::Baseline;
+    use vehicle_vision::pipelines::signs::eval::*;
+    let Some(dir) = gtsdb() else {
+        return;
+    };
+    let (out, db) = design_database(&dir, 2, "slice");
+    let gt = load_gt(&dir.join("gt.txt")).unwrap();
+    let frames: Vec<_> = frames_of(&dir, &gt)
+        .unwrap()
+        .into_iter()
+        .filter(|(f, _)| Half::of(f) == Half::Report)
+        .step_by(3)
+        .collect();
+    let ctx = Context::cpu();
+    let det = SignDetector::new(SignParams::default()).unwrap();
+    let base = Baseline::default();
+    let mut sum = Summary::new(2);
+    for (file, signs) in &frames {
+        let frame = Image::<[u8; 3]>::open_rgb(dir.join(file)).unwrap();
+        let found = det.detect(&ctx, &frame, Some(&db)).unwrap();
+        let bfound = base
+            .detect(&ctx, &frame, Some(&db), det.params().class_threshold)
+            .unwrap();
+        sum.add(0, file, signs, &found);
+        sum.add(1, file, signs, &bfound);
+    }
+    let (d, b) = (&sum.report[0], &sum.report[1]);
+    eprintln!("{}", sum.table(&["detector", "baseline"]));
+    std::fs::remove_dir_all(&out).unwrap();
+    assert_eq!(d.frames, 50);
+    assert!(d.red().0 >= 30, "{} red signs in the slice", d.red().0);
+    assert!(d.recall() >= RECALL_FLOOR, "recall {:.3}", d.recall());
+    assert!(
+        d.false_per_frame() <= FALSE_CEILING,
+        "false {:.3}",
+        d.false_per_frame()
+    );
+    assert!(d.top1() >= TOP1_FLOOR, "top-1 {:.3}", d.top1());
+    assert!(
+        d.recall() >= b.recall() + 0.15,
+        "detector {:.3} vs baseline {:.3}",
+        d.recall(),
+        b.recall()
+    );
+}
+
+/// The slice reached recall 0.629, 0.28 false detections a frame and top-1 0.50 (baseline
+/// recall 0.371) on this machine when the floors were set.
+const RECALL_FLOOR: f64 = 0.58;
+const FALSE_CEILING: f64 = 0.36;
+const TOP1_FLOOR: f64 = 0.42;
+
+/// The real frames on every backend: the same proposals (the correlation kernels on the
+/// regions of the red map) and the same classified detections (the paper's correlation
+/// classifier, also a kernel), on the part of two GTSDB scenes that holds their signs.
+#[test]
+fn gtsdb_frames_give_the_same_detections_on_every_backend() {
+    let (Some(dir), Some(g)) = (gtsdb(), gtsrb()) else {
+        return;
+    };
+    let db = SignDatabase::load(&g).unwrap();
+    let det = SignDetector::new(SignParams::default()).unwrap();
+    for (file, (x0, y0, w, h)) in [
+        ("00300.jpg", (560, 340, 360, 200)),
+        ("00301.jpg", (960, 200, 260, 220)),
+    ] {
+        let full = Image::<[u8; 3]>::open_rgb(dir.join(file)).unwrap();
+        let frame = Image::from_fn(w, h, |x, y| full.get(x0 + x, y0 + y).unwrap()).unwrap();
+        let (want_p, _) = det.proposals(&Context::cpu(), &frame).unwrap();
+        let want = det.detect(&Context::cpu(), &frame, Some(&db)).unwrap();
+        assert!(want_p.len() >= 2, "{file}: {} proposals", want_p.len());
+        for ctx in gpu_contexts() {
+            let (p, _) = det.proposals(ctx, &frame).unwrap();
+            assert_eq!(p, want_p, "{file} proposals on {}", ctx.adapter_info());
+            assert_eq!(
+                det.detect(ctx, &frame, Some(&db)).unwrap(),
+                want,
+                "{file} on {}",
+                ctx.adapter_info()
+            );
+        }
+    }
+}
+
+#[test]
+fn gtsdb_bad_input_is_named() {
+    use vehicle_vision::pipelines::signs::eval::*;
+    // A grey frame has no red: a defined empty result, not an error.
+    let det = SignDetector::new(SignParams::default()).unwrap();
+    let grey = Image::<[u8; 3]>::from_fn(400, 300, |x, y| {
+        let v = ((x * 7 + y * 3) % 256) as u8;
+        [v, v, v]
+    })
+    .unwrap();
+    assert!(det.detect(&Context::cpu(), &grey, None).unwrap().is_empty());
+    // Ground truth: a malformed row names its line; a box outside the frame names the sign.
+    let tmp = std::env::temp_dir().join(format!("vv-signs-gt-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    std::fs::write(tmp.join("gt.txt"), "a.png;1;1;9;9;2\na.png;1;1;x;9;2\n").unwrap();
+    let e = load_gt(&tmp.join("gt.txt")).unwrap_err().to_string();
+    assert!(e.contains("gt.txt:2"), "{e}");
+    let gt = parse_gt("a.png;1;1;9;9;2\n").unwrap();
+    assert!(check_boxes(&gt, 8, 8).is_err());
+    assert!(check_boxes(&gt, 10, 10).is_ok());
+    // A row naming a frame that is not in the folder.
+    Image::<[u8; 3]>::filled(20, 20, [0, 0, 0])
+        .unwrap()
+        .save(tmp.join("b.png"))
+        .unwrap();
+    let e = frames_of(&tmp, &gt).unwrap_err().to_string();
+    assert!(e.contains("a.png"), "{e}");
+    // A database row whose image is missing names the line and the file.
+    std::fs::write(
+        tmp.join("labels.csv"),
+        "Filename;Width;Height;Roi.X1;Roi.Y1;Roi.X2;Roi.Y2;ClassId\nb.png;20;20;1;1;18;18;3\ngone.png;20;20;1;1;18;18;3\n",
+    )
+    .unwrap();
+    let e = SignDatabase::load(&tmp).unwrap_err().to_string();
+    assert!(e.contains("labels.csv:3") && e.contains("gone.png"), "{e}");
+    // A corrupt learned classifier is an error, not a silent fallback.
+    std::fs::write(
+        tmp.join("labels.csv"),
+        "Filename;Width;Height;Roi.X1;Roi.Y1;Roi.X2;Roi.Y2;ClassId\nb.png;20;20;1;1;18;18;3\n",
+    )
+    .unwrap();
+    std::fs::write(
+        tmp.join(CLASSIFIER_FILE),
+        "vehicle-vision sign classifier v1 3\n",
+    )
+    .unwrap();
+    assert!(SignDatabase::load(&tmp).is_err());
+    std::fs::remove_dir_all(&tmp).unwrap();
+}

@@ -628,6 +628,10 @@ enum SignsCmd {
         /// List the missed signs and the false detections of both methods.
         #[arg(long)]
         failures: bool,
+        /// Classify with the paper's correlation classifier even when the database has a
+        /// learned one.
+        #[arg(long)]
+        correlation: bool,
         #[command(flatten)]
         tune: SignTuneArgs,
         #[command(flatten)]
@@ -2162,6 +2166,7 @@ fn signs(cmd: SignsCmd) -> Result<()> {
             json,
             draw,
             failures,
+            correlation,
             tune,
             backend,
         } => {
@@ -2175,7 +2180,13 @@ fn signs(cmd: SignsCmd) -> Result<()> {
                 .filter(|(f, _)| half.admits(f))
                 .step_by(every)
                 .collect();
-            let db = db.map(SignDatabase::load).transpose()?;
+            let db = db.map(SignDatabase::load).transpose()?.map(|d| {
+                if correlation {
+                    d.with_linear(None)
+                } else {
+                    d
+                }
+            });
             let det = SignDetector::new(tune.params())?;
             let base = Baseline::default();
             if let Some(d) = &draw {

@@ -1,4 +1,4 @@
-//! PISALA's evaluation procedure (Section 4) on the synthetic [`rig`](super::rig): scoring,
+//! PISALA's evaluation procedure (Section 4) on the synthetic [`rig`]: scoring,
 //! the robustness/accuracy tables (Tables 1-2), and the calibration-sensitivity maps
 //! (Figures 9-10).
 //!

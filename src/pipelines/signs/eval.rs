@@ -15,7 +15,6 @@
 //! The shared frames are split by number into a *design* half (to fit thresholds) and a
 //! *report* half ([`Half`]); `vv signs eval` prints both.
 
-use super::linear::BACKGROUND;
 use super::Detection;
 use crate::{Error, Result};
 use std::collections::BTreeMap;
@@ -488,9 +487,10 @@ impl Summary {
     }
 }
 
-/// How `vv signs db` mines non-signs: the detector whose [`proposals`] on the admitted
-/// frames overlap no labelled sign (IoU < 0.3) become [`BACKGROUND`] entries, the
-/// `per_frame` best by correlation.
+/// How `vv signs db` mines entries with the detector: its [`proposals`] on the admitted
+/// frames that overlap no labelled sign (IoU < 0.3) become [`BACKGROUND`](super::linear::BACKGROUND) entries, the
+/// `per_frame` best by correlation, and those that found a sign (IoU >= 0.5) become entries
+/// of its class (the boxes the detector really gives).
 ///
 /// [`proposals`]: super::SignDetector::proposals
 pub struct Miner<'a> {
@@ -500,6 +500,11 @@ pub struct Miner<'a> {
     pub detector: &'a super::SignDetector,
     /// Most negatives a frame.
     pub per_frame: usize,
+}
+
+/// `b` clamped to a `w x h` frame.
+fn clamp_box(b: (u32, u32, u32, u32), w: u32, h: u32) -> (u32, u32, u32, u32) {
+    (b.0.min(w - 1), b.1.min(h - 1), b.2.min(w), b.3.min(h))
 }
 
 /// A crop of `frame` around `b` with a margin of `m` px each side (clamped), as a database
@@ -542,7 +547,10 @@ pub fn write_database(
     let io = |p: &Path, e: std::io::Error| Error::Io(format!("{}: {e}", p.display()));
     std::fs::create_dir_all(out.join("gtsdb")).map_err(|e| io(out, e))?;
     std::fs::create_dir_all(out.join("negatives")).map_err(|e| io(out, e))?;
-    let mut csv = String::from("Filename;Width;Height;Roi.X1;Roi.Y1;Roi.X2;Roi.Y2;ClassId\n");
+    std::fs::create_dir_all(out.join("proposals")).map_err(|e| io(out, e))?;
+    let header = "Filename;Width;Height;Roi.X1;Roi.Y1;Roi.X2;Roi.Y2;ClassId\n";
+    let mut csv = String::from(header);
+    let mut mined = String::from(header);
     let mut n = 0;
     for (file, signs) in frames.iter().filter(|(f, _)| admit(f)) {
         if signs.is_empty() && mine.is_none() {
@@ -560,13 +568,25 @@ pub fn write_database(
         }
         if let Some(m) = mine {
             let (mut props, _) = m.detector.proposals(m.ctx, &frame)?;
+            // Proposals that found a sign are entries of its class too: the boxes the
+            // detector really gives, a little off the labelled one.
+            let mut k = 0;
+            for d in &props {
+                let b = clamp_box(d.bbox(), frame.width(), frame.height());
+                let Some(g) = signs.iter().find(|g| super::iou(b, g.bbox) >= 0.5) else {
+                    continue;
+                };
+                let (crop, row) = crop_row(&frame, b, ((b.2 - b.0) / 4).max(2), g.class_id)?;
+                let name = format!("proposals/{stem}_{k}.png");
+                k += 1;
+                crop.save(out.join(&name))?;
+                mined.push_str(&format!("{name};{row}\n"));
+                n += 1;
+            }
             props.retain(|d| signs.iter().all(|g| super::iou(d.bbox(), g.bbox) < 0.3));
             props.sort_by(|a, b| b.score.total_cmp(&a.score));
             for (k, d) in props.iter().take(m.per_frame).enumerate() {
-                let b = d.bbox();
-                let (b2, _) = (b.2.min(frame.width()), ());
-                let b3 = b.3.min(frame.height());
-                let b = (b.0, b.1, b2, b3);
+                let b = clamp_box(d.bbox(), frame.width(), frame.height());
                 let (crop, row) = crop_row(
                     &frame,
                     b,
@@ -575,7 +595,7 @@ pub fn write_database(
                 )?;
                 let name = format!("negatives/{stem}_{k}.png");
                 crop.save(out.join(&name))?;
-                csv.push_str(&format!("{name};{row}\n"));
+                mined.push_str(&format!("{name};{row}\n"));
                 n += 1;
             }
         }
@@ -603,12 +623,20 @@ pub fn write_database(
     }
     let p = out.join("labels.csv");
     std::fs::write(&p, csv).map_err(|e| io(&p, e))?;
+    if mine.is_some() {
+        let p = out.join(MINED_FILE);
+        std::fs::write(&p, mined).map_err(|e| io(&p, e))?;
+    }
     Ok(n)
 }
 
-/// Trains the learned classifier on a database folder: every sign row at each of the
-/// [`JITTERS`](super::linear::JITTERS), every [`BACKGROUND`] row as it is; 30 epochs, seed
-/// `seed`.
+/// The rows the [`Miner`] wrote (same format as `labels.csv`): training samples of the
+/// learned classifier, not entries of the correlation classifier.
+pub const MINED_FILE: &str = "mined.csv";
+
+/// Trains the learned classifier on a database folder: every row of `labels.csv` at each
+/// of the [`JITTERS`](super::linear::JITTERS), every row of [`MINED_FILE`] (mined non-signs
+/// and detector boxes on signs) as it is; 30 epochs, seed `seed`.
 pub fn train_classifier(db_dir: &Path, seed: u64) -> Result<super::linear::LinearClassifier> {
     train_classifier_with(db_dir, seed, 30, super::linear::TRAIN_LAMBDA)
 }
@@ -624,12 +652,13 @@ pub fn train_classifier_with(
     let mut samples = Vec::new();
     for r in super::load_rows(db_dir)? {
         let (w, h) = r.image.dimensions();
-        if r.class_id == BACKGROUND {
+        for j in JITTERS {
+            samples.push((r.class_id, descriptor(&r.image, jitter(r.roi, j, w, h))?));
+        }
+    }
+    if db_dir.join(MINED_FILE).exists() {
+        for r in super::load_rows_from(db_dir, MINED_FILE)? {
             samples.push((r.class_id, descriptor(&r.image, r.roi)?));
-        } else {
-            for j in JITTERS {
-                samples.push((r.class_id, descriptor(&r.image, jitter(r.roi, j, w, h))?));
-            }
         }
     }
     LinearClassifier::train_with(&samples, epochs, seed, lambda)

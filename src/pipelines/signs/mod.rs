@@ -1,23 +1,59 @@
-//! IVVI's traffic-sign detector and classifier (seed 002, Section 6) on the correlation
-//! family.
+//! IVVI's traffic-sign detector and classifier (seed 002, Section 6), fitted on real road
+//! scenes (GTSDB, see [`eval`]).
 //!
-//! **Detection.** Models of the sign borders — circles, triangles point up, triangles point
-//! down (yield) — at a range of sizes, drawn on the host with a Gaussian cross-section at the
-//! border (the seed found fuzzy borders better than sharp ones), are correlated
-//! (`TM_CCOEFF_NORMED`, all models in one submission) with the red-enhanced image (warning and
-//! prohibition signs: red borders) and, for circles, with the achromatic mask
-//! (end-of-prohibition signs: no red). Triangles are taken first, then circles, from the largest
-//! size to the smallest; a place already claimed by a larger or earlier model is skipped (a
-//! circle fits inside a triangle).
+//! ```no_run
+//! use vehicle_vision::pipelines::signs::{SignDatabase, SignDetector, SignParams};
+//! use vehicle_vision::{Backend, Context, Image};
+//! # fn main() -> vehicle_vision::Result<()> {
+//! let ctx = Context::new(Backend::Auto)?;
+//! // A folder written by `vv signs db` (crops, mined non-signs, the learned classifier).
+//! let db = SignDatabase::load("signs-db")?;
+//! let det = SignDetector::new(SignParams::default())?;
+//! let frame = Image::<[u8; 3]>::open_rgb("00450.jpg")?;
+//! for d in det.detect(&ctx, &frame, Some(&db))? {
+//!     println!("{:?} at {:?}: class {:?}", d.shape, d.bbox(), d.class.map(|c| c.class_id));
+//! }
+//! # Ok(())
+//! # }
+//! ```
 //!
-//! **Classification.** The detected region is converted to grey, reduced by integer area
-//! averaging to [`PATCH`]² (the box enlarged by a margin, so that the database entry can
-//! shift by ± [`SHIFT`] px), and correlated with every database entry ([`ENTRY`]² grey
-//! patches, the same normalisation) in one submission; the best entry gives the class and
-//! its score the confidence; below the threshold the sign is rejected.
+//! The stages, the paper's first, with what was added and why (figures on GTSDB's design
+//! half, where they were fitted):
+//!
+//! 1. **Colour.** [`grey_world`] white balance (added: dusk and overcast frames turn blue
+//!    and their dim red borders magenta; without it the report-half recall falls from 62%
+//!    to 55%), then the paper's HSI red enhancement (`red_enhance` kernel: the saturation
+//!    where the hue is within ±36° of red and the saturation at least 25), reduced to half
+//!    and quarter resolution (`pyr_down`). The paper's normalised-RGB alternative is
+//!    [`RedSpace::NormalisedRgb`].
+//! 2. **Regions** (added, for speed): the 8-connected components of the dilated gate mask
+//!    (half-resolution red at least [`SignParams::gate`]) give [`Region`]s; every sign has
+//!    red, so the correlation need not run over the whole frame.
+//! 3. **Models.** Circles, triangles pointing up and down, with a Gaussian cross-section at
+//!    the border ([`model`]), 12 sizes of 20..=136 px on the frame: those up to
+//!    [`QUARTER_FROM`] on the half-resolution map, larger ones on the quarter-resolution
+//!    one; `TM_CCOEFF_NORMED` on each region (all regions and models in one submission).
+//! 4. **Suppression across shapes and sizes.** A part of a large sign matches a small model
+//!    well (a triangle's corner, an arc of a ring), which is why the paper takes large
+//!    models first; here each shape keeps its distinct places ([`proposals`]), and shapes
+//!    and sizes then compete by the classifier's confidence ([`suppress_by`]); without a
+//!    database by correlation plus a bonus for size ([`suppress`]).
+//! 5. **Verification and classification.** With a learned classifier in the database
+//!    ([`linear`]: HOG and colour, softmax over the classes and "not a sign", trained by
+//!    `vv signs db` on the design half with mined non-signs), a proposal is kept when the
+//!    probability that it is a sign reaches [`SignParams::class_threshold`] and its class has
+//!    the shape of its model ([`class_shape`]). Without one, the paper's classifier: the grey
+//!    patch reduced by area averaging to [`PATCH`]² and correlated with every database
+//!    entry ([`ENTRY`]², ± [`SHIFT`] px) in one submission.
+//!
+//! Kernels run on the chosen backend and give the same bits everywhere; the regions, the
+//! suppression and the learned classifier are host code (the same on every backend).
+//! Three submissions a frame: colour, correlations, and (the paper's classifier) patches.
 //!
 //! **Speed supervisor.** Given the recognised signs and the vehicle's speed, it reports a
 //! speed over the last limit seen and a warning sign passed while above a threshold speed.
+//!
+//! [`proposals`]: SignDetector::proposals
 
 pub mod baseline;
 pub mod eval;
@@ -109,7 +145,7 @@ impl Default for SignParams {
             border: 0.08,
             sigma: 0.035,
             detect_threshold: 0.3,
-            class_threshold: 0.5,
+            class_threshold: 0.6,
             red: RedParams {
                 hue_window: 18,
                 sat_min: 25,
@@ -529,7 +565,12 @@ pub struct LabelledImage {
 /// Every row of a GTSRB-format folder with its image (see [`SignDatabase::load`]); a missing
 /// image or a malformed row is an error naming the line.
 pub fn load_rows(dir: &Path) -> Result<Vec<LabelledImage>> {
-    let csv = dir.join("labels.csv");
+    load_rows_from(dir, "labels.csv")
+}
+
+/// [`load_rows`] of another file of rows in the folder.
+pub fn load_rows_from(dir: &Path, file: &str) -> Result<Vec<LabelledImage>> {
+    let csv = dir.join(file);
     let text = std::fs::read_to_string(&csv).map_err(|e| {
         Error::Io(format!(
             "{}: {e} (a sign database needs labels.csv)",
