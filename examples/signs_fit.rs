@@ -24,6 +24,9 @@ fn main() -> vehicle_vision::Result<()> {
                 .unwrap_or(20),
         );
     }
+    if std::env::args().nth(2).as_deref() == Some("--stages") {
+        return stages(&dir, &std::env::args().nth(3).expect("FILE"));
+    }
     if std::env::args().nth(2).as_deref() == Some("--near") {
         let a: Vec<String> = std::env::args().skip(3).collect();
         let n = |i: usize| a[i].parse::<u32>().expect("a number");
@@ -254,7 +257,7 @@ pub fn time(dir: &std::path::Path, n: usize) -> vehicle_vision::Result<()> {
     use vehicle_vision::pipelines::signs::{SignDatabase, SignDetector, SignParams};
     let ctx = vehicle_vision::Context::new(vehicle_vision::Backend::Cpu)?;
     let det = SignDetector::new(SignParams::default())?;
-    let db = SignDatabase::load("/tmp/db")?;
+    let db = SignDatabase::load(std::env::var("VV_SIGNS_DB").unwrap_or_else(|_| "/tmp/db".into()))?;
     let gt = load_gt(&dir.join("gt.txt"))?;
     let frames = frames_of(dir, &gt)?;
     let (mut tc, mut tp, mut td, mut nc, mut nr) = (0.0, 0.0, 0.0, 0, 0);
@@ -274,5 +277,43 @@ pub fn time(dir: &std::path::Path, n: usize) -> vehicle_vision::Result<()> {
     }
     let k = 1e3 / n as f64;
     println!("candidates {:.1} ms ({} regions, {} candidates a frame), proposals {:.1} ms, detect {:.1} ms", tc * k, nr / n, nc / n, tp * k, td * k);
+    Ok(())
+}
+
+/// Times the colour stage's pieces on one frame (`--stages FILE`).
+#[allow(dead_code)]
+pub fn stages(dir: &std::path::Path, file: &str) -> vehicle_vision::Result<()> {
+    use std::time::Instant;
+    use vehicle_vision::cpu;
+    let frame = Image::<[u8; 3]>::open_rgb(dir.join(file))?;
+    let p = vehicle_vision::pipelines::signs::SignParams::default();
+    let t = Instant::now();
+    let b = vehicle_vision::pipelines::signs::grey_world(&frame)?;
+    let t1 = t.elapsed();
+    let red = cpu::color::red_enhance(&b, p.red)?;
+    let t2 = t.elapsed();
+    let r1 = cpu::filter::pyr_down(&red)?;
+    let r2 = cpu::filter::pyr_down(&r1)?;
+    let t3 = t.elapsed();
+    let g = cpu::color::in_range_gray(&r1, p.gate, 255)?;
+    let g = cpu::morphology::dilate(&g, cpu::morphology::StructuringElement::rect(3, 3), 1)?;
+    let t4 = t.elapsed();
+    let _ = cpu::color::to_gray(&frame)?;
+    let t5 = t.elapsed();
+    let det = vehicle_vision::pipelines::signs::SignDetector::new(p)?;
+    let t6 = Instant::now();
+    let regions = det.regions(&g);
+    let t7 = t6.elapsed();
+    println!(
+        "grey world {:?}, red {:?}, pyramids {:?}, gate {:?}, grey {:?}, regions {:?} ({}) {}",
+        t1,
+        t2 - t1,
+        t3 - t2,
+        t4 - t3,
+        t5 - t4,
+        t7,
+        regions.len(),
+        r2.width()
+    );
     Ok(())
 }

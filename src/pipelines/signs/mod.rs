@@ -854,8 +854,7 @@ impl SignDetector {
         let (red1, red2, gate) = (red_rb.wait()?, red2_rb.wait()?, gate_rb.wait()?);
         let regions = self.regions(&gate);
         // Submission 2: every fitting model on every region of its map.
-        let mut rec = ctx.recorder();
-        let mut jobs = Vec::new();
+        let mut work = Vec::new();
         for r in &regions {
             for (level, map) in [(1u32, &red1), (2, &red2)] {
                 let sh = level - 1;
@@ -881,38 +880,83 @@ impl SignDetector {
                     continue;
                 }
                 let crop = Image::from_fn(rw, rh, |x, y| map.get(x0 + x, y0 + y).unwrap())?;
-                let d = rec.upload(&crop)?;
-                let ts: Vec<Template> = fits.iter().map(|m| m.template.clone()).collect();
-                let maps = rec.match_templates(&d, &ts, Method::CCoeffNormed)?;
-                for (m, sm) in fits.iter().zip(maps) {
-                    jobs.push((
-                        (x0, y0, rw, rh),
-                        level,
-                        m.shape,
-                        m.side,
-                        rec.readback::<i32>(&sm)?,
-                    ));
-                }
+                work.push(((x0, y0, level), crop, fits));
             }
         }
-        rec.submit()?;
         let thr = (self.params.detect_threshold * SCORE_ONE as f64).ceil() as i32;
-        let mut cands = Vec::new();
-        for ((x0, y0, rw, rh), level, shape, s, rb) in jobs {
-            let m = rb.wait()?;
+        let peaks = |(x0, y0, level): (u32, u32, u32), m: &ModelEntry, map: &Image<i32>| {
             // A peak for each place a sign of this size could take, at least 4.
-            let places = ((rw * rh) / (s * s)).clamp(4, 64) as usize;
-            for p in find_peaks(&m, Method::CCoeffNormed, thr, s / 2, places) {
-                cands.push(Detection {
+            let s = m.side;
+            let places = ((map.width() + s - 1) * (map.height() + s - 1) / (s * s)).clamp(4, 64);
+            find_peaks(map, Method::CCoeffNormed, thr, s / 2, places as usize)
+                .into_iter()
+                .map(|p| Detection {
                     x: (x0 + p.x) << level,
                     y: (y0 + p.y) << level,
                     size: s << level,
-                    shape,
+                    shape: m.shape,
                     channel: Channel::Red,
                     score: p.score as f64 / SCORE_ONE as f64,
                     class: None,
-                });
+                })
+                .collect::<Vec<_>>()
+        };
+        let mut cands = Vec::new();
+        if ctx.is_gpu() {
+            let mut rec = ctx.recorder();
+            let mut jobs = Vec::new();
+            for (meta, crop, fits) in &work {
+                let d = rec.upload(crop)?;
+                let ts: Vec<Template> = fits.iter().map(|m| m.template.clone()).collect();
+                let maps = rec.match_templates(&d, &ts, Method::CCoeffNormed)?;
+                for (m, sm) in fits.iter().zip(maps) {
+                    jobs.push((*meta, *m, rec.readback::<i32>(&sm)?));
+                }
             }
+            rec.submit()?;
+            for (meta, m, rb) in jobs {
+                cands.extend(peaks(meta, m, &rb.wait()?));
+            }
+        } else {
+            // The CPU reference: the same sums (`match_batch` is what its recorder runs), the
+            // regions shared out over the host's threads in order, so the result does not
+            // depend on the thread count.
+            let one = |(meta, crop, fits): &((u32, u32, u32), Image<u8>, Vec<&ModelEntry>)| -> Result<Vec<Detection>> {
+                let ts: Vec<Template> = fits.iter().map(|m| m.template.clone()).collect();
+                let maps = crate::cpu::correlation::match_batch(crop, &ts, Method::CCoeffNormed)?;
+                Ok(fits.iter().zip(&maps).flat_map(|(m, map)| peaks(*meta, m, map)).collect())
+            };
+            let n = std::thread::available_parallelism().map_or(1, |n| n.get());
+            // Each thread takes the next region (sizes vary a lot); results go back in order.
+            let next = std::sync::atomic::AtomicUsize::new(0);
+            type Share = Result<Vec<(usize, Vec<Detection>)>>;
+            let parts: Vec<Share> = std::thread::scope(|sc| {
+                let handles: Vec<_> = (0..n.min(work.len()).max(1))
+                    .map(|_| {
+                        let (work, one, next) = (&work, &one, &next);
+                        sc.spawn(move || {
+                            let mut got = Vec::new();
+                            loop {
+                                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                                if i >= work.len() {
+                                    break Ok(got);
+                                }
+                                got.push((i, one(&work[i])?));
+                            }
+                        })
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| h.join().expect("correlation thread"))
+                    .collect()
+            });
+            let mut all: Vec<(usize, Vec<Detection>)> = Vec::new();
+            for p in parts {
+                all.extend(p?);
+            }
+            all.sort_by_key(|e| e.0);
+            cands.extend(all.into_iter().flat_map(|e| e.1));
         }
         Ok((cands, regions, gray_rb.wait()?))
     }
