@@ -123,27 +123,17 @@ pub struct Baseline {
 impl Baseline {
     /// The red mask of step 1.
     pub fn mask(&self, frame: &Image<[u8; 3]>) -> Result<Image<u8>> {
-        crate::image::ensure_not_empty("frame", frame)?;
         let t = HsvTables::new();
         let p = &self.params;
-        Image::from_vec(
-            frame.width(),
-            frame.height(),
-            frame
-                .as_slice()
-                .iter()
-                .map(|&px| {
-                    let [h, s, v] = hsv_of(&t, px);
-                    let red =
-                        (h <= p.hue_low || h >= p.hue_high) && s >= p.sat_min && v >= p.val_min;
-                    if red {
-                        255
-                    } else {
-                        0
-                    }
-                })
-                .collect(),
-        )
+        super::map_pixels(frame, |px| {
+            let [h, s, v] = hsv_of(&t, px);
+            let red = (h <= p.hue_low || h >= p.hue_high) && s >= p.sat_min && v >= p.val_min;
+            if red {
+                255
+            } else {
+                0
+            }
+        })
     }
 
     /// Candidates (steps 1-3), unclassified, with score = the fill fraction.

@@ -1093,24 +1093,28 @@ impl SignDetector {
 /// The normalised-RGB red enhancement of the ablation: `255 (R - max(G, B)) / (R + G + B)`
 /// (integer division) where that is at least `min`, else 0.
 pub fn red_normalised_rgb(frame: &Image<[u8; 3]>, min: u8) -> Result<Image<u8>> {
+    map_pixels(frame, |p| {
+        let (r, g, b) = (p[0] as u32, p[1] as u32, p[2] as u32);
+        let d = r.saturating_sub(g.max(b));
+        let v = (255 * d).checked_div(r + g + b).unwrap_or(0);
+        if v >= min as u32 {
+            v as u8
+        } else {
+            0
+        }
+    })
+}
+
+/// `f` of every pixel of a non-empty frame (an error naming `frame` when it is empty).
+pub(crate) fn map_pixels<T: crate::Pixel>(
+    frame: &Image<[u8; 3]>,
+    f: impl Fn([u8; 3]) -> T,
+) -> Result<Image<T>> {
     crate::image::ensure_not_empty("frame", frame)?;
     Image::from_vec(
         frame.width(),
         frame.height(),
-        frame
-            .as_slice()
-            .iter()
-            .map(|p| {
-                let (r, g, b) = (p[0] as u32, p[1] as u32, p[2] as u32);
-                let d = r.saturating_sub(g.max(b));
-                let v = (255 * d).checked_div(r + g + b).unwrap_or(0);
-                if v >= min as u32 {
-                    v as u8
-                } else {
-                    0
-                }
-            })
-            .collect(),
+        frame.as_slice().iter().map(|&p| f(p)).collect(),
     )
 }
 
@@ -1138,21 +1142,13 @@ pub fn grey_world(frame: &Image<[u8; 3]>) -> Result<Image<[u8; 3]>> {
             lut[c][v as usize] = ((v * gain + 128) >> 8).min(255) as u8;
         }
     }
-    Image::from_vec(
-        frame.width(),
-        frame.height(),
-        frame
-            .as_slice()
-            .iter()
-            .map(|p| {
-                [
-                    lut[0][p[0] as usize],
-                    lut[1][p[1] as usize],
-                    lut[2][p[2] as usize],
-                ]
-            })
-            .collect(),
-    )
+    map_pixels(frame, |p| {
+        [
+            lut[0][p[0] as usize],
+            lut[1][p[1] as usize],
+            lut[2][p[2] as usize],
+        ]
+    })
 }
 
 /// The largest side of a region the correlation runs on, half-resolution px: larger
