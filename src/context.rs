@@ -9,8 +9,10 @@ use std::sync::{Arc, Mutex, Once};
 /// Which implementation runs the kernels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Backend {
-    /// The best available: a hardware GPU (Vulkan, Metal or DX12 before GL), then software
-    /// Vulkan (lavapipe), then GL, then the CPU reference. Honours `WGPU_BACKEND` and
+    /// The best available: a hardware GPU (Vulkan, Metal or DX12 before GL), else the CPU
+    /// reference. Software rasterisers (lavapipe, llvmpipe, WARP, SwiftShader) are slower
+    /// than the CPU reference and are taken only when named or with
+    /// `VV_ALLOW_SOFTWARE_GPU=1` (see [`auto_choice`]). Honours `WGPU_BACKEND` and
     /// `WGPU_ADAPTER_NAME`.
     Auto,
     /// Vulkan only.
