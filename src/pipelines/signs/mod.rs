@@ -704,6 +704,8 @@ pub struct SignDetector {
     params: SignParams,
     /// Triangles first, large to small.
     models: Vec<ModelEntry>,
+    /// The circles of the achromatic path, all on the half-resolution map: (side, model).
+    half_circles: Vec<(u32, Template)>,
 }
 
 impl SignDetector {
@@ -727,7 +729,20 @@ impl SignDetector {
                 });
             }
         }
-        Ok(SignDetector { params, models })
+        let half_circles = models
+            .iter()
+            .filter(|m| m.shape == Shape::Circle)
+            .map(|m| {
+                let s = m.half_side();
+                let t = model(Shape::Circle, s, params.border, params.sigma);
+                Ok((s, Template::new(&t, None)?))
+            })
+            .collect::<Result<_>>()?;
+        Ok(SignDetector {
+            params,
+            models,
+            half_circles,
+        })
     }
 
     /// The parameters.
@@ -1035,21 +1050,11 @@ impl SignDetector {
         let a = rec.achromatic_mask(&f, self.params.achromatic_threshold)?;
         let a1 = rec.pyr_down(&a)?;
         let (w, h) = a1.dimensions();
-        let circles: Vec<(u32, Template)> = self
-            .models
+        let circles: Vec<&(u32, Template)> = self
+            .half_circles
             .iter()
-            .filter(|m| m.shape == Shape::Circle && m.half_side() <= w && m.half_side() <= h)
-            .map(|m| {
-                let s = m.half_side();
-                Ok((
-                    s,
-                    Template::new(
-                        &model(Shape::Circle, s, self.params.border, self.params.sigma),
-                        None,
-                    )?,
-                ))
-            })
-            .collect::<Result<_>>()?;
+            .filter(|m| m.0 <= w && m.0 <= h)
+            .collect();
         let ts: Vec<Template> = circles.iter().map(|m| m.1.clone()).collect();
         let maps = rec.match_templates(&a1, &ts, Method::CCoeffNormed)?;
         let rbs = maps
