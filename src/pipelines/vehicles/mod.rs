@@ -17,6 +17,9 @@
 //! [`VehicleParams::patience`] generations. The best individuals of a level, doubled, seed
 //! the next.
 
+pub mod baseline;
+pub mod eval;
+
 use crate::camera::Camera;
 use crate::cpu::distance::DistanceLut;
 use crate::cpu::symmetry::{EdgeKind, Selection, SymmetryParams};
