@@ -22,7 +22,7 @@ struct Params {
     k1: i32,
     k2: i32,
     k3: i32,
-    _pad0: u32,
+    k4: i32,
     _pad1: u32,
     _pad2: u32,
 }
@@ -235,6 +235,20 @@ fn energies(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
         + tab[P.ii + y0 * w1 + ux];
     let area = (uw + 1u) * (uh - um + 1u);
     let e_som = min(65536u - ratio(s, area) / 255u, 65536u);
+    // The road strip below the box (the CPU reference's E_SC).
+    var e_sc = 0u;
+    if (uy + uh + 1u < P.height) {
+        let d = max(1u, uh / 8u);
+        let b0 = uy + uh + 1u;
+        let b1 = min(uy + uh + d, P.height - 1u) + 1u;
+        let sb = tab[P.ii + b1 * w1 + x1] - tab[P.ii + b0 * w1 + x1] - tab[P.ii + b1 * w1 + ux]
+            + tab[P.ii + b0 * w1 + ux];
+        let below = ratio(sb, (uw + 1u) * (b1 - b0));
+        let band = ratio(s, area);
+        if (below > band) {
+            e_sc = min((below - band) / 255u, 65536u);
+        }
+    }
     var acc: array<vec2<u32>, 2>;
     acc[0] = vec2<u32>(0u, 0u);
     acc[1] = vec2<u32>(0u, 0u);
@@ -242,6 +256,7 @@ fn energies(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     add_term(&acc, P.k1, half(e_gv, e_gh));
     add_term(&acc, P.k2, half(e_dv, e_dh));
     add_term(&acc, P.k3, e_som);
+    add_term(&acc, P.k4, e_sc);
     // E = -(positive part - negative part).
     let e = sub64(acc[1], acc[0]);
     out[2u * i] = e.x;

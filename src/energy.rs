@@ -62,7 +62,7 @@ impl DeviceEnergyTables {
         }
     }
 
-    fn params(&self, count: u32, k: &[i32; 4]) -> [u32; 20] {
+    fn params(&self, count: u32, k: &[i32; 5]) -> [u32; 20] {
         let o = self.offsets;
         [
             self.width,
@@ -82,7 +82,7 @@ impl DeviceEnergyTables {
             k[1] as u32,
             k[2] as u32,
             k[3] as u32,
-            0,
+            k[4] as u32,
             0,
             0,
         ]
@@ -101,7 +101,25 @@ impl DeviceEnergyTables {
         }
         let k = weights.to_q16()?;
         if let Some(t) = &self.cpu {
-            return Ok(pop.iter().map(|i| t.energy(i, &k)).collect());
+            // Large populations (exhaustive grids) share out over the host's threads in
+            // fixed chunks; each energy is independent, so the result is the same for any
+            // thread count.
+            let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+            if pop.len() < 8192 || threads == 1 {
+                return Ok(pop.iter().map(|i| t.energy(i, &k)).collect());
+            }
+            let chunk = pop.len().div_ceil(threads);
+            let mut out = vec![0i64; pop.len()];
+            std::thread::scope(|s| {
+                for (o, p) in out.chunks_mut(chunk).zip(pop.chunks(chunk)) {
+                    s.spawn(move || {
+                        for (e, i) in o.iter_mut().zip(p) {
+                            *e = t.energy(i, &k);
+                        }
+                    });
+                }
+            });
+            return Ok(out);
         }
         let tab = self
             .gpu

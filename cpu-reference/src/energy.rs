@@ -21,7 +21,13 @@
 //! - distance `E_D` the same over `dv`, `dh`;
 //! - shadow `E_SOM = 65536 - ratio(Σ gray over x ..= x + w, y + m ..= y + h, 255 A)`, `A` the
 //!   box's pixel count (1 for a black underside, 0 for a white one);
-//! - `E = -(kA E_Sim + kB E_G + kC E_D + kD E_SOM)` with the weights in Q16
+//! - shadow contrast `E_SC` (ours, not the paper's): how much darker the bumper band
+//!   `y + m ..= y + h` is than the road strip just below the box, rows
+//!   `y + h + 1 ..= min(y + h + d, H - 1)` with `d = max(1, h / 8)`, both over columns
+//!   `x ..= x + w`: `max(0, mean_below - mean_band) / 255` with the means in Q16
+//!   (`ratio(sum, count)`); 0 when the box touches the image's bottom row. A dark tree or
+//!   wall has no bright road under it; a vehicle does;
+//! - `E = -(kA E_Sim + kB E_G + kC E_D + kD E_SOM + kE E_SC)` with the weights in Q16
 //!   ([`Weights::to_q16`]): an `i64` in Q32 ([`to_f64`]). Halvings round down.
 //!
 //! Line and box sums come from prefix tables ([`Tables`]: column prefix sums of `gv`, `dv`,
@@ -166,6 +172,8 @@ pub struct Weights {
     pub k_dist: f64,
     /// Shadow weight kD.
     pub k_shadow: f64,
+    /// Shadow-contrast weight kE (ours; 0 gives the paper's energy).
+    pub k_contrast: f64,
 }
 
 impl Default for Weights {
@@ -175,6 +183,7 @@ impl Default for Weights {
             k_grad: 1.0,
             k_dist: 1.0,
             k_shadow: 1.0,
+            k_contrast: 0.0,
         }
     }
 }
@@ -182,13 +191,14 @@ impl Default for Weights {
 impl Weights {
     /// The weights in Q16 (`round(k * 65536)`): each finite with `|k| <= 1024` (so that the
     /// `i64` energy cannot overflow); zero weights are allowed (that term drops out).
-    pub fn to_q16(&self) -> Result<[i32; 4]> {
-        let mut out = [0i32; 4];
+    pub fn to_q16(&self) -> Result<[i32; 5]> {
+        let mut out = [0i32; 5];
         for (o, (arg, k)) in out.iter_mut().zip([
             ("k_sim", self.k_sim),
             ("k_grad", self.k_grad),
             ("k_dist", self.k_dist),
             ("k_shadow", self.k_shadow),
+            ("k_contrast", self.k_contrast),
         ]) {
             if !k.is_finite() || k.abs() > 1024.0 {
                 return Err(Error::invalid(
@@ -302,7 +312,7 @@ impl Tables {
     }
 
     /// The energy of one individual (Q32; see the module docs).
-    pub fn energy(&self, ind: &Individual, k: &[i32; 4]) -> i64 {
+    pub fn energy(&self, ind: &Individual, k: &[i32; 5]) -> i64 {
         if !ind.is_valid(self.w as u32, self.h as u32) {
             return INVALID_ENERGY;
         }
@@ -346,12 +356,26 @@ impl Tables {
         let area = ((bw + 1) * (bh - m + 1)) as u32;
         let mean = ratio(s, area); // Q16, at most 255 << 16
         let e_som = 65536 - mean / 255;
+        // The road strip below the box.
+        let (hh, d) = (self.h, (bh / 8).max(1));
+        let e_sc = if y + bh + 1 < hh {
+            let (b0, b1) = (y + bh + 1, (y + bh + d).min(hh - 1) + 1);
+            let sb = self.ii[b1 * (w + 1) + x1]
+                .wrapping_sub(self.ii[b0 * (w + 1) + x1])
+                .wrapping_sub(self.ii[b1 * (w + 1) + x])
+                .wrapping_add(self.ii[b0 * (w + 1) + x]);
+            let below = ratio(sb, ((bw + 1) * (b1 - b0)) as u32);
+            below.saturating_sub(mean) / 255
+        } else {
+            0
+        };
         let half = |a: u32, b: u32| ((a as u64 + b as u64) >> 1) as u32;
         let terms = [
             half(e_sv, e_sh),
             half(e_gv, e_gh),
             half(e_dv, e_dh),
             e_som.min(65536),
+            e_sc.min(65536),
         ];
         let sum: i64 = terms
             .iter()

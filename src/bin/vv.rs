@@ -602,6 +602,22 @@ enum VehiclesCmd {
         /// The search's seed.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Energy weights: symmetry, gradient, distance, shadow, shadow contrast (default:
+        /// the detector's fitted weights).
+        #[arg(long, value_delimiter = ',')]
+        weights: Option<Vec<f64>>,
+        /// Largest energy of a detection (default: the detector's).
+        #[arg(long, allow_hyphen_values = true)]
+        max_energy: Option<f64>,
+        /// Largest energy of a niche's seed (default: the detector's).
+        #[arg(long, allow_hyphen_values = true)]
+        seed_energy: Option<f64>,
+        /// Most niches (default: the detector's).
+        #[arg(long)]
+        niches: Option<usize>,
+        /// Most detections a frame (default: the detector's).
+        #[arg(long)]
+        max: Option<usize>,
         #[command(flatten)]
         backend: BackendArg,
     },
@@ -2140,6 +2156,11 @@ fn vehicles(cmd: VehiclesCmd) -> Result<()> {
             draw,
             failures,
             seed,
+            weights,
+            max_energy,
+            seed_energy,
+            niches,
+            max,
             backend,
         } => {
             let ctx = context(&backend)?;
@@ -2159,10 +2180,26 @@ fn vehicles(cmd: VehiclesCmd) -> Result<()> {
                 std::fs::create_dir_all(d)
                     .map_err(|e| Error::Io(format!("{}: {e}", d.display())))?;
             }
-            let p = VehicleParams {
+            let mut p = VehicleParams {
                 seed,
                 ..Default::default()
             };
+            if let Some(w) = weights {
+                if w.len() != 5 {
+                    return Err(Error::invalid("weights", "five comma-separated numbers"));
+                }
+                p.weights = vehicle_vision::energy::Weights {
+                    k_sim: w[0],
+                    k_grad: w[1],
+                    k_dist: w[2],
+                    k_shadow: w[3],
+                    k_contrast: w[4],
+                };
+            }
+            p.max_energy = max_energy.unwrap_or(p.max_energy);
+            p.seed_energy = seed_energy.unwrap_or(p.seed_energy);
+            p.niches = niches.unwrap_or(p.niches);
+            p.max_vehicles = max.unwrap_or(p.max_vehicles);
             let bp = baseline::BaselineParams::default();
             // [design, report] x [detector, baseline]
             let mut tallies = vec![vec![Tally::default(); 2]; 2];

@@ -1,21 +1,39 @@
-//! IVVI's vehicle detector (seed 002, Section 5): a genetic search over the seven-parameter
-//! vehicle model, minimising the energy of the `energy` family.
+//! IVVI's vehicle detector (seed 002, Section 5): the seven-parameter vehicle model, the
+//! energy of the `energy` family, a search over a three-level pyramid.
 //!
 //! One submission builds the pyramid (the filter family's `pyrDown`) and, for every level,
 //! the feature maps — Sobel responses and their 8-bit strengths, the distance family's
 //! emphasised distances to vertical and horizontal edges, the symmetry family's vehicle
-//! accumulators — and their energy tables, all left on the device. The search then runs the
-//! levels coarsest first; each generation uploads its population and reads back only the
-//! energies.
+//! accumulators — and their energy tables, all left on the device. Only populations go up
+//! and energies come back.
 //!
-//! The search is constrained by the road: for each image row taken as the vehicle's contact
-//! with the ground, the camera model gives the metres per pixel there, hence the plausible
-//! widths ([`VehicleParams::width_m`]) and the columns of the road band
-//! ([`VehicleParams::lateral_m`] either side of the camera). Deterministic: a seeded
-//! `rand_pcg` generator, tournament selection, uniform crossover, bounded mutations,
-//! elitism, and a stop when the best energy has not improved for
-//! [`VehicleParams::patience`] generations. The best individuals of a level, doubled, seed
-//! the next.
+//! # The road constrains the model
+//! For each image row taken as the vehicle's contact with the ground, the camera model gives
+//! the pixels per metre there, hence the plausible box widths ([`VehicleParams::width_m`],
+//! wide enough for a car seen obliquely), heights ([`VehicleParams::height_m`]) and the
+//! columns of the road band ([`VehicleParams::lateral_m`] either side of the camera). An
+//! optional lane region ([`VehicleParams::lane`]) narrows the band.
+//!
+//! # The search (several vehicles a frame)
+//! 1. **Exhaustive coarse grid** on the coarsest level: every bottom row, widths a factor
+//!    1.12 apart, three heights, centres an eighth of the width apart, the windshield, bumper
+//!    and roof at nominal fractions; all in one dispatch.
+//! 2. Its lowest-energy boxes, overlaps suppressed (IoU > 0.3), below
+//!    [`VehicleParams::seed_energy`], become up to [`VehicleParams::niches`] *niches*.
+//! 3. On each finer level a genetic search runs in every niche at once (one dispatch a
+//!    generation for all niches): the niche's best, doubled, and mutations of it; tournament
+//!    selection, uniform crossover, bounded mutations, elitism, within a window around the
+//!    niche's seed so that niches stay apart.
+//! 4. The niches' best individuals, overlaps suppressed, below
+//!    [`VehicleParams::max_energy`], are the detections.
+//!
+//! Deterministic: a seeded `rand_pcg` generator and total orders on ties, so every backend
+//! gives the same detections.
+//!
+//! # Parameters chosen here (the paper gives none)
+//! The weights, the energy bounds, the search sizes and the metric bounds are fitted on the
+//! design half of the KITTI frames (`vv vehicles eval --half design`); the note of issue 16
+//! gives the measurements.
 
 pub mod baseline;
 pub mod eval;
@@ -23,7 +41,7 @@ pub mod eval;
 use crate::camera::Camera;
 use crate::cpu::distance::DistanceLut;
 use crate::cpu::symmetry::{EdgeKind, Selection, SymmetryParams};
-use crate::energy::{to_f64, DeviceEnergyMaps, Individual, Weights, INVALID_ENERGY};
+use crate::energy::{to_f64, DeviceEnergyMaps, DeviceEnergyTables, Individual, Weights, INVALID_ENERGY};
 use crate::{Border, Context, DeviceImage, Error, Image, Recorder, Result};
 use glam::DVec2;
 use rand::{Rng, SeedableRng};
@@ -32,32 +50,36 @@ use rand_pcg::Pcg64;
 /// Parameters of the detector and its search.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VehicleParams {
-    /// Energy weights.
+    /// Energy weights (each finite and >= 0).
     pub weights: Weights,
     /// The search's seed.
     pub seed: u64,
-    /// Individuals a generation.
-    pub population: usize,
-    /// Most generations a level.
+    /// Most niches (vehicles searched at once).
+    pub niches: usize,
+    /// Individuals a niche.
+    pub niche_population: usize,
+    /// Generations a finer level.
     pub generations: u32,
-    /// Stop a level when the best energy has not improved for this many generations.
-    pub patience: u32,
     /// Tournament size.
     pub tournament: usize,
     /// Probability of crossover of a pair.
     pub crossover: f64,
     /// Probability of mutating each gene.
     pub mutation: f64,
-    /// Individuals copied unchanged to the next generation.
+    /// Individuals a niche copies unchanged to its next generation.
     pub elite: usize,
     /// Pyramid levels (1 = the frame only; 3 = 1/4, 1/2, full size).
     pub levels: u32,
-    /// Plausible vehicle widths, metres.
+    /// Plausible box widths, metres at the box's bottom row (1.3-5: a car's rear to a car
+    /// seen from the side).
     pub width_m: (f64, f64),
-    /// Plausible height / width of a vehicle's rear.
-    pub aspect: (f64, f64),
+    /// Plausible box heights, metres at the box's bottom row.
+    pub height_m: (f64, f64),
     /// The road band searched, metres either side of the camera.
     pub lateral_m: f64,
+    /// An optional lane region (the lane module's output): `(left, right)` metres from the
+    /// camera's axis on the ground; the box's bottom centre must lie within it.
+    pub lane: Option<(f64, f64)>,
     /// Half the ego lane's width, metres.
     pub lane_half_m: f64,
     /// Sobel thresholds for the distance and symmetry maps.
@@ -68,6 +90,8 @@ pub struct VehicleParams {
     pub min_width_px: u32,
     /// Most detections.
     pub max_vehicles: usize,
+    /// Largest energy of a niche's seed on the coarse grid.
+    pub seed_energy: f64,
     /// Largest energy of a detection (the energy's float value; lower is better).
     pub max_energy: f64,
 }
@@ -75,25 +99,35 @@ pub struct VehicleParams {
 impl Default for VehicleParams {
     fn default() -> Self {
         VehicleParams {
-            weights: Weights::default(),
+            // Fitted on the design half (issue 16): symmetry off (it ranks KITTI's oblique
+            // cars below the structure around them), shadow contrast on.
+            weights: Weights {
+                k_sim: 0.0,
+                k_grad: 1.5,
+                k_dist: 1.25,
+                k_shadow: 1.25,
+                k_contrast: 1.0,
+            },
             seed: 0,
-            population: 384,
-            generations: 100,
-            patience: 20,
+            niches: 16,
+            niche_population: 48,
+            generations: 12,
             tournament: 3,
             crossover: 0.7,
-            mutation: 0.25,
-            elite: 6,
+            mutation: 0.3,
+            elite: 2,
             levels: 3,
-            width_m: (1.4, 2.6),
-            aspect: (0.55, 1.25),
-            lateral_m: 7.0,
+            width_m: (1.3, 5.0),
+            height_m: (1.1, 2.6),
+            lateral_m: 10.0,
+            lane: None,
             lane_half_m: 1.8,
             edge_threshold: 120,
             d_max: 12,
             min_width_px: 16,
             max_vehicles: 4,
-            max_energy: -1.0,
+            seed_energy: -2.0,
+            max_energy: -2.8,
         }
     }
 }
@@ -101,6 +135,18 @@ impl Default for VehicleParams {
 impl VehicleParams {
     fn check(&self) -> Result<()> {
         self.weights.to_q16()?;
+        let w = &self.weights;
+        for (arg, k) in [
+            ("weights.k_sim", w.k_sim),
+            ("weights.k_grad", w.k_grad),
+            ("weights.k_dist", w.k_dist),
+            ("weights.k_shadow", w.k_shadow),
+            ("weights.k_contrast", w.k_contrast),
+        ] {
+            if k < 0.0 {
+                return Err(Error::invalid(arg, format!("must be >= 0, got {k}")));
+            }
+        }
         let pos = |arg: &'static str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
@@ -113,29 +159,37 @@ impl VehicleParams {
         };
         pos("width_m", self.width_m.0)?;
         pos("width_m", self.width_m.1 - self.width_m.0)?;
-        pos("aspect", self.aspect.0)?;
-        pos("aspect", self.aspect.1 - self.aspect.0)?;
+        pos("height_m", self.height_m.0)?;
+        pos("height_m", self.height_m.1 - self.height_m.0)?;
         pos("lateral_m", self.lateral_m)?;
         pos("lane_half_m", self.lane_half_m)?;
-        if !self.max_energy.is_finite() {
-            return Err(Error::invalid("max_energy", "must be finite"));
+        if let Some((l, r)) = self.lane {
+            if !(l.is_finite() && r.is_finite() && l < r) {
+                return Err(Error::invalid("lane", format!("needs finite left < right, got ({l}, {r})")));
+            }
+        }
+        for (arg, e) in [("max_energy", self.max_energy), ("seed_energy", self.seed_energy)] {
+            if !e.is_finite() {
+                return Err(Error::invalid(arg, "must be finite"));
+            }
         }
         for (arg, p) in [("crossover", self.crossover), ("mutation", self.mutation)] {
             if !(0.0..=1.0).contains(&p) {
                 return Err(Error::invalid(arg, format!("a probability, got {p}")));
             }
         }
-        if self.population < 8 || self.elite >= self.population || self.tournament == 0 {
+        if self.niche_population < 8
+            || self.elite >= self.niche_population
+            || self.tournament == 0
+            || self.niches == 0
+        {
             return Err(Error::invalid(
-                "population",
-                "at least 8 individuals, fewer elite than individuals, a tournament of 1 or more",
+                "niche_population",
+                "at least 8 individuals a niche, fewer elite than individuals, a tournament of 1 or more, at least one niche",
             ));
         }
-        if !(1..=4).contains(&self.levels) || self.generations == 0 {
-            return Err(Error::invalid(
-                "levels",
-                "1..=4 levels and at least one generation",
-            ));
+        if !(1..=4).contains(&self.levels) {
+            return Err(Error::invalid("levels", format!("1..=4 levels, got {}", self.levels)));
         }
         Ok(())
     }
@@ -156,16 +210,25 @@ pub struct VehicleDetection {
     pub in_ego_lane: bool,
 }
 
-/// The road band of one level: for each row taken as the bottom of a box, the width range
-/// and the column range, in the level's pixels.
+/// The road band of one level: for each row taken as the bottom of a box, the ranges of the
+/// box's width, height and centre column, in the level's pixels.
+#[derive(Debug, Clone)]
 struct Road {
-    rows: Vec<Option<(i32, i32, i32, i32)>>, // (w_min, w_max, x_min, x_max) of the box
+    rows: Vec<Option<RowRange>>,
     valid_rows: Vec<i32>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct RowRange {
+    w: (i32, i32),
+    h: (i32, i32),
+    c: (i32, i32),
 }
 
 fn road(cam: &Camera, p: &VehicleParams, scale: f64, w: u32, h: u32) -> Road {
     let mut rows = vec![None; h as usize];
     let mut valid_rows = Vec::new();
+    let (lo, hi) = p.lane.unwrap_or((-p.lateral_m, p.lateral_m));
     for v in 0..h as i32 {
         let vf = (v as f64 + 0.5) * scale - 0.5;
         let Some(g) = cam.pixel_to_ground(DVec2::new(cam.intrinsics.cx, vf)) else {
@@ -175,83 +238,124 @@ fn road(cam: &Camera, p: &VehicleParams, scale: f64, w: u32, h: u32) -> Road {
         let (Some(u0), Some(u1), Some(ul), Some(ur)) = (
             px(cam.pose.lateral),
             px(cam.pose.lateral + 1.0),
-            px(cam.pose.lateral - p.lateral_m),
-            px(cam.pose.lateral + p.lateral_m),
+            px(cam.pose.lateral + lo),
+            px(cam.pose.lateral + hi),
         ) else {
             continue;
         };
         let ppm = (u1 - u0).abs();
-        let (wmin, wmax) = (
-            (p.width_m.0 * ppm).floor() as i32,
-            (p.width_m.1 * ppm).ceil() as i32,
-        );
-        let wmax = wmax.min(w as i32 - 2);
-        let wmin = wmin
+        let ppm_y = ppm * cam.intrinsics.fy / cam.intrinsics.fx;
+        let wmax = ((p.width_m.1 * ppm).ceil() as i32).min(w as i32 - 2);
+        let wmin = ((p.width_m.0 * ppm).floor() as i32)
             .max((p.min_width_px as f64 / scale).ceil() as i32)
             .max(6);
-        if wmax < wmin {
+        let hmax = ((p.height_m.1 * ppm_y).ceil() as i32).min(v);
+        let hmin = ((p.height_m.0 * ppm_y).floor() as i32).max(5);
+        if wmax < wmin || hmax < hmin {
             continue;
         }
-        // The box's centre within the band, the box inside the image.
         let (cl, cr) = (ul.min(ur), ul.max(ur));
-        rows[v as usize] = Some((wmin, wmax, cl.floor() as i32, cr.ceil() as i32));
+        rows[v as usize] = Some(RowRange {
+            w: (wmin, wmax),
+            h: (hmin, hmax),
+            c: (cl.floor() as i32, cr.ceil() as i32),
+        });
         valid_rows.push(v);
     }
     Road { rows, valid_rows }
 }
 
-/// Clamps an individual into the road's constraints and the model's bounds of a `w x h`
-/// level (the bottom row decides the allowed widths and columns).
-fn repair(ind: &mut Individual, r: &Road, p: &VehicleParams, w: u32, h: u32) -> bool {
+/// A window of the search space a niche stays in (level pixels): the bottom row, width,
+/// height and centre column ranges.
+#[derive(Debug, Clone, Copy)]
+struct Window {
+    global: bool,
+    bottom: (i32, i32),
+    w: (i32, i32),
+    h: (i32, i32),
+    c: (i32, i32),
+}
+
+impl Window {
+    fn around(ind: &Individual) -> Window {
+        let dw = (ind.w / 4).max(2);
+        let dh = (ind.h / 4).max(2);
+        let b = ind.y + ind.h;
+        let c = ind.x + ind.w / 2;
+        Window {
+            global: false,
+            bottom: (b - dh, b + dh),
+            w: (ind.w - dw, ind.w + dw),
+            h: (ind.h - dh, ind.h + dh),
+            c: (c - dw, c + dw),
+        }
+    }
+
+    fn doubled(&self) -> Window {
+        let d = |r: (i32, i32)| (2 * r.0, 2 * r.1 + 1);
+        Window {
+            global: self.global,
+            bottom: d(self.bottom),
+            w: d(self.w),
+            h: d(self.h),
+            c: d(self.c),
+        }
+    }
+}
+
+/// Clamps an individual into the road's constraints (and a niche's window) and the model's
+/// bounds of a `w x h` level (the bottom row decides the allowed sizes and columns).
+fn repair(ind: &mut Individual, r: &Road, win: Option<&Window>, w: u32, h: u32) -> bool {
     if r.valid_rows.is_empty() {
         return false;
     }
     let mut bottom = (ind.y + ind.h).clamp(0, h as i32 - 1);
-    if r.rows[bottom as usize].is_none() {
-        // The nearest allowed row.
+    let win = win.filter(|w| !w.global);
+    if let Some(win) = win {
+        bottom = bottom.clamp(win.bottom.0, win.bottom.1.max(win.bottom.0));
+    }
+    if r.rows.get(bottom as usize).copied().flatten().is_none() {
         bottom = *r
             .valid_rows
             .iter()
             .min_by_key(|&&v| ((v - bottom).abs(), v))
             .unwrap();
     }
-    let (wmin, wmax, cl, cr) = r.rows[bottom as usize].unwrap();
-    ind.w = ind.w.clamp(wmin, wmax);
-    let hmin = ((ind.w as f64 * p.aspect.0).round() as i32).max(4);
-    let hmax = ((ind.w as f64 * p.aspect.1).round() as i32).min(bottom);
-    if hmax < hmin {
+    let rr = r.rows[bottom as usize].unwrap();
+    let mut bw = ind.w.clamp(rr.w.0, rr.w.1);
+    let mut bh = ind.h.clamp(rr.h.0, rr.h.1);
+    let mut c = ind.x + ind.w / 2;
+    if let Some(win) = win {
+        bw = bw.clamp(win.w.0.max(rr.w.0), win.w.1.min(rr.w.1).max(win.w.0.max(rr.w.0)));
+        bh = bh.clamp(win.h.0.max(rr.h.0), win.h.1.min(rr.h.1).max(win.h.0.max(rr.h.0)));
+        c = c.clamp(win.c.0, win.c.1);
+    }
+    bh = bh.min(bottom);
+    if bh < 4 || bw < 4 {
         return false;
     }
-    ind.h = ind.h.clamp(hmin, hmax);
-    ind.y = bottom - ind.h;
-    let c = (ind.x + ind.w / 2).clamp(cl, cr);
-    ind.x = (c - ind.w / 2).clamp(0, w as i32 - 1 - ind.w);
-    ind.m = ind.m.clamp(2, ind.h - 1);
+    ind.w = bw;
+    ind.h = bh;
+    ind.y = bottom - bh;
+    let c = c.clamp(rr.c.0, rr.c.1);
+    ind.x = (c - bw / 2).clamp(0, (w as i32 - 1 - bw).max(0));
+    ind.m = ind.m.clamp(2, bh - 1);
     ind.t = ind.t.clamp(1, ind.m - 1);
-    ind.roof = ind.roof.clamp(0, (ind.w - 1) / 2 - 1).max(0);
+    ind.roof = ind.roof.clamp(0, ((bw - 1) / 2 - 1).max(0));
     ind.is_valid(w, h)
 }
 
-fn random_individual(rng: &mut Pcg64, r: &Road, p: &VehicleParams, w: u32, h: u32) -> Individual {
-    for _ in 0..64 {
-        let bottom = r.valid_rows[rng.random_range(0..r.valid_rows.len())];
-        let (wmin, wmax, cl, cr) = r.rows[bottom as usize].unwrap();
-        let bw = rng.random_range(wmin..=wmax);
-        let bh = (bw as f64 * rng.random_range(p.aspect.0..p.aspect.1)).round() as i32;
-        let mut ind = Individual {
-            x: rng.random_range(cl..=cr.max(cl)) - bw / 2,
-            y: bottom - bh,
-            w: bw,
-            h: bh,
-            t: (bh as f64 * rng.random_range(0.15..0.45)) as i32,
-            m: (bh as f64 * rng.random_range(0.6..0.9)) as i32,
-            roof: (bw as f64 * rng.random_range(0.0..0.2)) as i32,
-        };
-        if repair(&mut ind, r, p, w, h) {
-            return ind;
-        }
+/// The nominal windshield, bumper and roof of a `bw x bh` box: 0.3 h, 0.8 h, 0.1 w.
+fn nominal(x: i32, y: i32, bw: i32, bh: i32) -> Individual {
+    Individual {
+        x,
+        y,
+        w: bw,
+        h: bh,
+        t: ((bh as f64 * 0.3).round() as i32).max(1),
+        m: ((bh as f64 * 0.8).round() as i32).max(2),
+        roof: (bw as f64 * 0.1).round() as i32,
     }
-    Individual::default()
 }
 
 /// Records the energy maps of one grey level already on the device, with the kernel
@@ -285,17 +389,21 @@ pub fn record_energy_maps(
     })
 }
 
-fn iou(a: (u32, u32, u32, u32), b: (u32, u32, u32, u32)) -> f64 {
-    crate::pipelines::signs::iou(a, b)
+
+/// One pyramid level ready for the search.
+struct Level {
+    scale: f64,
+    road: Road,
+    tables: DeviceEnergyTables,
 }
 
-/// Detects vehicles in a grey frame of the camera's size (see the module docs).
-pub fn detect_vehicles(
-    ctx: &Context,
-    frame: &Image<u8>,
-    camera: &Camera,
-    p: &VehicleParams,
-) -> Result<Vec<VehicleDetection>> {
+impl Level {
+    fn size(&self) -> (u32, u32) {
+        self.tables.dimensions()
+    }
+}
+
+fn check_frame(frame: &Image<u8>, camera: &Camera, p: &VehicleParams) -> Result<()> {
     p.check()?;
     camera.validate()?;
     crate::image::ensure_not_empty("frame", frame)?;
@@ -311,140 +419,298 @@ pub fn detect_vehicles(
             ),
         ));
     }
-    // One submission: the pyramid, every level's maps and energy tables, all on the device.
+    Ok(())
+}
+
+/// One submission: the pyramid, every level's maps and energy tables, left on the device.
+/// Index `k` is the level of scale `2^k`; `None` where the road leaves no box.
+fn prepare(
+    ctx: &Context,
+    frame: &Image<u8>,
+    camera: &Camera,
+    p: &VehicleParams,
+) -> Result<Vec<Option<Level>>> {
     let mut rec = ctx.recorder();
     let f = rec.upload(frame)?;
-    let levels = rec.pyramid(&f, p.levels)?;
-    let mut tables = Vec::with_capacity(levels.len());
-    for (k, img) in levels.iter().enumerate() {
+    let pyramid = rec.pyramid(&f, p.levels)?;
+    let mut levels = Vec::with_capacity(pyramid.len());
+    for (k, img) in pyramid.iter().enumerate() {
         let (w, h) = img.dimensions();
-        let r = road(camera, p, (1u32 << k) as f64, w, h);
-        tables.push(if r.valid_rows.is_empty() || w < 16 || h < 16 {
+        let scale = (1u32 << k) as f64;
+        let r = road(camera, p, scale, w, h);
+        levels.push(if r.valid_rows.is_empty() || w < 16 || h < 16 {
             None
         } else {
             let maps = record_energy_maps(&mut rec, img, p)?;
-            Some((r, rec.energy_tables(&maps)?))
+            Some(Level {
+                scale,
+                road: r,
+                tables: rec.energy_tables(&maps)?,
+            })
         });
     }
     rec.submit()?;
-    let mut rng = Pcg64::seed_from_u64(p.seed);
-    let mut seeds: Vec<Individual> = Vec::new();
-    let mut last: Vec<(i64, Individual)> = Vec::new();
-    let mut scale = 1.0;
-    for (k, level) in tables.iter().enumerate().rev() {
-        let Some((r, tables)) = level else {
-            continue;
-        };
-        let (w, h) = tables.dimensions();
-        scale = (1u32 << k) as f64;
-        // The previous level's best, doubled, then random individuals.
-        let mut pop: Vec<Individual> = seeds
-            .iter()
-            .map(|s| Individual {
-                x: s.x * 2,
-                y: s.y * 2,
-                w: s.w * 2,
-                h: s.h * 2,
-                t: s.t * 2,
-                m: s.m * 2,
-                roof: s.roof * 2,
-            })
-            .filter_map(|mut s| repair(&mut s, r, p, w, h).then_some(s))
-            .collect();
-        pop.truncate(p.population / 2);
-        while pop.len() < p.population {
-            pop.push(random_individual(&mut rng, r, p, w, h));
-        }
-        let mut best = i64::MAX;
-        let mut stale = 0;
-        let mut scored: Vec<(i64, Individual)> = Vec::new();
-        for _ in 0..p.generations {
-            let e = tables.energies(ctx, &pop, &p.weights)?;
-            scored = e.into_iter().zip(pop.iter().copied()).collect();
-            // A total order: energy, then the parameters.
-            scored.sort_by_key(|&(e, i)| (e, i.y, i.x, i.w, i.h, i.t, i.m, i.roof));
-            if scored[0].0 < best {
-                best = scored[0].0;
-                stale = 0;
-            } else {
-                stale += 1;
-                if stale >= p.patience {
-                    break;
+    Ok(levels)
+}
+
+/// The exhaustive grid of a level (see the module docs).
+fn grid(level: &Level) -> Vec<Individual> {
+    let (w, h) = level.size();
+    let mut out = Vec::new();
+    for &v in &level.road.valid_rows {
+        let rr = level.road.rows[v as usize].unwrap();
+        let mut bw = rr.w.0;
+        while bw <= rr.w.1 {
+            let hs = [
+                rr.h.0,
+                ((rr.h.0 as f64 * rr.h.1 as f64).sqrt().round() as i32),
+                rr.h.1,
+            ];
+            for (i, &bh) in hs.iter().enumerate() {
+                if i > 0 && bh == hs[i - 1] {
+                    continue;
+                }
+                let step = (bw / 8).max(1);
+                let mut c = rr.c.0;
+                while c <= rr.c.1 {
+                    let mut ind = nominal(c - bw / 2, v - bh, bw, bh);
+                    if repair(&mut ind, &level.road, None, w, h) && ind.w == bw && ind.h == bh {
+                        out.push(ind);
+                    }
+                    c += step;
                 }
             }
+            bw = (bw + 1).max((bw as f64 * 1.12).round() as i32);
+        }
+    }
+    out
+}
+
+fn sort_scored(scored: &mut [(i64, Individual)]) {
+    scored.sort_by_key(|&(e, i)| (e, i.y, i.x, i.w, i.h, i.t, i.m, i.roof));
+}
+
+fn level_box(ind: &Individual) -> (u32, u32, u32, u32) {
+    (
+        ind.x as u32,
+        ind.y as u32,
+        (ind.x + ind.w + 1) as u32,
+        (ind.y + ind.h + 1) as u32,
+    )
+}
+
+/// The lowest-energy individuals of a sorted list with overlaps (IoU > `overlap`) removed,
+/// at most `n`, each below `bound`.
+fn distinct(
+    sorted: &[(i64, Individual)],
+    n: usize,
+    bound: f64,
+    overlap: f64,
+) -> Vec<(i64, Individual)> {
+    let mut out: Vec<(i64, Individual)> = Vec::new();
+    for &(e, ind) in sorted {
+        if out.len() >= n || e == INVALID_ENERGY || to_f64(e) > bound {
+            break;
+        }
+        let b = level_box(&ind);
+        if out.iter().all(|o| eval::iou(level_box(&o.1), b) <= overlap) {
+            out.push((e, ind));
+        }
+    }
+    out
+}
+
+fn doubled(s: &Individual) -> Individual {
+    Individual {
+        x: s.x * 2,
+        y: s.y * 2,
+        w: s.w * 2,
+        h: s.h * 2,
+        t: s.t * 2,
+        m: s.m * 2,
+        roof: s.roof * 2,
+    }
+}
+
+/// A mutation of `c` (each gene with probability `p.mutation`, by up to a twelfth of the
+/// width), then repaired into the niche's window.
+fn mutate(
+    rng: &mut Pcg64,
+    mut c: Individual,
+    p: &VehicleParams,
+    level: &Level,
+    win: &Window,
+) -> Option<Individual> {
+    let (w, h) = level.size();
+    let step = (c.w / 12).max(1);
+    let mut m = |v: &mut i32, s: i32| {
+        if rng.random_bool(p.mutation) {
+            *v += rng.random_range(-s..=s);
+        }
+    };
+    let mut bottom = c.y + c.h;
+    m(&mut c.x, step);
+    m(&mut bottom, step);
+    m(&mut c.w, step);
+    m(&mut c.h, step);
+    m(&mut c.t, (step / 2).max(1));
+    m(&mut c.m, (step / 2).max(1));
+    m(&mut c.roof, (step / 2).max(1));
+    c.y = bottom - c.h;
+    repair(&mut c, &level.road, Some(win), w, h).then_some(c)
+}
+
+/// The genetic search of every niche on one level, one dispatch a generation for all;
+/// returns each niche's best (energy, individual).
+fn search_niches(
+    ctx: &Context,
+    level: &Level,
+    p: &VehicleParams,
+    seeds: &[(Individual, Window)],
+    rng: &mut Pcg64,
+) -> Result<Vec<(i64, Individual)>> {
+    let n = p.niche_population;
+    let mut pops: Vec<Vec<Individual>> = seeds
+        .iter()
+        .map(|(s, win)| {
+            let mut pop = if win.global { Vec::new() } else { vec![*s] };
+            if win.global {
+                // A search over the whole road: random individuals.
+                let (w, h) = level.size();
+                let r = &level.road;
+                while pop.len() < n {
+                    let v = r.valid_rows[rng.random_range(0..r.valid_rows.len())];
+                    let rr = r.rows[v as usize].unwrap();
+                    let bw = rng.random_range(rr.w.0..=rr.w.1);
+                    let bh = rng.random_range(rr.h.0..=rr.h.1);
+                    let c = rng.random_range(rr.c.0..=rr.c.1.max(rr.c.0));
+                    let mut ind = nominal(c - bw / 2, v - bh, bw, bh);
+                    if repair(&mut ind, r, None, w, h) {
+                        pop.push(ind);
+                    }
+                }
+            }
+            let mut tries = 0;
+            while pop.len() < n && tries < 8 * n {
+                tries += 1;
+                if let Some(c) = mutate(rng, *s, p, level, win) {
+                    pop.push(c);
+                }
+            }
+            while pop.len() < n {
+                pop.push(*s);
+            }
+            pop
+        })
+        .collect();
+    let mut best: Vec<(i64, Individual)> = seeds.iter().map(|s| (i64::MAX, s.0)).collect();
+    for g in 0..=p.generations {
+        let all: Vec<Individual> = pops.iter().flatten().copied().collect();
+        let e = level.tables.energies(ctx, &all, &p.weights)?;
+        for (k, pop) in pops.iter_mut().enumerate() {
+            let mut scored: Vec<(i64, Individual)> = e[k * n..(k + 1) * n]
+                .iter()
+                .copied()
+                .zip(pop.iter().copied())
+                .collect();
+            sort_scored(&mut scored);
+            if scored[0].0 < best[k].0 {
+                best[k] = scored[0];
+            }
+            if g == p.generations {
+                continue;
+            }
+            let win = &seeds[k].1;
             let mut next: Vec<Individual> = scored.iter().take(p.elite).map(|s| s.1).collect();
             let pick = |rng: &mut Pcg64| {
-                let mut b = rng.random_range(0..scored.len());
+                let mut b = rng.random_range(0..n);
                 for _ in 1..p.tournament {
-                    b = b.min(rng.random_range(0..scored.len()));
+                    b = b.min(rng.random_range(0..n));
                 }
                 scored[b].1
             };
-            while next.len() < p.population {
-                let (a, b) = (pick(&mut rng), pick(&mut rng));
+            while next.len() < n {
+                let (a, b) = (pick(rng), pick(rng));
                 let mut c = a;
                 if rng.random_bool(p.crossover) {
                     let ga = [a.x, a.y + a.h, a.w, a.h, a.t, a.m, a.roof];
                     let gb = [b.x, b.y + b.h, b.w, b.h, b.t, b.m, b.roof];
-                    let g: Vec<i32> = ga
-                        .iter()
-                        .zip(gb)
-                        .map(|(&u, v)| if rng.random_bool(0.5) { u } else { v })
-                        .collect();
+                    let mut gc = [0i32; 7];
+                    for i in 0..7 {
+                        gc[i] = if rng.random_bool(0.5) { ga[i] } else { gb[i] };
+                    }
                     c = Individual {
-                        x: g[0],
-                        y: g[1] - g[3],
-                        w: g[2],
-                        h: g[3],
-                        t: g[4],
-                        m: g[5],
-                        roof: g[6],
+                        x: gc[0],
+                        y: gc[1] - gc[3],
+                        w: gc[2],
+                        h: gc[3],
+                        t: gc[4],
+                        m: gc[5],
+                        roof: gc[6],
                     };
                 }
-                let step = (c.w / 12).max(1);
-                let mut mutate = |v: &mut i32, s: i32| {
-                    if rng.random_bool(p.mutation) {
-                        *v += rng.random_range(-s..=s);
-                    }
-                };
-                let bottom0 = c.y + c.h;
-                let mut bottom = bottom0;
-                mutate(&mut c.x, step);
-                mutate(&mut bottom, step);
-                mutate(&mut c.w, step);
-                mutate(&mut c.h, step);
-                mutate(&mut c.t, (step / 2).max(1));
-                mutate(&mut c.m, (step / 2).max(1));
-                mutate(&mut c.roof, (step / 2).max(1));
-                c.y = bottom - c.h;
-                if repair(&mut c, r, p, w, h) {
-                    next.push(c);
-                } else {
-                    next.push(random_individual(&mut rng, r, p, w, h));
-                }
+                next.push(mutate(rng, c, p, level, win).unwrap_or(a));
             }
-            pop = next;
+            *pop = next;
         }
-        seeds = scored.iter().take(p.population / 4).map(|s| s.1).collect();
-        last = scored;
     }
-    // Distinct low-energy individuals of the finest level searched, best first.
-    let mut out: Vec<VehicleDetection> = Vec::new();
-    for (e, ind) in last {
-        if e == INVALID_ENERGY || to_f64(e) > p.max_energy || out.len() >= p.max_vehicles {
-            continue;
+    Ok(best)
+}
+
+/// Detects vehicles in a grey frame of the camera's size (see the module docs).
+pub fn detect_vehicles(
+    ctx: &Context,
+    frame: &Image<u8>,
+    camera: &Camera,
+    p: &VehicleParams,
+) -> Result<Vec<VehicleDetection>> {
+    check_frame(frame, camera, p)?;
+    let levels = prepare(ctx, frame, camera, p)?;
+    let Some(coarse_k) = levels.iter().rposition(|l| l.is_some()) else {
+        return Ok(Vec::new());
+    };
+    let coarse = levels[coarse_k].as_ref().unwrap();
+    let pop = grid(coarse);
+    if pop.is_empty() {
+        return Ok(Vec::new());
+    }
+    let e = coarse.tables.energies(ctx, &pop, &p.weights)?;
+    let mut scored: Vec<(i64, Individual)> = e.into_iter().zip(pop).collect();
+    sort_scored(&mut scored);
+    let mut best = distinct(&scored, p.niches, p.seed_energy, 0.3);
+    let mut windows: Vec<Window> = best.iter().map(|b| Window::around(&b.1)).collect();
+    let mut rng = Pcg64::seed_from_u64(p.seed);
+    let mut scale = coarse.scale;
+    for k in (0..coarse_k).rev() {
+        let Some(level) = &levels[k] else {
+            break;
+        };
+        let (w, h) = level.size();
+        let mut seeds = Vec::new();
+        for (b, win) in best.iter().zip(&windows) {
+            let win = win.doubled();
+            let mut s = doubled(&b.1);
+            if repair(&mut s, &level.road, Some(&win), w, h) {
+                seeds.push((s, win));
+            }
         }
-        let s = scale;
-        let up = |v: i32| (v as f64 * s).round() as u32;
+        if seeds.is_empty() {
+            break;
+        }
+        best = search_niches(ctx, level, p, &seeds, &mut rng)?;
+        windows = seeds.into_iter().map(|s| s.1).collect();
+        scale = level.scale;
+    }
+    sort_scored(&mut best);
+    let mut out: Vec<VehicleDetection> = Vec::new();
+    for (e, ind) in distinct(&best, p.max_vehicles, p.max_energy, 0.3) {
+        let up = |v: i32| (v as f64 * scale).round() as u32;
         let bbox = (
             up(ind.x),
             up(ind.y),
             up(ind.x + ind.w + 1).min(camera.width),
             up(ind.y + ind.h + 1).min(camera.height),
         );
-        if out.iter().any(|d| iou(d.bbox, bbox) > 0.3) {
-            continue;
-        }
         let centre = DVec2::new((bbox.0 + bbox.2) as f64 / 2.0, bbox.3 as f64 - 0.5);
         let in_ego_lane = camera
             .pixel_to_ground(centre)
@@ -467,4 +733,161 @@ pub fn detect_vehicles(
         });
     }
     Ok(out)
+}
+
+/// The energy and the search measured apart on one frame (the offline analysis of issue 16;
+/// not the detector).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EnergyAnalysis {
+    /// The level analysed (scale `2^level`).
+    pub level: usize,
+    /// Individuals of the exhaustive grid.
+    pub grid_size: usize,
+    /// The grid's lowest energy.
+    pub grid_min: f64,
+    /// The lowest energy a global genetic search (the paper's: random individuals over the
+    /// whole road, population 384, 100 generations) reaches on the same level.
+    pub ga_min: f64,
+    /// Per labelled vehicle: its box, the energy of the model fitted to it (the best of 48
+    /// windshield, bumper and roof choices; `None` outside the road's constraints), and the
+    /// number of distinct wrong boxes (grid boxes, overlaps suppressed at IoU > 0.3, that
+    /// overlap no labelled object) of lower energy: 0 means the energy ranks the vehicle
+    /// first.
+    pub truths: Vec<((u32, u32, u32, u32), Option<f64>, usize)>,
+    /// The energy of each distinct wrong box, lowest first (at most 200).
+    pub wrong: Vec<f64>,
+    /// The per-term values (symmetry, gradient, distance, shadow, shadow contrast; each in [0, 1]) of each
+    /// truth's fitted model and of each distinct wrong box, for fitting the weights.
+    pub truth_terms: Vec<[f64; 5]>,
+    /// See `truth_terms`.
+    pub wrong_terms: Vec<[f64; 5]>,
+}
+
+/// The energy analysis of one frame at pyramid level `level`: `truths` are the labelled
+/// vehicles' boxes, `others` every other labelled box (full-resolution px).
+pub fn analyse_energy(
+    ctx: &Context,
+    frame: &Image<u8>,
+    camera: &Camera,
+    p: &VehicleParams,
+    level: usize,
+    truths: &[(u32, u32, u32, u32)],
+    others: &[(u32, u32, u32, u32)],
+) -> Result<EnergyAnalysis> {
+    check_frame(frame, camera, p)?;
+    let levels = prepare(ctx, frame, camera, p)?;
+    let lv = levels
+        .get(level)
+        .and_then(|l| l.as_ref())
+        .ok_or_else(|| Error::invalid("level", "no such level with a road"))?;
+    let (w, h) = lv.size();
+    let pop = grid(lv);
+    let e = lv.tables.energies(ctx, &pop, &p.weights)?;
+    let mut scored: Vec<(i64, Individual)> = e.into_iter().zip(pop.iter().copied()).collect();
+    sort_scored(&mut scored);
+    let s = lv.scale;
+    let to_level = |b: (u32, u32, u32, u32)| {
+        (
+            (b.0 as f64 / s).round() as u32,
+            (b.1 as f64 / s).round() as u32,
+            (b.2 as f64 / s).round() as u32,
+            (b.3 as f64 / s).round() as u32,
+        )
+    };
+    let labelled: Vec<_> = truths.iter().chain(others).map(|&b| to_level(b)).collect();
+    let wrong_all: Vec<(i64, Individual)> = scored
+        .iter()
+        .copied()
+        .filter(|(_, i)| labelled.iter().all(|&l| eval::iou(level_box(i), l) < 0.3))
+        .collect();
+    let wrong_sel = distinct(&wrong_all, 200, f64::INFINITY, 0.3);
+    let unit = |k: usize| {
+        let mut v = [0.0; 5];
+        v[k] = 1.0;
+        Weights {
+            k_sim: v[0],
+            k_grad: v[1],
+            k_dist: v[2],
+            k_shadow: v[3],
+            k_contrast: v[4],
+        }
+    };
+    let terms = |inds: &[Individual]| -> Result<Vec<[f64; 5]>> {
+        let mut out = vec![[0.0; 5]; inds.len()];
+        if inds.is_empty() {
+            return Ok(out);
+        }
+        for k in 0..5 {
+            for (o, e) in out.iter_mut().zip(lv.tables.energies(ctx, inds, &unit(k))?) {
+                o[k] = -to_f64(e);
+            }
+        }
+        Ok(out)
+    };
+    let mut out_truths = Vec::new();
+    let mut fitted = Vec::new();
+    for &t in truths {
+        let b = to_level(t);
+        let (bw, bh) = ((b.2 - b.0) as i32 - 1, (b.3 - b.1) as i32 - 1);
+        let mut cands = Vec::new();
+        for tf in [0.2, 0.3, 0.4, 0.5] {
+            for mf in [0.6, 0.7, 0.8, 0.9] {
+                for rf in [0.0, 0.1, 0.2] {
+                    let ind = Individual {
+                        x: b.0 as i32,
+                        y: b.1 as i32,
+                        w: bw,
+                        h: bh,
+                        t: ((bh as f64 * tf).round() as i32).max(1),
+                        m: (bh as f64 * mf).round() as i32,
+                        roof: (bw as f64 * rf).round() as i32,
+                    };
+                    if ind.is_valid(w, h) {
+                        cands.push(ind);
+                    }
+                }
+            }
+        }
+        let best = if cands.is_empty() {
+            None
+        } else {
+            let e = lv.tables.energies(ctx, &cands, &p.weights)?;
+            let mut sc: Vec<(i64, Individual)> = e.into_iter().zip(cands).collect();
+            sort_scored(&mut sc);
+            Some(sc[0])
+        };
+        let rank = best.map_or(wrong_sel.len(), |(e, _)| {
+            wrong_sel.iter().filter(|w| w.0 < e).count()
+        });
+        out_truths.push((t, best.map(|b| to_f64(b.0)), rank));
+        if let Some(b) = best {
+            fitted.push(b.1);
+        }
+    }
+    let wrong_inds: Vec<Individual> = wrong_sel.iter().map(|w| w.1).collect();
+    let gp = VehicleParams {
+        niche_population: 384,
+        generations: 100,
+        elite: 6,
+        ..p.clone()
+    };
+    let all = Window {
+        global: true,
+        bottom: (0, 0),
+        w: (0, 0),
+        h: (0, 0),
+        c: (0, 0),
+    };
+    let mut rng = Pcg64::seed_from_u64(p.seed);
+    let ga = search_niches(ctx, lv, &gp, &[(scored[0].1, all)], &mut rng)?;
+    Ok(EnergyAnalysis {
+        level,
+        grid_size: pop.len(),
+        grid_min: scored.first().map_or(f64::INFINITY, |s| to_f64(s.0)),
+        ga_min: to_f64(ga[0].0),
+        truths: out_truths,
+        wrong: wrong_sel.iter().map(|w| to_f64(w.0)).collect(),
+        truth_terms: terms(&fitted)?,
+        wrong_terms: terms(&wrong_inds)?,
+    })
 }
