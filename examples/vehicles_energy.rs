@@ -25,7 +25,10 @@ fn main() -> vehicle_vision::Result<()> {
     let half = opt("--half").unwrap_or_else(|| "design".into());
     let mut p = VehicleParams::default();
     if let Some(w) = opt("--weights") {
-        let v: Vec<f64> = w.split(',').map(|x| x.parse().expect("--weights A,B,C,D")).collect();
+        let v: Vec<f64> = w
+            .split(',')
+            .map(|x| x.parse().expect("--weights A,B,C,D"))
+            .collect();
         p.weights = Weights {
             k_sim: v[0],
             k_grad: v[1],
@@ -37,7 +40,8 @@ fn main() -> vehicle_vision::Result<()> {
     let ctx = Context::cpu();
     let mut ranks = Vec::new();
     let mut searches = Vec::new();
-    let mut frames_terms: Vec<(Vec<[f64; 5]>, Vec<[f64; 5]>)> = Vec::new();
+    type Terms = Vec<[f64; 5]>;
+    let mut frames_terms: Vec<(Terms, Terms)> = Vec::new();
     for f in load_kitti(&dir)? {
         let keep = match half.as_str() {
             "design" => f.half() == Half::Design,
@@ -49,8 +53,18 @@ fn main() -> vehicle_vision::Result<()> {
         }
         let gray = vehicle_vision::cpu::color::to_gray(&Image::<[u8; 3]>::open_rgb(&f.image)?)?;
         let cam = kitti_camera(f.intrinsics, gray.width(), gray.height());
-        let truths: Vec<_> = f.objects.iter().filter(|o| o.is_visible()).map(|o| o.pixel_box()).collect();
-        let others: Vec<_> = f.objects.iter().filter(|o| !o.is_visible()).map(|o| o.pixel_box()).collect();
+        let truths: Vec<_> = f
+            .objects
+            .iter()
+            .filter(|o| o.is_visible())
+            .map(|o| o.pixel_box())
+            .collect();
+        let others: Vec<_> = f
+            .objects
+            .iter()
+            .filter(|o| !o.is_visible())
+            .map(|o| o.pixel_box())
+            .collect();
         let a = analyse_energy(&ctx, &gray, &cam, &p, level, &truths, &others)?;
         for (b, e, r) in &a.truths {
             println!(
@@ -107,9 +121,18 @@ fn main() -> vehicle_vision::Result<()> {
         }
         (first, total)
     };
-    let cur = [p.weights.k_sim, p.weights.k_grad, p.weights.k_dist, p.weights.k_shadow, p.weights.k_contrast];
+    let cur = [
+        p.weights.k_sim,
+        p.weights.k_grad,
+        p.weights.k_dist,
+        p.weights.k_shadow,
+        p.weights.k_contrast,
+    ];
     let mut best = (cur, score(cur));
-    println!("weights {cur:?}: {} first, rank sum {}", best.1 .0, best.1 .1);
+    println!(
+        "weights {cur:?}: {} first, rank sum {}",
+        best.1 .0, best.1 .1
+    );
     let n = 16;
     for a in 0..=n {
         for b in 0..=n - a {

@@ -2239,7 +2239,12 @@ fn vehicles(cmd: VehiclesCmd) -> Result<()> {
                     for o in f.objects.iter().filter(|o| o.is_visible()) {
                         let b = o.pixel_box();
                         out.draw_rect(
-                            (b.0.saturating_sub(1), b.1.saturating_sub(1), b.2 + 1, b.3 + 1),
+                            (
+                                b.0.saturating_sub(1),
+                                b.1.saturating_sub(1),
+                                b.2 + 1,
+                                b.3 + 1,
+                            ),
                             [0, 255, 0],
                         );
                     }
@@ -2250,8 +2255,17 @@ fn vehicles(cmd: VehiclesCmd) -> Result<()> {
                         let b = d.bbox;
                         out.draw_rect(b, [255, 255, 255]);
                         out.draw_rect(
-                            (b.0 + 1, b.1 + 1, b.2.saturating_sub(1).max(b.0 + 2), b.3.saturating_sub(1).max(b.1 + 2)),
-                            if d.in_ego_lane { [255, 0, 0] } else { [255, 255, 255] },
+                            (
+                                b.0 + 1,
+                                b.1 + 1,
+                                b.2.saturating_sub(1).max(b.0 + 2),
+                                b.3.saturating_sub(1).max(b.1 + 2),
+                            ),
+                            if d.in_ego_lane {
+                                [255, 0, 0]
+                            } else {
+                                [255, 255, 255]
+                            },
                         );
                     }
                     out.save(dir.join(format!("{:06}.png", f.number)))?;

@@ -15,6 +15,7 @@
 //! No learning, no edges: it finds what casts a dark shadow and is as wide as a car, and it
 //! takes tree shadows and dark walls for cars.
 
+use super::BoxPx;
 use crate::camera::Camera;
 use crate::{Error, Image, Result};
 use glam::DVec2;
@@ -48,25 +49,33 @@ impl Default for BaselineParams {
 
 /// The baseline's detections: boxes `(x0, y0, x1, y1)` (exclusive ends) with their scores,
 /// strongest first.
-pub fn detect(
-    frame: &Image<u8>,
-    cam: &Camera,
-    p: &BaselineParams,
-) -> Result<Vec<((u32, u32, u32, u32), f64)>> {
+pub fn detect(frame: &Image<u8>, cam: &Camera, p: &BaselineParams) -> Result<Vec<(BoxPx, f64)>> {
     cam.validate()?;
     if frame.dimensions() != (cam.width, cam.height) {
         return Err(Error::invalid("frame", "is not the camera's size"));
     }
-    if !(p.k_sigma.is_finite() && p.height_m > 0.0 && p.width_m.0 > 0.0 && p.width_m.1 > p.width_m.0)
+    if !(p.k_sigma.is_finite()
+        && p.height_m > 0.0
+        && p.width_m.0 > 0.0
+        && p.width_m.1 > p.width_m.0)
     {
-        return Err(Error::invalid("params", "finite k, positive sizes, width_m.0 < width_m.1"));
+        return Err(Error::invalid(
+            "params",
+            "finite k, positive sizes, width_m.0 < width_m.1",
+        ));
     }
     let (w, h) = (frame.width() as usize, frame.height() as usize);
     let px = frame.as_slice();
     // 1. The free road ahead.
     let (mut sum, mut sq, mut n) = (0.0f64, 0.0f64, 0usize);
-    let a = cam.ground_to_pixel(DVec2::new(cam.pose.lateral - 1.5, cam.pose.longitudinal + 6.0));
-    let b = cam.ground_to_pixel(DVec2::new(cam.pose.lateral + 1.5, cam.pose.longitudinal + 12.0));
+    let a = cam.ground_to_pixel(DVec2::new(
+        cam.pose.lateral - 1.5,
+        cam.pose.longitudinal + 6.0,
+    ));
+    let b = cam.ground_to_pixel(DVec2::new(
+        cam.pose.lateral + 1.5,
+        cam.pose.longitudinal + 12.0,
+    ));
     if let (Some(a), Some(b)) = (a, b) {
         let (y0, y1) = (b.y.max(0.0) as usize, (a.y.max(0.0) as usize).min(h));
         for y in y0..y1 {
@@ -85,7 +94,7 @@ pub fn detect(
     let s = (sq / n as f64 - m * m).max(0.0).sqrt().max(8.0);
     let thr = m - p.k_sigma * s;
     // 2-3. Runs of shadow on each row below the horizon.
-    let mut cands: Vec<((u32, u32, u32, u32), f64)> = Vec::new();
+    let mut cands: Vec<(BoxPx, f64)> = Vec::new();
     for y in 0..h {
         let Some(g) = cam.pixel_to_ground(DVec2::new(cam.intrinsics.cx, y as f64)) else {
             continue;
@@ -138,7 +147,7 @@ pub fn detect(
     }
     // 4. Strongest first, overlaps suppressed.
     cands.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
-    let mut out: Vec<((u32, u32, u32, u32), f64)> = Vec::new();
+    let mut out: Vec<(BoxPx, f64)> = Vec::new();
     for c in cands {
         if out.len() >= p.max_vehicles {
             break;

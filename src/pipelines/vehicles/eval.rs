@@ -23,6 +23,7 @@
 //! Frames numbered below [`Half::SPLIT`] are the *design* half (weights and thresholds are
 //! fitted there), the others the *report* half; `vv vehicles eval` prints both.
 
+use super::BoxPx;
 use crate::camera::{Camera, Distortion, Intrinsics, Pose};
 use crate::{Error, Result};
 use glam::DVec2;
@@ -63,9 +64,14 @@ impl KittiObject {
     }
 
     /// The box in integer pixels, exclusive ends.
-    pub fn pixel_box(&self) -> (u32, u32, u32, u32) {
+    pub fn pixel_box(&self) -> BoxPx {
         let r = |v: f64| v.max(0.0).round() as u32;
-        (r(self.bbox.0), r(self.bbox.1), r(self.bbox.2) + 1, r(self.bbox.3) + 1)
+        (
+            r(self.bbox.0),
+            r(self.bbox.1),
+            r(self.bbox.2) + 1,
+            r(self.bbox.3) + 1,
+        )
     }
 }
 
@@ -90,7 +96,9 @@ pub fn parse_labels(text: &str, file: &str) -> Result<Vec<KittiObject>> {
         };
         let bbox = (num(4)?, num(5)?, num(6)?, num(7)?);
         if bbox.2 < bbox.0 || bbox.3 < bbox.1 {
-            return Err(bad(format!("the box {bbox:?} has right < left or bottom < top")));
+            return Err(bad(format!(
+                "the box {bbox:?} has right < left or bottom < top"
+            )));
         }
         let occlusion = f[2]
             .parse::<i32>()
@@ -172,15 +180,23 @@ impl KittiFrame {
 /// naming it.
 pub fn load_kitti(dir: &Path) -> Result<Vec<KittiFrame>> {
     let images = dir.join("image_2");
-    let rd = std::fs::read_dir(&images)
-        .map_err(|e| Error::Io(format!("{}: {e} (a KITTI folder has image_2/)", images.display())))?;
+    let rd = std::fs::read_dir(&images).map_err(|e| {
+        Error::Io(format!(
+            "{}: {e} (a KITTI folder has image_2/)",
+            images.display()
+        ))
+    })?;
     let mut frames = Vec::new();
     for entry in rd {
         let path = entry.map_err(|e| Error::Io(e.to_string()))?.path();
         if path.extension().and_then(|e| e.to_str()) != Some("png") {
             continue;
         }
-        let Some(stem) = path.file_stem().and_then(|s| s.to_str()).map(str::to_string) else {
+        let Some(stem) = path
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .map(str::to_string)
+        else {
             continue;
         };
         let Ok(number) = stem.parse::<u32>() else {
@@ -236,11 +252,11 @@ impl Half {
 }
 
 /// Intersection over union of two boxes with exclusive ends.
-pub fn iou(a: (u32, u32, u32, u32), b: (u32, u32, u32, u32)) -> f64 {
+pub fn iou(a: BoxPx, b: BoxPx) -> f64 {
     crate::pipelines::signs::iou(a, b)
 }
 
-fn inside_fraction(a: (u32, u32, u32, u32), region: (u32, u32, u32, u32)) -> f64 {
+fn inside_fraction(a: BoxPx, region: BoxPx) -> f64 {
     let ix = a.2.min(region.2).saturating_sub(a.0.max(region.0)) as f64;
     let iy = a.3.min(region.3).saturating_sub(a.1.max(region.1)) as f64;
     ix * iy / (((a.2 - a.0) * (a.3 - a.1)) as f64).max(1.0)
@@ -279,7 +295,7 @@ pub struct Tally {
 impl Tally {
     /// Scores one frame: `dets` are boxes with the detector's ego-lane flag, `cam` the frame's
     /// camera.
-    pub fn add(&mut self, objects: &[KittiObject], dets: &[((u32, u32, u32, u32), bool)], cam: &Camera) {
+    pub fn add(&mut self, objects: &[KittiObject], dets: &[(BoxPx, bool)], cam: &Camera) {
         self.frames += 1;
         self.detections += dets.len();
         let visible: Vec<&KittiObject> = objects.iter().filter(|o| o.is_visible()).collect();
@@ -311,7 +327,10 @@ impl Tally {
             if o.height() >= 40.0 {
                 self.tall.1 += 1;
             }
-            if let Some(b) = BANDS.iter().position(|b| o.height() >= b.1 && o.height() < b.2) {
+            if let Some(b) = BANDS
+                .iter()
+                .position(|b| o.height() >= b.1 && o.height() < b.2)
+            {
                 self.by_height[b].1 += 1;
             }
             let bottom = DVec2::new((o.bbox.0 + o.bbox.2) / 2.0, o.bbox.3);
@@ -329,7 +348,10 @@ impl Tally {
             if o.height() >= 40.0 {
                 self.tall.0 += 1;
             }
-            if let Some(b) = BANDS.iter().position(|b| o.height() >= b.1 && o.height() < b.2) {
+            if let Some(b) = BANDS
+                .iter()
+                .position(|b| o.height() >= b.1 && o.height() < b.2)
+            {
                 self.by_height[b].0 += 1;
             }
         }
@@ -412,7 +434,18 @@ impl Tally {
 pub fn table(rows: &[(&str, &str, &Tally)]) -> String {
     let mut s = format!(
         "{:<7} {:<9} {:>6} {:>8} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>6}\n",
-        "half", "method", "frames", "vehicles", "found@.5", "recall", ">=40px", "@.7", ">=60", "40-60", "25-40", "FP/fr"
+        "half",
+        "method",
+        "frames",
+        "vehicles",
+        "found@.5",
+        "recall",
+        ">=40px",
+        "@.7",
+        ">=60",
+        "40-60",
+        "25-40",
+        "FP/fr"
     );
     for (half, method, t) in rows {
         let band = |b: usize| {
@@ -452,7 +485,9 @@ mod tests {
         assert!((o[0].height() - 21.58).abs() < 1e-9);
         assert!(!o[0].is_visible(), "21.6 px is below the 25 px floor");
         let bad = "Car 0.00 0 1.85 387.63 abc 423.81 203.12 1.67 1.87 3.69 -16.53 2.39 58.49 1.57";
-        let e = parse_labels(&format!("{text}{bad}"), "x.txt").unwrap_err().to_string();
+        let e = parse_labels(&format!("{text}{bad}"), "x.txt")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("x.txt:3"), "{e}");
         let e = parse_labels("Car 0 0", "y.txt").unwrap_err().to_string();
         assert!(e.contains("y.txt:1"), "{e}");
@@ -460,7 +495,8 @@ mod tests {
 
     #[test]
     fn calib_gives_p2() {
-        let text = "P0: 1 0 2 0 0 1 3 0 0 0 1 0\nP2: 721.5 0 609.5 44.8 0 721.5 172.8 0.2 0 0 1 0.003\n";
+        let text =
+            "P0: 1 0 2 0 0 1 3 0 0 0 1 0\nP2: 721.5 0 609.5 44.8 0 721.5 172.8 0.2 0 0 1 0.003\n";
         let i = parse_calib(text, "c.txt").unwrap();
         assert_eq!((i.fx, i.fy, i.cx, i.cy), (721.5, 721.5, 609.5, 172.8));
         assert!(parse_calib("P2: 1 2 3", "c.txt").is_err());
@@ -494,13 +530,16 @@ mod tests {
         };
         let mut t = Tally::default();
         let dets = [
-            ((602, 182, 700, 260), true), // the car
-            ((605, 185, 700, 262), true), // a duplicate: false
-            ((10, 160, 60, 200), false),  // inside DontCare: ignored
+            ((602, 182, 700, 260), true),  // the car
+            ((605, 185, 700, 262), true),  // a duplicate: false
+            ((10, 160, 60, 200), false),   // inside DontCare: ignored
             ((900, 200, 950, 240), false), // nothing there: false
         ];
         t.add(&[car, dc], &dets, &cam);
-        assert_eq!((t.vehicles, t.found, t.found_70, t.false_detections), (1, 1, 1, 2));
+        assert_eq!(
+            (t.vehicles, t.found, t.found_70, t.false_detections),
+            (1, 1, 1, 2)
+        );
         assert_eq!(t.by_height[0], (1, 1));
         assert_eq!(t.ego, (1, 1));
         assert_eq!(Half::of(19), Half::Design);

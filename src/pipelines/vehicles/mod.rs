@@ -37,11 +37,17 @@
 
 pub mod baseline;
 pub mod eval;
+pub mod rig;
+
+/// A box `(x0, y0, x1, y1)` in pixels, exclusive ends.
+pub type BoxPx = (u32, u32, u32, u32);
 
 use crate::camera::Camera;
 use crate::cpu::distance::DistanceLut;
 use crate::cpu::symmetry::{EdgeKind, Selection, SymmetryParams};
-use crate::energy::{to_f64, DeviceEnergyMaps, DeviceEnergyTables, Individual, Weights, INVALID_ENERGY};
+use crate::energy::{
+    to_f64, DeviceEnergyMaps, DeviceEnergyTables, Individual, Weights, INVALID_ENERGY,
+};
 use crate::{Border, Context, DeviceImage, Error, Image, Recorder, Result};
 use glam::DVec2;
 use rand::{Rng, SeedableRng};
@@ -165,10 +171,16 @@ impl VehicleParams {
         pos("lane_half_m", self.lane_half_m)?;
         if let Some((l, r)) = self.lane {
             if !(l.is_finite() && r.is_finite() && l < r) {
-                return Err(Error::invalid("lane", format!("needs finite left < right, got ({l}, {r})")));
+                return Err(Error::invalid(
+                    "lane",
+                    format!("needs finite left < right, got ({l}, {r})"),
+                ));
             }
         }
-        for (arg, e) in [("max_energy", self.max_energy), ("seed_energy", self.seed_energy)] {
+        for (arg, e) in [
+            ("max_energy", self.max_energy),
+            ("seed_energy", self.seed_energy),
+        ] {
             if !e.is_finite() {
                 return Err(Error::invalid(arg, "must be finite"));
             }
@@ -189,7 +201,10 @@ impl VehicleParams {
             ));
         }
         if !(1..=4).contains(&self.levels) {
-            return Err(Error::invalid("levels", format!("1..=4 levels, got {}", self.levels)));
+            return Err(Error::invalid(
+                "levels",
+                format!("1..=4 levels, got {}", self.levels),
+            ));
         }
         Ok(())
     }
@@ -199,7 +214,7 @@ impl VehicleParams {
 #[derive(Debug, Clone, PartialEq)]
 pub struct VehicleDetection {
     /// The box `(x0, y0, x1, y1)`, px, exclusive ends.
-    pub bbox: (u32, u32, u32, u32),
+    pub bbox: BoxPx,
     /// The seven model parameters.
     pub model: Individual,
     /// The energy (float value of the Q32 integer; lower is better).
@@ -326,8 +341,14 @@ fn repair(ind: &mut Individual, r: &Road, win: Option<&Window>, w: u32, h: u32) 
     let mut bh = ind.h.clamp(rr.h.0, rr.h.1);
     let mut c = ind.x + ind.w / 2;
     if let Some(win) = win {
-        bw = bw.clamp(win.w.0.max(rr.w.0), win.w.1.min(rr.w.1).max(win.w.0.max(rr.w.0)));
-        bh = bh.clamp(win.h.0.max(rr.h.0), win.h.1.min(rr.h.1).max(win.h.0.max(rr.h.0)));
+        bw = bw.clamp(
+            win.w.0.max(rr.w.0),
+            win.w.1.min(rr.w.1).max(win.w.0.max(rr.w.0)),
+        );
+        bh = bh.clamp(
+            win.h.0.max(rr.h.0),
+            win.h.1.min(rr.h.1).max(win.h.0.max(rr.h.0)),
+        );
         c = c.clamp(win.c.0, win.c.1);
     }
     bh = bh.min(bottom);
@@ -388,7 +409,6 @@ pub fn record_energy_maps(
         sh: rec.symmetry_accumulate(&sx, &sy, &sym(EdgeKind::Horizontal))?,
     })
 }
-
 
 /// One pyramid level ready for the search.
 struct Level {
@@ -490,7 +510,7 @@ fn sort_scored(scored: &mut [(i64, Individual)]) {
     scored.sort_by_key(|&(e, i)| (e, i.y, i.x, i.w, i.h, i.t, i.m, i.roof));
 }
 
-fn level_box(ind: &Individual) -> (u32, u32, u32, u32) {
+fn level_box(ind: &Individual) -> BoxPx {
     (
         ind.x as u32,
         ind.y as u32,
@@ -753,7 +773,7 @@ pub struct EnergyAnalysis {
     /// number of distinct wrong boxes (grid boxes, overlaps suppressed at IoU > 0.3, that
     /// overlap no labelled object) of lower energy: 0 means the energy ranks the vehicle
     /// first.
-    pub truths: Vec<((u32, u32, u32, u32), Option<f64>, usize)>,
+    pub truths: Vec<(BoxPx, Option<f64>, usize)>,
     /// The energy of each distinct wrong box, lowest first (at most 200).
     pub wrong: Vec<f64>,
     /// The per-term values (symmetry, gradient, distance, shadow, shadow contrast; each in [0, 1]) of each
@@ -771,8 +791,8 @@ pub fn analyse_energy(
     camera: &Camera,
     p: &VehicleParams,
     level: usize,
-    truths: &[(u32, u32, u32, u32)],
-    others: &[(u32, u32, u32, u32)],
+    truths: &[BoxPx],
+    others: &[BoxPx],
 ) -> Result<EnergyAnalysis> {
     check_frame(frame, camera, p)?;
     let levels = prepare(ctx, frame, camera, p)?;
@@ -786,7 +806,7 @@ pub fn analyse_energy(
     let mut scored: Vec<(i64, Individual)> = e.into_iter().zip(pop.iter().copied()).collect();
     sort_scored(&mut scored);
     let s = lv.scale;
-    let to_level = |b: (u32, u32, u32, u32)| {
+    let to_level = |b: BoxPx| {
         (
             (b.0 as f64 / s).round() as u32,
             (b.1 as f64 / s).round() as u32,
