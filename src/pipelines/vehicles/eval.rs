@@ -324,15 +324,7 @@ impl Tally {
                 self.found_70 += 1;
             }
             let o = visible[i];
-            if o.height() >= 40.0 {
-                self.tall.1 += 1;
-            }
-            if let Some(b) = BANDS
-                .iter()
-                .position(|b| o.height() >= b.1 && o.height() < b.2)
-            {
-                self.by_height[b].1 += 1;
-            }
+            self.count(o, 1);
             let bottom = DVec2::new((o.bbox.0 + o.bbox.2) / 2.0, o.bbox.3);
             if cam
                 .pixel_to_ground(bottom)
@@ -345,15 +337,7 @@ impl Tally {
             }
         }
         for o in &visible {
-            if o.height() >= 40.0 {
-                self.tall.0 += 1;
-            }
-            if let Some(b) = BANDS
-                .iter()
-                .position(|b| o.height() >= b.1 && o.height() < b.2)
-            {
-                self.by_height[b].0 += 1;
-            }
+            self.count(o, 0);
         }
         for (j, d) in dets.iter().enumerate() {
             if dused[j] {
@@ -372,6 +356,27 @@ impl Tally {
             if !ignored {
                 self.false_detections += 1;
             }
+        }
+    }
+
+    /// Counts `o` in its height band and the >= 40 px count: as visible (`slot` 0) or found
+    /// (`slot` 1).
+    fn count(&mut self, o: &KittiObject, slot: usize) {
+        let bump = |pair: &mut (usize, usize)| {
+            if slot == 0 {
+                pair.0 += 1
+            } else {
+                pair.1 += 1
+            }
+        };
+        if o.height() >= 40.0 {
+            bump(&mut self.tall);
+        }
+        if let Some(b) = BANDS
+            .iter()
+            .position(|b| o.height() >= b.1 && o.height() < b.2)
+        {
+            bump(&mut self.by_height[b]);
         }
     }
 
