@@ -3,10 +3,10 @@
 //! (a) for each visible vehicle, the rank of the model fitted to its box among the distinct
 //!     wrong boxes of an exhaustive grid over the same level;
 //! (b) the lowest energy of the paper's global genetic search against the grid's minimum;
-//! and a fit of the four weights that ranks the vehicles best (a search over the simplex).
+//! and a fit of the six weights that ranks the vehicles best (a search over the simplex).
 //!
 //! `cargo run --release --example vehicles_energy -- DIR [--level K] [--half design|report|all]
-//! [--weights A,B,C,D]`
+//! [--weights A,B,C,D,E,F] [--terms]`
 
 use vehicle_vision::energy::Weights;
 use vehicle_vision::pipelines::vehicles::eval::{kitti_camera, load_kitti, Half};
@@ -35,12 +35,13 @@ fn main() -> vehicle_vision::Result<()> {
             k_dist: v[2],
             k_shadow: v[3],
             k_contrast: v.get(4).copied().unwrap_or(0.0),
+            k_sides: v.get(5).copied().unwrap_or(0.0),
         };
     }
     let ctx = Context::cpu();
     let mut ranks = Vec::new();
     let mut searches = Vec::new();
-    type Terms = Vec<[f64; 5]>;
+    type Terms = Vec<[f64; 6]>;
     let mut frames_terms: Vec<(Terms, Terms)> = Vec::new();
     for f in load_kitti(&dir)? {
         let keep = match half.as_str() {
@@ -86,6 +87,17 @@ fn main() -> vehicle_vision::Result<()> {
             a.wrong.first().copied().unwrap_or(f64::NAN)
         );
         searches.push((a.grid_min, a.ga_min));
+        if args.iter().any(|a| a == "--terms") {
+            for (t, (b, _, r)) in a.truth_terms.iter().zip(&a.truths) {
+                println!("{:06}   truth {b:?} rank {r} terms {t:.3?}", f.number);
+            }
+            for k in 0..10.min(a.wrong_terms.len()) {
+                println!(
+                    "{:06}   wrong {:?} energy {:.3} terms {:.3?}",
+                    f.number, a.wrong_boxes[k], a.wrong[k], a.wrong_terms[k]
+                );
+            }
+        }
         frames_terms.push((a.truth_terms, a.wrong_terms));
     }
     ranks.sort();
@@ -107,8 +119,8 @@ fn main() -> vehicle_vision::Result<()> {
     );
     // The weights that rank the vehicles best: the count of vehicles above every wrong box,
     // then the summed rank (capped at 50), over a simplex grid (sum 4, steps of 0.25).
-    let score = |w: [f64; 5]| {
-        let dot = |t: &[f64; 5]| t.iter().zip(w).map(|(a, b)| a * b).sum::<f64>();
+    let score = |w: [f64; 6]| {
+        let dot = |t: &[f64; 6]| t.iter().zip(w).map(|(a, b)| a * b).sum::<f64>();
         let (mut first, mut total) = (0usize, 0usize);
         for (tt, wt) in &frames_terms {
             let ws: Vec<f64> = wt.iter().map(dot).collect();
@@ -127,27 +139,34 @@ fn main() -> vehicle_vision::Result<()> {
         p.weights.k_dist,
         p.weights.k_shadow,
         p.weights.k_contrast,
+        p.weights.k_sides,
     ];
     let mut best = (cur, score(cur));
     println!(
         "weights {cur:?}: {} first, rank sum {}",
         best.1 .0, best.1 .1
     );
-    let n = 16;
-    for a in 0..=n {
-        for b in 0..=n - a {
-            for c in 0..=n - a - b {
-                for d in 0..=n - a - b - c {
-                    let e = n - a - b - c - d;
-                    let w = [a, b, c, d, e].map(|v| v as f64 / 4.0);
-                    let s = score(w);
-                    if s.0 > best.1 .0 || (s.0 == best.1 .0 && s.1 < best.1 .1) {
-                        best = (w, s);
-                    }
-                }
-            }
+    // Every composition of 12 quarter steps over the 6 weights (sum 3).
+    let n = 12usize;
+    let mut w = [0usize; 6];
+    fn compositions(k: usize, left: usize, w: &mut [usize; 6], f: &mut dyn FnMut(&[usize; 6])) {
+        if k == 5 {
+            w[5] = left;
+            f(w);
+            return;
+        }
+        for v in 0..=left {
+            w[k] = v;
+            compositions(k + 1, left - v, w, f);
         }
     }
+    compositions(0, n, &mut w, &mut |c| {
+        let w = c.map(|v| v as f64 / 4.0);
+        let s = score(w);
+        if s.0 > best.1 .0 || (s.0 == best.1 .0 && s.1 < best.1 .1) {
+            best = (w, s);
+        }
+    });
     println!(
         "best weights {:?}: {} first, rank sum {} (of {} vehicles; ranks among the given weights' 200 distinct wrong boxes)",
         best.0, best.1 .0, best.1 .1, ranks.len()

@@ -23,8 +23,8 @@ struct Params {
     k2: i32,
     k3: i32,
     k4: i32,
-    _pad1: u32,
-    _pad2: u32,
+    k5: i32,
+    _pad0: u32,
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -249,6 +249,10 @@ fn energies(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
             e_sc = min((below - band) / 255u, 65536u);
         }
     }
+    // The weaker side (the CPU reference's E_SIDES).
+    let n_side = 255u * (uh + 1u);
+    let e_sides = min(ratio(col_sum(P.cgv, P.width, ux, uy, uy + uh), n_side),
+        ratio(col_sum(P.cgv, P.width, ux + uw, uy, uy + uh), n_side));
     var acc: array<vec2<u32>, 2>;
     acc[0] = vec2<u32>(0u, 0u);
     acc[1] = vec2<u32>(0u, 0u);
@@ -257,6 +261,7 @@ fn energies(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     add_term(&acc, P.k2, half(e_dv, e_dh));
     add_term(&acc, P.k3, e_som);
     add_term(&acc, P.k4, e_sc);
+    add_term(&acc, P.k5, min(e_sides, 65536u));
     // E = -(positive part - negative part).
     let e = sub64(acc[1], acc[0]);
     out[2u * i] = e.x;

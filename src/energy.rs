@@ -62,7 +62,7 @@ impl DeviceEnergyTables {
         }
     }
 
-    fn params(&self, count: u32, k: &[i32; 5]) -> [u32; 20] {
+    fn params(&self, count: u32, k: &[i32; 6]) -> [u32; 20] {
         let o = self.offsets;
         [
             self.width,
@@ -83,7 +83,7 @@ impl DeviceEnergyTables {
             k[2] as u32,
             k[3] as u32,
             k[4] as u32,
-            0,
+            k[5] as u32,
             0,
         ]
     }
@@ -246,6 +246,7 @@ impl Recorder<'_> {
             })?;
             total += s;
         }
+
         if !self.is_gpu() {
             let img = |d: &DeviceImage| d.cpu::<u8>().unwrap().clone();
             let vote = |d: &DeviceImage| d.cpu::<u32>().unwrap().clone();

@@ -122,6 +122,7 @@ fn gpu_equals_cpu_for_many_individuals() {
         k_dist: -0.5,
         k_shadow: 2.0,
         k_contrast: 1.25,
+        k_sides: 0.5,
     };
     let mut cases: Vec<(String, EnergyMaps)> = (0..3)
         .map(|_| {
@@ -281,6 +282,7 @@ fn bad_input_is_refused_or_defined() {
             k_dist: 0.0,
             k_shadow: 0.0,
             k_contrast: 0.0,
+            k_sides: 0.0,
         };
         assert_eq!(gpu::energies(ctx, &maps, &[ok], &zero).unwrap(), vec![0]);
         // h <= m, outside the image, roof too wide: the defined invalid energy.

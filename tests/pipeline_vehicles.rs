@@ -61,8 +61,15 @@ fn kitti_report_slice_is_scored_beside_the_baseline() {
     );
     assert_eq!(det.frames, 7);
     assert!(det.vehicles >= 10, "the slice has labelled cars");
-    assert!(det.found >= 1, "detector found {}", det.found);
-    assert!(det.false_per_frame() <= 1.6, "{:.2}", det.false_per_frame());
+    // Measured: 4 of 18 found at 0.43 false a frame (the baseline 0 at 5.6).
+    assert!(det.found >= 3, "detector found {}", det.found);
+    assert!(
+        det.found >= base.found,
+        "detector {} vs baseline {}",
+        det.found,
+        base.found
+    );
+    assert!(det.false_per_frame() <= 0.8, "{:.2}", det.false_per_frame());
     assert!(
         base.false_per_frame() >= det.false_per_frame(),
         "the baseline is the noisier one"

@@ -27,7 +27,11 @@
 //!   `x ..= x + w`: `max(0, mean_below - mean_band) / 255` with the means in Q16
 //!   (`ratio(sum, count)`); 0 when the box touches the image's bottom row. A dark tree or
 //!   wall has no bright road under it; a vehicle does;
-//! - `E = -(kA E_Sim + kB E_G + kC E_D + kD E_SOM + kE E_SC)` with the weights in Q16
+//! - sides `E_SIDES` (ours): the weaker of the two sides' mean vertical strengths,
+//!   `min(ratio(Σ_j gv(x, j), 255 (h + 1)), ratio(Σ_j gv(x + w, j), 255 (h + 1)))`: a
+//!   vehicle has both sides, a building's edge or a pole one;
+//! - `E = -(kA E_Sim + kB E_G + kC E_D + kD E_SOM + kE E_SC + kF E_SIDES)` with
+//!   the weights in Q16
 //!   ([`Weights::to_q16`]): an `i64` in Q32 ([`to_f64`]). Halvings round down.
 //!
 //! Line and box sums come from prefix tables ([`Tables`]: column prefix sums of `gv`, `dv`,
@@ -174,6 +178,8 @@ pub struct Weights {
     pub k_shadow: f64,
     /// Shadow-contrast weight kE (ours; 0 gives the paper's energy).
     pub k_contrast: f64,
+    /// Sides weight kF (ours; 0 gives the paper's energy).
+    pub k_sides: f64,
 }
 
 impl Default for Weights {
@@ -184,6 +190,7 @@ impl Default for Weights {
             k_dist: 1.0,
             k_shadow: 1.0,
             k_contrast: 0.0,
+            k_sides: 0.0,
         }
     }
 }
@@ -191,14 +198,15 @@ impl Default for Weights {
 impl Weights {
     /// The weights in Q16 (`round(k * 65536)`): each finite with `|k| <= 1024` (so that the
     /// `i64` energy cannot overflow); zero weights are allowed (that term drops out).
-    pub fn to_q16(&self) -> Result<[i32; 5]> {
-        let mut out = [0i32; 5];
+    pub fn to_q16(&self) -> Result<[i32; 6]> {
+        let mut out = [0i32; 6];
         for (o, (arg, k)) in out.iter_mut().zip([
             ("k_sim", self.k_sim),
             ("k_grad", self.k_grad),
             ("k_dist", self.k_dist),
             ("k_shadow", self.k_shadow),
             ("k_contrast", self.k_contrast),
+            ("k_sides", self.k_sides),
         ]) {
             if !k.is_finite() || k.abs() > 1024.0 {
                 return Err(Error::invalid(
@@ -312,7 +320,7 @@ impl Tables {
     }
 
     /// The energy of one individual (Q32; see the module docs).
-    pub fn energy(&self, ind: &Individual, k: &[i32; 5]) -> i64 {
+    pub fn energy(&self, ind: &Individual, k: &[i32; 6]) -> i64 {
         if !ind.is_valid(self.w as u32, self.h as u32) {
             return INVALID_ENERGY;
         }
@@ -370,12 +378,17 @@ impl Tables {
             0
         };
         let half = |a: u32, b: u32| ((a as u64 + b as u64) >> 1) as u32;
+        let n_side = 255 * (bh + 1) as u32;
+        let e_sides = ratio(col(&self.cgv, w, x, y, y + bh), n_side)
+            .min(ratio(col(&self.cgv, w, x + bw, y, y + bh), n_side));
+
         let terms = [
             half(e_sv, e_sh),
             half(e_gv, e_gh),
             half(e_dv, e_dh),
             e_som.min(65536),
             e_sc.min(65536),
+            e_sides.min(65536),
         ];
         let sum: i64 = terms
             .iter()

@@ -602,8 +602,8 @@ enum VehiclesCmd {
         /// The search's seed.
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// Energy weights: symmetry, gradient, distance, shadow, shadow contrast (default:
-        /// the detector's fitted weights).
+        /// Energy weights: symmetry, gradient, distance, shadow, shadow contrast, sides,
+        /// flat road below (default: the detector's fitted weights).
         #[arg(long, value_delimiter = ',')]
         weights: Option<Vec<f64>>,
         /// Largest energy of a detection (default: the detector's).
@@ -618,6 +618,12 @@ enum VehiclesCmd {
         /// Most detections a frame (default: the detector's).
         #[arg(long)]
         max: Option<usize>,
+        /// Pyramid levels (default: the detector's).
+        #[arg(long)]
+        levels: Option<u32>,
+        /// Height band of each level's grid, level px (default: the detector's).
+        #[arg(long)]
+        band: Option<u32>,
         #[command(flatten)]
         backend: BackendArg,
     },
@@ -2161,6 +2167,8 @@ fn vehicles(cmd: VehiclesCmd) -> Result<()> {
             seed_energy,
             niches,
             max,
+            levels,
+            band,
             backend,
         } => {
             let ctx = context(&backend)?;
@@ -2185,8 +2193,8 @@ fn vehicles(cmd: VehiclesCmd) -> Result<()> {
                 ..Default::default()
             };
             if let Some(w) = weights {
-                if w.len() != 5 {
-                    return Err(Error::invalid("weights", "five comma-separated numbers"));
+                if w.len() != 6 {
+                    return Err(Error::invalid("weights", "six comma-separated numbers"));
                 }
                 p.weights = vehicle_vision::energy::Weights {
                     k_sim: w[0],
@@ -2194,12 +2202,15 @@ fn vehicles(cmd: VehiclesCmd) -> Result<()> {
                     k_dist: w[2],
                     k_shadow: w[3],
                     k_contrast: w[4],
+                    k_sides: w[5],
                 };
             }
             p.max_energy = max_energy.unwrap_or(p.max_energy);
             p.seed_energy = seed_energy.unwrap_or(p.seed_energy);
             p.niches = niches.unwrap_or(p.niches);
             p.max_vehicles = max.unwrap_or(p.max_vehicles);
+            p.levels = levels.unwrap_or(p.levels);
+            p.band_px = band.unwrap_or(p.band_px);
             let bp = baseline::BaselineParams::default();
             // [design, report] x [detector, baseline]
             let mut tallies = vec![vec![Tally::default(); 2]; 2];

@@ -81,6 +81,9 @@ pub struct VehicleParams {
     pub width_m: (f64, f64),
     /// Plausible box heights, metres at the box's bottom row.
     pub height_m: (f64, f64),
+    /// Plausible height / width of a box (0.3: a car from the side; 1.2: a van from
+    /// behind).
+    pub aspect: (f64, f64),
     /// The road band searched, metres either side of the camera.
     pub lateral_m: f64,
     /// An optional lane region (the lane module's output): `(left, right)` metres from the
@@ -94,8 +97,15 @@ pub struct VehicleParams {
     pub d_max: u32,
     /// The narrowest box searched, full-resolution px.
     pub min_width_px: u32,
+    /// The lowest box searched, full-resolution px (vehicles further away than this height
+    /// allows are not searched).
+    pub min_height_px: u32,
     /// Most detections.
     pub max_vehicles: usize,
+    /// The height band of each level's grid: boxes this many level px high to twice that
+    /// (the finest level also lower, the coarsest also higher), so that every box is scored
+    /// at the resolution where it is about this size.
+    pub band_px: u32,
     /// Largest energy of a niche's seed on the coarse grid.
     pub seed_energy: f64,
     /// Largest energy of a detection (the energy's float value; lower is better).
@@ -113,6 +123,7 @@ impl Default for VehicleParams {
                 k_dist: 1.25,
                 k_shadow: 1.25,
                 k_contrast: 1.0,
+                k_sides: 0.0,
             },
             seed: 0,
             niches: 16,
@@ -125,13 +136,16 @@ impl Default for VehicleParams {
             levels: 3,
             width_m: (1.3, 5.0),
             height_m: (1.1, 2.6),
+            aspect: (0.3, 1.2),
             lateral_m: 10.0,
             lane: None,
             lane_half_m: 1.8,
             edge_threshold: 120,
             d_max: 12,
             min_width_px: 16,
+            min_height_px: 22,
             max_vehicles: 4,
+            band_px: 16,
             seed_energy: -2.0,
             max_energy: -2.8,
         }
@@ -148,6 +162,7 @@ impl VehicleParams {
             ("weights.k_dist", w.k_dist),
             ("weights.k_shadow", w.k_shadow),
             ("weights.k_contrast", w.k_contrast),
+            ("weights.k_sides", w.k_sides),
         ] {
             if k < 0.0 {
                 return Err(Error::invalid(arg, format!("must be >= 0, got {k}")));
@@ -167,6 +182,8 @@ impl VehicleParams {
         pos("width_m", self.width_m.1 - self.width_m.0)?;
         pos("height_m", self.height_m.0)?;
         pos("height_m", self.height_m.1 - self.height_m.0)?;
+        pos("aspect", self.aspect.0)?;
+        pos("aspect", self.aspect.1 - self.aspect.0)?;
         pos("lateral_m", self.lateral_m)?;
         pos("lane_half_m", self.lane_half_m)?;
         if let Some((l, r)) = self.lane {
@@ -200,7 +217,13 @@ impl VehicleParams {
                 "at least 8 individuals a niche, fewer elite than individuals, a tournament of 1 or more, at least one niche",
             ));
         }
-        if !(1..=4).contains(&self.levels) {
+        if !(4..=1024).contains(&self.band_px) {
+            return Err(Error::invalid(
+                "band_px",
+                format!("4..=1024 px, got {}", self.band_px),
+            ));
+        }
+        if !(1..=5).contains(&self.levels) {
             return Err(Error::invalid(
                 "levels",
                 format!("1..=4 levels, got {}", self.levels),
@@ -231,6 +254,7 @@ pub struct VehicleDetection {
 struct Road {
     rows: Vec<Option<RowRange>>,
     valid_rows: Vec<i32>,
+    aspect: (f64, f64),
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -265,7 +289,9 @@ fn road(cam: &Camera, p: &VehicleParams, scale: f64, w: u32, h: u32) -> Road {
             .max((p.min_width_px as f64 / scale).ceil() as i32)
             .max(6);
         let hmax = ((p.height_m.1 * ppm_y).ceil() as i32).min(v);
-        let hmin = ((p.height_m.0 * ppm_y).floor() as i32).max(5);
+        let hmin = ((p.height_m.0 * ppm_y).floor() as i32)
+            .max((p.min_height_px as f64 / scale).ceil() as i32)
+            .max(5);
         if wmax < wmin || hmax < hmin {
             continue;
         }
@@ -277,7 +303,11 @@ fn road(cam: &Camera, p: &VehicleParams, scale: f64, w: u32, h: u32) -> Road {
         });
         valid_rows.push(v);
     }
-    Road { rows, valid_rows }
+    Road {
+        rows,
+        valid_rows,
+        aspect: p.aspect,
+    }
 }
 
 /// A window of the search space a niche stays in (level pixels): the bottom row, width,
@@ -351,8 +381,11 @@ fn repair(ind: &mut Individual, r: &Road, win: Option<&Window>, w: u32, h: u32) 
         );
         c = c.clamp(win.c.0, win.c.1);
     }
-    bh = bh.min(bottom);
-    if bh < 4 || bw < 4 {
+    bh = bh
+        .min(bottom)
+        .min((bw as f64 * r.aspect.1).floor() as i32)
+        .max((bw as f64 * r.aspect.0).ceil() as i32);
+    if bh < 4 || bw < 4 || bh > bottom {
         return false;
     }
     ind.w = bw;
@@ -473,19 +506,29 @@ fn prepare(
     Ok(levels)
 }
 
-/// The exhaustive grid of a level (see the module docs).
-fn grid(level: &Level) -> Vec<Individual> {
+/// The exhaustive grid of a level (see the module docs), boxes `h + 1` level px high in
+/// `heights` only.
+fn grid(level: &Level, heights: (i32, i32)) -> Vec<Individual> {
     let (w, h) = level.size();
     let mut out = Vec::new();
     for &v in &level.road.valid_rows {
         let rr = level.road.rows[v as usize].unwrap();
         let mut bw = rr.w.0;
         while bw <= rr.w.1 {
-            let hs = [
-                rr.h.0,
-                ((rr.h.0 as f64 * rr.h.1 as f64).sqrt().round() as i32),
-                rr.h.1,
-            ];
+            let a = level.road.aspect;
+            let h0 =
+                rr.h.0
+                    .max((bw as f64 * a.0).ceil() as i32)
+                    .max(heights.0 - 1);
+            let h1 =
+                rr.h.1
+                    .min((bw as f64 * a.1).floor() as i32)
+                    .min(heights.1 - 2);
+            if h1 < h0 {
+                bw = (bw + 1).max((bw as f64 * 1.12).round() as i32);
+                continue;
+            }
+            let hs = [h0, ((h0 as f64 * h1 as f64).sqrt().round() as i32), h1];
             for (i, &bh) in hs.iter().enumerate() {
                 if i > 0 && bh == hs[i - 1] {
                     continue;
@@ -504,6 +547,16 @@ fn grid(level: &Level) -> Vec<Individual> {
         }
     }
     out
+}
+
+/// The heights (`h + 1`, level px) of the grid of level `k` of `coarsest`: each level
+/// searches the boxes [`VehicleParams::band_px`] to twice that high, the finest everything
+/// lower, the coarsest everything higher.
+fn band(k: usize, coarsest: usize, p: &VehicleParams) -> (i32, i32) {
+    let b = p.band_px as i32;
+    let lo = if k == 0 { 0 } else { b };
+    let hi = if k == coarsest { i32::MAX / 2 } else { 2 * b };
+    (lo, hi)
 }
 
 fn sort_scored(scored: &mut [(i64, Individual)]) {
@@ -656,7 +709,7 @@ fn search_niches(
                     let ga = [a.x, a.y + a.h, a.w, a.h, a.t, a.m, a.roof];
                     let gb = [b.x, b.y + b.h, b.w, b.h, b.t, b.m, b.roof];
                     let mut gc = [0i32; 7];
-                    for i in 0..7 {
+                    for i in 0..6 {
                         gc[i] = if rng.random_bool(0.5) { ga[i] } else { gb[i] };
                     }
                     c = Individual {
@@ -689,41 +742,86 @@ pub fn detect_vehicles(
     let Some(coarse_k) = levels.iter().rposition(|l| l.is_some()) else {
         return Ok(Vec::new());
     };
-    let coarse = levels[coarse_k].as_ref().unwrap();
-    let pop = grid(coarse);
-    if pop.is_empty() {
-        return Ok(Vec::new());
+    // 1. Each level's grid over the boxes of its height band, all in full-resolution terms.
+    let mut all: Vec<(i64, usize, Individual)> = Vec::new();
+    for (k, level) in levels.iter().enumerate() {
+        let Some(level) = level else {
+            continue;
+        };
+        let pop = grid(level, band(k, coarse_k, p));
+        if pop.is_empty() {
+            continue;
+        }
+        let e = level.tables.energies(ctx, &pop, &p.weights)?;
+        all.extend(e.into_iter().zip(pop).map(|(e, i)| (e, k, i)));
     }
-    let e = coarse.tables.energies(ctx, &pop, &p.weights)?;
-    let mut scored: Vec<(i64, Individual)> = e.into_iter().zip(pop).collect();
-    sort_scored(&mut scored);
-    let mut best = distinct(&scored, p.niches, p.seed_energy, 0.3);
-    let mut windows: Vec<Window> = best.iter().map(|b| Window::around(&b.1)).collect();
-    let mut rng = Pcg64::seed_from_u64(p.seed);
-    let mut scale = coarse.scale;
-    for k in (0..coarse_k).rev() {
-        let Some(level) = &levels[k] else {
+    all.sort_by_key(|&(e, k, i)| (e, k, i.y, i.x, i.w, i.h, i.t, i.m, i.roof));
+    // 2. Niches: the lowest distinct boxes over all levels.
+    let full = |k: usize, i: &Individual| {
+        let b = level_box(i);
+        let s = 1u32 << k;
+        (b.0 * s, b.1 * s, b.2 * s, b.3 * s)
+    };
+    let mut niches: Vec<(usize, Individual)> = Vec::new();
+    for &(e, k, ind) in &all {
+        if niches.len() >= p.niches || e == INVALID_ENERGY || to_f64(e) > p.seed_energy {
             break;
+        }
+        let b = full(k, &ind);
+        if niches
+            .iter()
+            .all(|(kk, o)| eval::iou(full(*kk, o), b) <= 0.3)
+        {
+            niches.push((k, ind));
+        }
+    }
+    // 3. Each niche refined one level finer (on its own level at full resolution), all
+    // niches of a level in one dispatch a generation.
+    let mut rng = Pcg64::seed_from_u64(p.seed);
+    let mut best: Vec<(i64, usize, Individual)> = Vec::new();
+    for (k, level) in levels.iter().enumerate() {
+        let Some(level) = level else {
+            continue;
         };
         let (w, h) = level.size();
         let mut seeds = Vec::new();
-        for (b, win) in best.iter().zip(&windows) {
-            let win = win.doubled();
-            let mut s = doubled(&b.1);
+        for &(nk, ind) in &niches {
+            let (seed, win) = if nk == k + 1 {
+                (doubled(&ind), Window::around(&ind).doubled())
+            } else if nk == 0 && k == 0 {
+                (ind, Window::around(&ind))
+            } else {
+                continue;
+            };
+            let mut s = seed;
             if repair(&mut s, &level.road, Some(&win), w, h) {
                 seeds.push((s, win));
             }
         }
         if seeds.is_empty() {
+            continue;
+        }
+        for (e, i) in search_niches(ctx, level, p, &seeds, &mut rng)? {
+            best.push((e, k, i));
+        }
+    }
+    best.sort_by_key(|&(e, k, i)| (e, k, i.y, i.x, i.w, i.h, i.t, i.m, i.roof));
+    let mut kept: Vec<(i64, usize, Individual)> = Vec::new();
+    for &(e, k, ind) in &best {
+        if kept.len() >= p.max_vehicles || e == INVALID_ENERGY || to_f64(e) > p.max_energy {
             break;
         }
-        best = search_niches(ctx, level, p, &seeds, &mut rng)?;
-        windows = seeds.into_iter().map(|s| s.1).collect();
-        scale = level.scale;
+        let b = full(k, &ind);
+        if kept
+            .iter()
+            .all(|(_, kk, o)| eval::iou(full(*kk, o), b) <= 0.3)
+        {
+            kept.push((e, k, ind));
+        }
     }
-    sort_scored(&mut best);
     let mut out: Vec<VehicleDetection> = Vec::new();
-    for (e, ind) in distinct(&best, p.max_vehicles, p.max_energy, 0.3) {
+    for (e, k, ind) in kept {
+        let scale = (1u32 << k) as f64;
         let up = |v: i32| (v as f64 * scale).round() as u32;
         let bbox = (
             up(ind.x),
@@ -776,11 +874,13 @@ pub struct EnergyAnalysis {
     pub truths: Vec<(BoxPx, Option<f64>, usize)>,
     /// The energy of each distinct wrong box, lowest first (at most 200).
     pub wrong: Vec<f64>,
-    /// The per-term values (symmetry, gradient, distance, shadow, shadow contrast; each in [0, 1]) of each
+    /// The distinct wrong boxes (full-resolution px), in the order of `wrong`.
+    pub wrong_boxes: Vec<BoxPx>,
+    /// The per-term values (symmetry, gradient, distance, shadow, shadow contrast, sides; each in [0, 1]) of each
     /// truth's fitted model and of each distinct wrong box, for fitting the weights.
-    pub truth_terms: Vec<[f64; 5]>,
+    pub truth_terms: Vec<[f64; 6]>,
     /// See `truth_terms`.
-    pub wrong_terms: Vec<[f64; 5]>,
+    pub wrong_terms: Vec<[f64; 6]>,
 }
 
 /// The energy analysis of one frame at pyramid level `level`: `truths` are the labelled
@@ -801,7 +901,7 @@ pub fn analyse_energy(
         .and_then(|l| l.as_ref())
         .ok_or_else(|| Error::invalid("level", "no such level with a road"))?;
     let (w, h) = lv.size();
-    let pop = grid(lv);
+    let pop = grid(lv, (0, i32::MAX / 2));
     let e = lv.tables.energies(ctx, &pop, &p.weights)?;
     let mut scored: Vec<(i64, Individual)> = e.into_iter().zip(pop.iter().copied()).collect();
     sort_scored(&mut scored);
@@ -822,7 +922,7 @@ pub fn analyse_energy(
         .collect();
     let wrong_sel = distinct(&wrong_all, 200, f64::INFINITY, 0.3);
     let unit = |k: usize| {
-        let mut v = [0.0; 5];
+        let mut v = [0.0; 6];
         v[k] = 1.0;
         Weights {
             k_sim: v[0],
@@ -830,14 +930,15 @@ pub fn analyse_energy(
             k_dist: v[2],
             k_shadow: v[3],
             k_contrast: v[4],
+            k_sides: v[5],
         }
     };
-    let terms = |inds: &[Individual]| -> Result<Vec<[f64; 5]>> {
-        let mut out = vec![[0.0; 5]; inds.len()];
+    let terms = |inds: &[Individual]| -> Result<Vec<[f64; 6]>> {
+        let mut out = vec![[0.0; 6]; inds.len()];
         if inds.is_empty() {
             return Ok(out);
         }
-        for k in 0..5 {
+        for k in 0..6 {
             for (o, e) in out.iter_mut().zip(lv.tables.energies(ctx, inds, &unit(k))?) {
                 o[k] = -to_f64(e);
             }
@@ -907,6 +1008,14 @@ pub fn analyse_energy(
         ga_min: to_f64(ga[0].0),
         truths: out_truths,
         wrong: wrong_sel.iter().map(|w| to_f64(w.0)).collect(),
+        wrong_boxes: wrong_sel
+            .iter()
+            .map(|w| {
+                let b = level_box(&w.1);
+                let up = |v: u32| (v as f64 * s).round() as u32;
+                (up(b.0), up(b.1), up(b.2), up(b.3))
+            })
+            .collect(),
         truth_terms: terms(&fitted)?,
         wrong_terms: terms(&wrong_inds)?,
     })
