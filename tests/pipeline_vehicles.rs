@@ -159,7 +159,7 @@ fn rendered_rears_are_found() {
 }
 
 /// Floor of [`rendered_rears_are_found`], percent.
-const FLOOR_RENDERED_PERCENT: u32 = 75;
+const FLOOR_RENDERED_PERCENT: u32 = 80;
 
 #[test]
 fn bad_input_is_refused() {
@@ -239,6 +239,20 @@ fn bad_input_is_refused() {
             "weights.k_grad",
             VehicleParams {
                 weights: vehicle_vision::energy::Weights { k_grad: -1.0, ..w },
+                ..d.clone()
+            },
+        ),
+        (
+            "finest_level",
+            VehicleParams {
+                finest_level: 3,
+                ..d.clone()
+            },
+        ),
+        (
+            "band_px",
+            VehicleParams {
+                band_px: 0,
                 ..d.clone()
             },
         ),

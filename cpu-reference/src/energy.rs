@@ -225,24 +225,12 @@ pub fn to_f64(e: i64) -> f64 {
     e as f64 / 4_294_967_296.0
 }
 
-/// `floor(65536 a / b)` for `0 < b < 2^31`, saturating at `u32::MAX` (16 fixed steps for the
-/// fraction; the GPU does the same).
+/// `floor(65536 a / b)` for `0 < b < 2^31`, saturating at `u32::MAX` (the GPU computes the
+/// same in 16 fixed steps of long division).
 pub fn ratio(a: u32, b: u32) -> u32 {
-    let q = a / b;
-    if q >= 1 << 16 {
-        return u32::MAX;
-    }
-    let mut rem = a % b;
-    let mut frac = 0u32;
-    for _ in 0..16 {
-        rem <<= 1;
-        frac <<= 1;
-        if rem >= b {
-            rem -= b;
-            frac |= 1;
-        }
-    }
-    (q << 16) | frac
+    // The GPU has no 64-bit integers and long-divides in 16 steps; one u64 division gives the
+    // same floor (tested below against the definition).
+    (((a as u64) << 16) / b as u64).min(u32::MAX as u64) as u32
 }
 
 /// The prefix tables of the module docs.
@@ -288,17 +276,34 @@ impl Tables {
     pub fn new(maps: &EnergyMaps) -> Result<Tables> {
         let (w, h) = maps.check()?;
         let (w, h) = (w as usize, h as usize);
-        let rows = row_prefix(maps.gray.as_slice(), w, h);
-        let ii = column_prefix(&rows, w + 1, h);
+        // The symmetry tables (the largest) on a second thread; each table is computed whole
+        // by one thread, so the result does not depend on the threads.
+        let ((csv, csh), (cgv, cdv, rgh, rdh, ii)) = std::thread::scope(|sc| {
+            let sym = sc.spawn(|| {
+                (
+                    column_prefix(maps.sv.as_slice(), 2 * w - 1, h),
+                    column_prefix(maps.sh.as_slice(), 2 * w - 1, h),
+                )
+            });
+            let rows = row_prefix(maps.gray.as_slice(), w, h);
+            let rest = (
+                column_prefix(maps.gv.as_slice(), w, h),
+                column_prefix(maps.dv.as_slice(), w, h),
+                row_prefix(maps.gh.as_slice(), w, h),
+                row_prefix(maps.dh.as_slice(), w, h),
+                column_prefix(&rows, w + 1, h),
+            );
+            (sym.join().expect("prefix thread"), rest)
+        });
         Ok(Tables {
             w,
             h,
-            cgv: column_prefix(maps.gv.as_slice(), w, h),
-            cdv: column_prefix(maps.dv.as_slice(), w, h),
-            csv: column_prefix(maps.sv.as_slice(), 2 * w - 1, h),
-            csh: column_prefix(maps.sh.as_slice(), 2 * w - 1, h),
-            rgh: row_prefix(maps.gh.as_slice(), w, h),
-            rdh: row_prefix(maps.dh.as_slice(), w, h),
+            cgv,
+            cdv,
+            csv,
+            csh,
+            rgh,
+            rdh,
             ii,
         })
     }
@@ -414,17 +419,47 @@ mod tests {
     use super::*;
 
     #[test]
-    fn ratio_is_floor() {
-        for (a, b) in [
+    fn ratio_is_the_gpus_long_division() {
+        // The shader's algorithm: the integer quotient, then 16 steps of long division.
+        fn long_division(a: u32, b: u32) -> u32 {
+            let q = a / b;
+            if q >= 1 << 16 {
+                return u32::MAX;
+            }
+            let (mut rem, mut frac) = (a % b, 0u32);
+            for _ in 0..16 {
+                rem <<= 1;
+                frac <<= 1;
+                if rem >= b {
+                    rem -= b;
+                    frac |= 1;
+                }
+            }
+            (q << 16) | frac
+        }
+        let mut cases = vec![
             (0u32, 1u32),
             (1, 3),
             (7, 7),
             (123_456, 789),
             (u32::MAX, 1 << 30),
             (5, 2_000_000_000),
-        ] {
-            let want = ((a as u64) << 16) / b as u64;
-            assert_eq!(ratio(a, b) as u64, want.min(u32::MAX as u64), "{a}/{b}");
+            (65535, 1),
+            (65536, 1),
+            ((1 << 31) - 1, (1 << 31) - 1),
+        ];
+        // A fixed xorshift sequence over the whole domain (0 < b < 2^31), small and large.
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..200_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let a = (x >> 32) as u32 >> (x as u32 % 32);
+            let b = ((x as u32 >> 1) >> ((x >> 8) as u32 % 31)).max(1);
+            cases.push((a, b));
+        }
+        for (a, b) in cases {
+            assert_eq!(ratio(a, b), long_division(a, b), "{a}/{b}");
         }
     }
 

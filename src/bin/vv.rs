@@ -624,6 +624,9 @@ enum VehiclesCmd {
         /// Height band of each level's grid, level px (default: the detector's).
         #[arg(long)]
         band: Option<u32>,
+        /// The finest pyramid level searched (default: the detector's).
+        #[arg(long)]
+        finest: Option<u32>,
         #[command(flatten)]
         backend: BackendArg,
     },
@@ -2169,6 +2172,7 @@ fn vehicles(cmd: VehiclesCmd) -> Result<()> {
             max,
             levels,
             band,
+            finest,
             backend,
         } => {
             let ctx = context(&backend)?;
@@ -2211,6 +2215,7 @@ fn vehicles(cmd: VehiclesCmd) -> Result<()> {
             p.max_vehicles = max.unwrap_or(p.max_vehicles);
             p.levels = levels.unwrap_or(p.levels);
             p.band_px = band.unwrap_or(p.band_px);
+            p.finest_level = finest.unwrap_or(p.finest_level);
             let bp = baseline::BaselineParams::default();
             // [design, report] x [detector, baseline]
             let mut tallies = vec![vec![Tally::default(); 2]; 2];

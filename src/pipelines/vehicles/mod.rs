@@ -15,25 +15,44 @@
 //! optional lane region ([`VehicleParams::lane`]) narrows the band.
 //!
 //! # The search (several vehicles a frame)
-//! 1. **Exhaustive coarse grid** on the coarsest level: every bottom row, widths a factor
-//!    1.12 apart, three heights, centres an eighth of the width apart, the windshield, bumper
-//!    and roof at nominal fractions; all in one dispatch.
-//! 2. Its lowest-energy boxes, overlaps suppressed (IoU > 0.3), below
-//!    [`VehicleParams::seed_energy`], become up to [`VehicleParams::niches`] *niches*.
-//! 3. On each finer level a genetic search runs in every niche at once (one dispatch a
-//!    generation for all niches): the niche's best, doubled, and mutations of it; tournament
-//!    selection, uniform crossover, bounded mutations, elitism, within a window around the
-//!    niche's seed so that niches stay apart.
+//! 1. **Exhaustive grids, each box at its own scale.** On every pyramid level, every bottom
+//!    row, widths a factor 1.12 apart, three heights, centres an eighth of the width apart,
+//!    the windshield, bumper and roof at nominal fractions (0.3 h, 0.8 h, 0.1 w) — but only
+//!    the boxes [`VehicleParams::band_px`] to twice that many level px high (the finest level
+//!    searched also lower, the coarsest also higher), so that every box is scored where it is about
+//!    16-32 px high: the paper's "best resolution for every circumstance". One dispatch a
+//!    level.
+//! 2. The lowest-energy boxes of all levels, overlaps suppressed (IoU > 0.3 at full
+//!    resolution), below [`VehicleParams::seed_energy`], become up to
+//!    [`VehicleParams::niches`] *niches*.
+//! 3. Each niche is refined by a genetic search one level finer (on its own level at the
+//!    finest level searched, [`VehicleParams::finest_level`]), every niche of a level at once (one dispatch a generation): the seed,
+//!    doubled, and mutations of it; tournament selection, uniform crossover, bounded
+//!    mutations, elitism, within a window around the seed (a quarter of its size either
+//!    way) so that niches stay apart.
 //! 4. The niches' best individuals, overlaps suppressed, below
-//!    [`VehicleParams::max_energy`], are the detections.
+//!    [`VehicleParams::max_energy`], at most [`VehicleParams::max_vehicles`], are the
+//!    detections.
 //!
 //! Deterministic: a seeded `rand_pcg` generator and total orders on ties, so every backend
 //! gives the same detections.
 //!
 //! # Parameters chosen here (the paper gives none)
-//! The weights, the energy bounds, the search sizes and the metric bounds are fitted on the
-//! design half of the KITTI frames (`vv vehicles eval --half design`); the note of issue 16
-//! gives the measurements.
+//! Measured on the design half of the KITTI frames (`vv vehicles eval --half design`, the
+//! energy analysis of `examples/vehicles_energy.rs`):
+//! - weights: symmetry 0 (KITTI's cars are mostly seen obliquely; with the symmetry term no
+//!   labelled car was the lowest box of its frame), gradient 1.5, distance 1.25, shadow
+//!   1.25, shadow contrast 1 (ours, see the `energy` family), sides 0;
+//! - boxes 1.3-5 m wide, 1.1-2.6 m high at their bottom row, height / width 0.3-1.2, at
+//!   least 22 px high (the evaluation counts cars from 25 px), centres within 10 m of the
+//!   camera's axis;
+//! - 16 niches of 48, 12 generations a level, mutation 0.3, crossover 0.7, tournament 3,
+//!   2 elite; seed energy -2, at most 4 vehicles a frame;
+//! - the finest level searched is the half-size frame (621x187 for KITTI): the full-size
+//!   level found fewer cars on the design half (36 % against 44 % at the same bound) at twice
+//!   the time;
+//! - detection energy -2.9: the lowest bound that keeps the design half under 0.5 false
+//!   detections a frame (the issue's target; -2.8 finds 44 % at 0.85).
 
 pub mod baseline;
 pub mod eval;
@@ -102,6 +121,8 @@ pub struct VehicleParams {
     pub min_height_px: u32,
     /// Most detections.
     pub max_vehicles: usize,
+    /// The finest pyramid level searched (0: the frame itself; 1: half size).
+    pub finest_level: u32,
     /// The height band of each level's grid: boxes this many level px high to twice that
     /// (the finest level also lower, the coarsest also higher), so that every box is scored
     /// at the resolution where it is about this size.
@@ -145,9 +166,10 @@ impl Default for VehicleParams {
             min_width_px: 16,
             min_height_px: 22,
             max_vehicles: 4,
+            finest_level: 1,
             band_px: 16,
             seed_energy: -2.0,
-            max_energy: -2.8,
+            max_energy: -2.9,
         }
     }
 }
@@ -226,7 +248,16 @@ impl VehicleParams {
         if !(1..=5).contains(&self.levels) {
             return Err(Error::invalid(
                 "levels",
-                format!("1..=4 levels, got {}", self.levels),
+                format!("1..=5 levels, got {}", self.levels),
+            ));
+        }
+        if self.finest_level >= self.levels {
+            return Err(Error::invalid(
+                "finest_level",
+                format!(
+                    "must be below levels ({}), got {}",
+                    self.levels, self.finest_level
+                ),
             ));
         }
         Ok(())
@@ -414,7 +445,8 @@ fn nominal(x: i32, y: i32, bw: i32, bh: i32) -> Individual {
 
 /// Records the energy maps of one grey level already on the device, with the kernel
 /// families: Sobel responses and their 8-bit strengths, the emphasised distances to the
-/// thresholded edges, the vehicle symmetry accumulators. Nothing is read back.
+/// thresholded edges, the vehicle symmetry accumulators (zeros when the symmetry weight is
+/// 0). Nothing is read back.
 pub fn record_energy_maps(
     rec: &mut Recorder<'_>,
     gray: &DeviceImage,
@@ -432,14 +464,26 @@ pub fn record_energy_maps(
         d_min: 4,
         d_max: gray.width().min(240),
     };
+    // With no symmetry weight the accumulators are not computed: zero votes (a fresh device
+    // buffer is zeroed), the same energies.
+    let (w, h) = gray.dimensions();
+    let votes = |rec: &mut Recorder<'_>, kind| {
+        if p.weights.k_sim != 0.0 {
+            rec.symmetry_accumulate(&sx, &sy, &sym(kind))
+        } else if rec.is_gpu() {
+            rec.alloc_image(2 * w - 1, h, crate::PixelFormat::U32)
+        } else {
+            rec.upload(&Image::<u32>::filled(2 * w - 1, h, 0)?)
+        }
+    };
     Ok(DeviceEnergyMaps {
         gray: gray.clone(),
         gv: rec.edge_strength(&sx)?,
         gh: rec.edge_strength(&sy)?,
         dv: rec.distance_emphasis(&qv, &lut)?,
         dh: rec.distance_emphasis(&qh, &lut)?,
-        sv: rec.symmetry_accumulate(&sx, &sy, &sym(EdgeKind::Vertical))?,
-        sh: rec.symmetry_accumulate(&sx, &sy, &sym(EdgeKind::Horizontal))?,
+        sv: votes(rec, EdgeKind::Vertical)?,
+        sh: votes(rec, EdgeKind::Horizontal)?,
     })
 }
 
@@ -491,16 +535,18 @@ fn prepare(
         let (w, h) = img.dimensions();
         let scale = (1u32 << k) as f64;
         let r = road(camera, p, scale, w, h);
-        levels.push(if r.valid_rows.is_empty() || w < 16 || h < 16 {
-            None
-        } else {
-            let maps = record_energy_maps(&mut rec, img, p)?;
-            Some(Level {
-                scale,
-                road: r,
-                tables: rec.energy_tables(&maps)?,
-            })
-        });
+        levels.push(
+            if (k as u32) < p.finest_level || r.valid_rows.is_empty() || w < 16 || h < 16 {
+                None
+            } else {
+                let maps = record_energy_maps(&mut rec, img, p)?;
+                Some(Level {
+                    scale,
+                    road: r,
+                    tables: rec.energy_tables(&maps)?,
+                })
+            },
+        );
     }
     rec.submit()?;
     Ok(levels)
@@ -549,12 +595,12 @@ fn grid(level: &Level, heights: (i32, i32)) -> Vec<Individual> {
     out
 }
 
-/// The heights (`h + 1`, level px) of the grid of level `k` of `coarsest`: each level
+/// The heights (`h + 1`, level px) of the grid of level `k` of `finest ..= coarsest`: each level
 /// searches the boxes [`VehicleParams::band_px`] to twice that high, the finest everything
 /// lower, the coarsest everything higher.
-fn band(k: usize, coarsest: usize, p: &VehicleParams) -> (i32, i32) {
+fn band(k: usize, finest: usize, coarsest: usize, p: &VehicleParams) -> (i32, i32) {
     let b = p.band_px as i32;
-    let lo = if k == 0 { 0 } else { b };
+    let lo = if k == finest { 0 } else { b };
     let hi = if k == coarsest { i32::MAX / 2 } else { 2 * b };
     (lo, hi)
 }
@@ -739,7 +785,10 @@ pub fn detect_vehicles(
 ) -> Result<Vec<VehicleDetection>> {
     check_frame(frame, camera, p)?;
     let levels = prepare(ctx, frame, camera, p)?;
-    let Some(coarse_k) = levels.iter().rposition(|l| l.is_some()) else {
+    let (Some(fine_k), Some(coarse_k)) = (
+        levels.iter().position(|l| l.is_some()),
+        levels.iter().rposition(|l| l.is_some()),
+    ) else {
         return Ok(Vec::new());
     };
     // 1. Each level's grid over the boxes of its height band, all in full-resolution terms.
@@ -748,12 +797,17 @@ pub fn detect_vehicles(
         let Some(level) = level else {
             continue;
         };
-        let pop = grid(level, band(k, coarse_k, p));
+        let pop = grid(level, band(k, fine_k, coarse_k, p));
         if pop.is_empty() {
             continue;
         }
         let e = level.tables.energies(ctx, &pop, &p.weights)?;
-        all.extend(e.into_iter().zip(pop).map(|(e, i)| (e, k, i)));
+        all.extend(
+            e.into_iter()
+                .zip(pop)
+                .filter(|&(e, _)| e != INVALID_ENERGY && to_f64(e) <= p.seed_energy)
+                .map(|(e, i)| (e, k, i)),
+        );
     }
     all.sort_by_key(|&(e, k, i)| (e, k, i.y, i.x, i.w, i.h, i.t, i.m, i.roof));
     // 2. Niches: the lowest distinct boxes over all levels.
@@ -788,7 +842,7 @@ pub fn detect_vehicles(
         for &(nk, ind) in &niches {
             let (seed, win) = if nk == k + 1 {
                 (doubled(&ind), Window::around(&ind).doubled())
-            } else if nk == 0 && k == 0 {
+            } else if nk == fine_k && k == fine_k {
                 (ind, Window::around(&ind))
             } else {
                 continue;
