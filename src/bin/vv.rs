@@ -592,8 +592,8 @@ enum VehiclesCmd {
         /// Print the report half's (or the chosen half's) tallies as JSON.
         #[arg(long)]
         json: bool,
-        /// Write every frame with the boxes drawn (truth green, detector white, baseline
-        /// blue) to this folder.
+        /// Write every frame with the boxes drawn (truth green, detector magenta with a red
+        /// inner line in the ego lane, baseline blue) to this folder.
         #[arg(long)]
         draw: Option<PathBuf>,
         /// Print every missed vehicle and false detection.
@@ -2269,7 +2269,7 @@ fn vehicles(cmd: VehiclesCmd) -> Result<()> {
                     }
                     for d in &found {
                         let b = d.bbox;
-                        out.draw_rect(b, [255, 255, 255]);
+                        out.draw_rect(b, [255, 0, 255]);
                         out.draw_rect(
                             (
                                 b.0 + 1,
@@ -2280,7 +2280,7 @@ fn vehicles(cmd: VehiclesCmd) -> Result<()> {
                             if d.in_ego_lane {
                                 [255, 0, 0]
                             } else {
-                                [255, 255, 255]
+                                [255, 0, 255]
                             },
                         );
                     }

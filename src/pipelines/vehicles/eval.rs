@@ -435,10 +435,11 @@ impl Tally {
     }
 }
 
-/// The table of `vv vehicles eval`: one row a (half, method).
+/// The table of `vv vehicles eval`: one row a (half, method). "ego lane" is found vehicles
+/// in the ego lane flagged so by the method / found vehicles in the ego lane.
 pub fn table(rows: &[(&str, &str, &Tally)]) -> String {
     let mut s = format!(
-        "{:<7} {:<9} {:>6} {:>8} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>6}\n",
+        "{:<7} {:<9} {:>6} {:>8} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>6} {:>9}\n",
         "half",
         "method",
         "frames",
@@ -450,7 +451,8 @@ pub fn table(rows: &[(&str, &str, &Tally)]) -> String {
         ">=60",
         "40-60",
         "25-40",
-        "FP/fr"
+        "FP/fr",
+        "ego lane"
     );
     for (half, method, t) in rows {
         let band = |b: usize| {
@@ -458,7 +460,7 @@ pub fn table(rows: &[(&str, &str, &Tally)]) -> String {
             format!("{f}/{n}")
         };
         s += &format!(
-            "{:<7} {:<9} {:>6} {:>8} {:>9} {:>7.1}% {:>7.1}% {:>8} {:>8} {:>8} {:>9} {:>6.2}\n",
+            "{:<7} {:<9} {:>6} {:>8} {:>9} {:>7.1}% {:>7.1}% {:>8} {:>8} {:>8} {:>9} {:>6.2} {:>9}\n",
             half,
             method,
             t.frames,
@@ -470,7 +472,8 @@ pub fn table(rows: &[(&str, &str, &Tally)]) -> String {
             band(0),
             band(1),
             band(2),
-            t.false_per_frame()
+            t.false_per_frame(),
+            format!("{}/{}", t.ego.1, t.ego.0)
         );
     }
     s
