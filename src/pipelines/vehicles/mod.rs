@@ -618,22 +618,32 @@ fn level_box(ind: &Individual) -> BoxPx {
     )
 }
 
-/// The lowest-energy individuals of a sorted list with overlaps (IoU > `overlap`) removed,
-/// at most `n`, each below `bound`.
-fn distinct(
-    sorted: &[(i64, Individual)],
-    n: usize,
-    bound: f64,
-    overlap: f64,
-) -> Vec<(i64, Individual)> {
-    let mut out: Vec<(i64, Individual)> = Vec::new();
-    for &(e, ind) in sorted {
+/// A scored individual of level `k` (scale `2^k`).
+type Scored = (i64, usize, Individual);
+
+/// The box of level `k`'s individual at full resolution.
+fn full_box(k: usize, ind: &Individual) -> BoxPx {
+    let b = level_box(ind);
+    let s = 1u32 << k;
+    (b.0 * s, b.1 * s, b.2 * s, b.3 * s)
+}
+
+/// Sorts by energy, then level and parameters (a total order).
+fn sort_levels(list: &mut [Scored]) {
+    list.sort_by_key(|&(e, k, i)| (e, k, i.y, i.x, i.w, i.h, i.t, i.m, i.roof));
+}
+
+/// The lowest-energy individuals of a sorted list with overlaps (IoU > 0.3 at full
+/// resolution) removed, at most `n`, each at most `bound`.
+fn distinct(sorted: &[Scored], n: usize, bound: f64) -> Vec<Scored> {
+    let mut out: Vec<Scored> = Vec::new();
+    for &(e, k, ind) in sorted {
         if out.len() >= n || e == INVALID_ENERGY || to_f64(e) > bound {
             break;
         }
-        let b = level_box(&ind);
-        if out.iter().all(|o| eval::iou(level_box(&o.1), b) <= overlap) {
-            out.push((e, ind));
+        let b = full_box(k, &ind);
+        if out.iter().all(|o| eval::iou(full_box(o.1, &o.2), b) <= 0.3) {
+            out.push((e, k, ind));
         }
     }
     out
@@ -792,7 +802,7 @@ pub fn detect_vehicles(
         return Ok(Vec::new());
     };
     // 1. Each level's grid over the boxes of its height band, all in full-resolution terms.
-    let mut all: Vec<(i64, usize, Individual)> = Vec::new();
+    let mut all: Vec<Scored> = Vec::new();
     for (k, level) in levels.iter().enumerate() {
         let Some(level) = level else {
             continue;
@@ -809,30 +819,16 @@ pub fn detect_vehicles(
                 .map(|(e, i)| (e, k, i)),
         );
     }
-    all.sort_by_key(|&(e, k, i)| (e, k, i.y, i.x, i.w, i.h, i.t, i.m, i.roof));
+    sort_levels(&mut all);
     // 2. Niches: the lowest distinct boxes over all levels.
-    let full = |k: usize, i: &Individual| {
-        let b = level_box(i);
-        let s = 1u32 << k;
-        (b.0 * s, b.1 * s, b.2 * s, b.3 * s)
-    };
-    let mut niches: Vec<(usize, Individual)> = Vec::new();
-    for &(e, k, ind) in &all {
-        if niches.len() >= p.niches || e == INVALID_ENERGY || to_f64(e) > p.seed_energy {
-            break;
-        }
-        let b = full(k, &ind);
-        if niches
-            .iter()
-            .all(|(kk, o)| eval::iou(full(*kk, o), b) <= 0.3)
-        {
-            niches.push((k, ind));
-        }
-    }
+    let niches: Vec<(usize, Individual)> = distinct(&all, p.niches, p.seed_energy)
+        .into_iter()
+        .map(|(_, k, i)| (k, i))
+        .collect();
     // 3. Each niche refined one level finer (on its own level at full resolution), all
     // niches of a level in one dispatch a generation.
     let mut rng = Pcg64::seed_from_u64(p.seed);
-    let mut best: Vec<(i64, usize, Individual)> = Vec::new();
+    let mut best: Vec<Scored> = Vec::new();
     for (k, level) in levels.iter().enumerate() {
         let Some(level) = level else {
             continue;
@@ -859,20 +855,8 @@ pub fn detect_vehicles(
             best.push((e, k, i));
         }
     }
-    best.sort_by_key(|&(e, k, i)| (e, k, i.y, i.x, i.w, i.h, i.t, i.m, i.roof));
-    let mut kept: Vec<(i64, usize, Individual)> = Vec::new();
-    for &(e, k, ind) in &best {
-        if kept.len() >= p.max_vehicles || e == INVALID_ENERGY || to_f64(e) > p.max_energy {
-            break;
-        }
-        let b = full(k, &ind);
-        if kept
-            .iter()
-            .all(|(_, kk, o)| eval::iou(full(*kk, o), b) <= 0.3)
-        {
-            kept.push((e, k, ind));
-        }
-    }
+    sort_levels(&mut best);
+    let kept = distinct(&best, p.max_vehicles, p.max_energy);
     let mut out: Vec<VehicleDetection> = Vec::new();
     for (e, k, ind) in kept {
         let scale = (1u32 << k) as f64;
@@ -974,7 +958,17 @@ pub fn analyse_energy(
         .copied()
         .filter(|(_, i)| labelled.iter().all(|&l| eval::iou(level_box(i), l) < 0.3))
         .collect();
-    let wrong_sel = distinct(&wrong_all, 200, f64::INFINITY, 0.3);
+    let wrong_sel: Vec<(i64, Individual)> = distinct(
+        &wrong_all
+            .iter()
+            .map(|&(e, i)| (e, level, i))
+            .collect::<Vec<_>>(),
+        200,
+        f64::INFINITY,
+    )
+    .into_iter()
+    .map(|(e, _, i)| (e, i))
+    .collect();
     let unit = |k: usize| {
         let mut v = [0.0; 6];
         v[k] = 1.0;
