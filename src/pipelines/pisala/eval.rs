@@ -25,7 +25,7 @@ use super::baseline::{Baseline, BaselineDetection};
 use super::rig::{self, Board, Experiment, FloorLine, Geometry, Rig, RigFrame, Suite};
 use super::{LineDetection, LineDetector, LineParams, Polarity};
 use crate::camera::Camera;
-use crate::{Context, Error, Result};
+use crate::{Context, Result};
 
 /// One row of the paper's Tables 1-2: subset, images, TP, FP, N (% of images), high,
 /// medium, low accuracy (% of TPs).
@@ -116,7 +116,8 @@ pub fn in_subset(e: &Experiment, subset: &str) -> bool {
 }
 
 /// One row of a table: rates in percent.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "eval", derive(serde::Serialize))]
 pub struct Stats {
     /// Images in the subset.
     pub n_images: usize,
@@ -384,7 +385,8 @@ pub const SWEEP_YAW_DEG: [f64; 5] = [-10.0, -5.0, 0.0, 5.0, 10.0];
 pub const SWEEP_PITCH_DEG: [f64; 5] = [25.0, 30.0, 35.0, 40.0, 45.0];
 
 /// The calibration sweep (the paper's Figures 9-10) on the grey stained board: `[pitch][yaw]`.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "eval", derive(serde::Serialize))]
 pub struct Sweep {
     /// Yaw errors, degrees (columns).
     pub yaw_deg: Vec<f64>,
@@ -615,8 +617,9 @@ pub fn tables_csv(runs: &[SuiteRun]) -> String {
     s
 }
 
-/// The tables as JSON: `{suite: {board: {subset: {"detector": Stats, "baseline": Stats,
+/// (Feature `eval`.) The tables as JSON: `{suite: {board: {subset: {"detector": Stats, "baseline": Stats,
 /// "oracle": null | Stats, "paper": null | {"tp", "fp", "n", "high", "medium", "low"}}}}}`.
+#[cfg(feature = "eval")]
 pub fn tables_json(runs: &[SuiteRun]) -> serde_json::Value {
     let mut root = serde_json::Map::new();
     for r in runs {
@@ -732,22 +735,24 @@ pub fn sweep_text(s: &Sweep) -> String {
 }
 
 /// The font the heat maps are drawn with (DejaVu Sans, bundled: CI machines have no fonts).
+#[cfg(feature = "eval")]
 const FONT: &[u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
 
-/// Writes a map of the sweep (`values[pitch][yaw]`, percent) as a PNG heat map in the
+/// (Feature `eval`.) Writes a map of the sweep (`values[pitch][yaw]`, percent) as a PNG heat map in the
 /// paper's form: yaw error on the x axis, true pitch on the y axis (rising upwards), the value
 /// printed in each cell, a title, and a colour bar from dark blue (0 %) to yellow (100 %).
+#[cfg(feature = "eval")]
 pub fn heat_map(path: &std::path::Path, title: &str, s: &Sweep, values: &[Vec<f64>]) -> Result<()> {
     use plotters::prelude::*;
     let rows = values.len();
     let cols = values.first().map_or(0, |r| r.len());
     if rows == 0 || cols == 0 || rows != s.pitch_deg.len() || cols != s.yaw_deg.len() {
-        return Err(Error::invalid(
+        return Err(crate::Error::invalid(
             "values",
             "the map must have a value for every pitch and yaw of the sweep",
         ));
     }
-    let err = |e: String| Error::Io(format!("{}: {e}", path.display()));
+    let err = |e: String| crate::Error::Io(format!("{}: {e}", path.display()));
     plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
         .map_err(|_| err("the bundled font does not load".into()))?;
     let colour = |v: f64| {

@@ -276,7 +276,8 @@ impl Tally {
         ratio(self.classified.1, self.red().1)
     }
 
-    /// The JSON object of the layout.
+    /// (Feature `eval`.) The JSON object of the layout.
+    #[cfg(feature = "eval")]
     pub fn to_json(&self) -> serde_json::Value {
         let table = |m: &BTreeMap<String, (usize, usize)>| {
             m.iter()
