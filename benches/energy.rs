@@ -1,8 +1,8 @@
 //! The `energy` family on every backend in one run (see `benches/common`): the energies of
 //! random populations of 64, 1,024, 16,384 and 262,144 individuals over the maps of a
 //! 640x480 frame (tables built once; each iteration uploads the population and reads back
-//! the energies, as a generation of the genetic search does), the table build itself, and the
-//! whole vehicle detector per 640x480 frame.
+//! the energies, as a generation of the genetic search does) and the table build itself. The
+//! whole vehicle detector is timed in `benches/pipeline_vehicles.rs`.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use rand::{Rng, SeedableRng};
@@ -76,49 +76,5 @@ fn energy(c: &mut Criterion) {
     }
 }
 
-/// The whole vehicle detector (feature maps, tables and the genetic search over three
-/// pyramid levels) on a 640x480 road frame with one vehicle rear.
-fn detector(c: &mut Criterion) {
-    use vehicle_vision::camera::{Camera, Distortion, Intrinsics, Pose};
-    use vehicle_vision::pipelines::vehicles::{detect_vehicles, VehicleParams};
-    let cam = Camera {
-        width: 640,
-        height: 480,
-        intrinsics: Intrinsics {
-            fx: 700.0,
-            fy: 700.0,
-            cx: 319.5,
-            cy: 239.5,
-            distortion: Distortion::default(),
-        },
-        pose: Pose {
-            height: 1.3,
-            pitch: 0.04,
-            ..Default::default()
-        },
-    };
-    let img = Image::from_fn(640, 480, |x, y| {
-        let v = if y < 212 { 200 } else { 170 };
-        let inside = (280..=360).contains(&x) && (200..=268).contains(&y);
-        match (inside, y) {
-            (false, _) => v,
-            (true, y) if y < 222 => 45,
-            (true, y) if y < 251 => 120,
-            (true, y) if y < 253 => 80,
-            _ => 15,
-        }
-    })
-    .unwrap();
-    let mut g = c.benchmark_group("vehicles/detector 640x480");
-    g.sample_size(10);
-    g.measurement_time(Duration::from_secs(3));
-    for (name, ctx) in &common::contexts() {
-        g.bench_function(BenchmarkId::new(name.as_str(), "1 frame"), |b| {
-            b.iter(|| detect_vehicles(ctx, &img, &cam, &VehicleParams::default()).unwrap())
-        });
-    }
-    g.finish();
-}
-
-criterion_group!(benches, energy, detector);
+criterion_group!(benches, energy);
 criterion_main!(benches);

@@ -1,6 +1,7 @@
 //! The vehicles pipeline per KITTI frame (frame 000007, 1242x375) on every backend in one
 //! run (see `benches/common`): the whole detector (pyramid, maps, tables, coarse grid, niche
-//! searches) beside the shadow baseline of `vv vehicles eval`.
+//! searches) beside the shadow baseline of `vv vehicles eval`; and the detector on a 640x480
+//! rendered rear.
 //!
 //! Needs `VV_DATA_DIR` (default `../shared/data`); without the data it measures nothing.
 
@@ -48,5 +49,48 @@ fn vehicles(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, vehicles);
+/// The whole detector on a 640x480 rendered road frame with one vehicle rear.
+fn rendered(c: &mut Criterion) {
+    use vehicle_vision::camera::{Camera, Distortion, Intrinsics, Pose};
+    use vehicle_vision::pipelines::vehicles::{detect_vehicles, VehicleParams};
+    let cam = Camera {
+        width: 640,
+        height: 480,
+        intrinsics: Intrinsics {
+            fx: 700.0,
+            fy: 700.0,
+            cx: 319.5,
+            cy: 239.5,
+            distortion: Distortion::default(),
+        },
+        pose: Pose {
+            height: 1.3,
+            pitch: 0.04,
+            ..Default::default()
+        },
+    };
+    let img = Image::from_fn(640, 480, |x, y| {
+        let v = if y < 212 { 200 } else { 170 };
+        let inside = (280..=360).contains(&x) && (200..=268).contains(&y);
+        match (inside, y) {
+            (false, _) => v,
+            (true, y) if y < 222 => 45,
+            (true, y) if y < 251 => 120,
+            (true, y) if y < 253 => 80,
+            _ => 15,
+        }
+    })
+    .unwrap();
+    let mut g = c.benchmark_group("vehicles/detector 640x480");
+    g.sample_size(10);
+    g.measurement_time(Duration::from_secs(3));
+    for (name, ctx) in &common::contexts() {
+        g.bench_function(BenchmarkId::new(name.as_str(), "1 frame"), |b| {
+            b.iter(|| detect_vehicles(ctx, &img, &cam, &VehicleParams::default()).unwrap())
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, vehicles, rendered);
 criterion_main!(benches);
