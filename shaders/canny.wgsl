@@ -26,9 +26,7 @@ struct Params {
 const TG22: i32 = 13573; // tan(22.5°) in Q15, as OpenCV
 const NONE: u32 = 0xffffffffu;
 
-fn linear(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return gid.x + gid.y * nwg.x * 64u;
-}
+#import dispatch
 
 fn lane16(w: u32, x: u32) -> i32 {
     return i32(((w >> ((x & 1u) * 16u)) & 0xffffu) << 16u) >> 16u;

@@ -18,9 +18,7 @@ struct Params {
 @group(0) @binding(2) var<storage, read_write> dst: array<u32>;
 @group(0) @binding(3) var<storage, read> aux: array<u32>; // tables, or a second mask
 
-fn linear(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return gid.x + gid.y * nwg.x * 64u;
-}
+#import dispatch
 
 fn rgb(x: u32, y: u32) -> vec3<i32> {
     let w = src[y * P.in_stride + x];

@@ -25,9 +25,7 @@ struct Params {
 
 const FAR: u32 = 0xffffffffu;
 
-fn linear(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return gid.x + gid.y * nwg.x * 64u;
-}
+#import dispatch
 
 fn edge(x: u32, y: u32) -> bool {
     return ((src[y * P.stride + (x >> 2u)] >> ((x & 3u) * 8u)) & 255u) != 0u;

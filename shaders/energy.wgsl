@@ -35,9 +35,7 @@ struct Params {
 @group(0) @binding(5) var<storage, read_write> out: array<u32>;
 @group(0) @binding(6) var<storage, read> tab: array<u32>;
 
-fn linear(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return gid.x + gid.y * nwg.x * 64u;
-}
+#import dispatch
 
 fn px(x: u32, y: u32) -> u32 {
     return (img[y * P.stride + (x >> 2u)] >> ((x & 3u) * 8u)) & 255u;
@@ -114,31 +112,7 @@ fn row_prefix(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
 
 // ---- 64-bit helpers on (lo, hi) ----
 
-fn mul32(a: u32, b: u32) -> vec2<u32> {
-    let a0 = a & 0xffffu;
-    let a1 = a >> 16u;
-    let b0 = b & 0xffffu;
-    let b1 = b >> 16u;
-    let p00 = a0 * b0;
-    let p01 = a0 * b1;
-    let p10 = a1 * b0;
-    let p11 = a1 * b1;
-    let mid = p01 + p10;
-    let mid_carry = select(0u, 1u, mid < p01);
-    let lo = p00 + (mid << 16u);
-    let lo_carry = select(0u, 1u, lo < p00);
-    return vec2<u32>(lo, p11 + (mid >> 16u) + (mid_carry << 16u) + lo_carry);
-}
-
-fn add64(a: vec2<u32>, b: vec2<u32>) -> vec2<u32> {
-    let lo = a.x + b.x;
-    return vec2<u32>(lo, a.y + b.y + select(0u, 1u, lo < a.x));
-}
-
-// a - b modulo 2^64 (two's complement).
-fn sub64(a: vec2<u32>, b: vec2<u32>) -> vec2<u32> {
-    return vec2<u32>(a.x - b.x, a.y - b.y - select(0u, 1u, a.x < b.x));
-}
+#import u64
 
 // floor(65536 a / b) for 0 < b < 2^31, saturating (see the CPU reference's `ratio`).
 fn ratio(a: u32, b: u32) -> u32 {

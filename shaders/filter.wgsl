@@ -32,9 +32,7 @@ struct Params {
 
 const ROWS: u32 = 8u;
 
-fn linear(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return gid.x + gid.y * nwg.x * 64u;
-}
+#import dispatch
 
 fn tap(k: u32) -> i32 {
     return P.taps[k >> 2u][k & 3u];

@@ -39,9 +39,7 @@ struct Params {
 
 const TRIG_BITS: u32 = 12u;
 
-fn linear(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return gid.x + gid.y * nwg.x * 64u;
-}
+#import dispatch
 
 fn point_hash(x: u32, y: u32, seed: u32) -> u32 {
     var h = (x * 0x9E3779B1u) ^ (y * 0x85EBCA77u) ^ (seed * 0xC2B2AE3Du);

@@ -21,9 +21,7 @@ const WORDS_PER_ROW: u32 = 13u;
 @group(0) @binding(2) var<storage, read> table: array<u32>; // lo, hi a row (1/16 px)
 @group(0) @binding(3) var<storage, read_write> out: array<u32>;
 
-fn linear(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return gid.x + gid.y * nwg.x * 64u;
-}
+#import dispatch
 
 // The pixel at position `pos` along scan line `line` (a row, or a column).
 fn px(line: u32, pos: u32) -> u32 {

@@ -55,9 +55,7 @@ fn load_px(x: u32, y: u32) -> u32 {
 // fewer, fatter invocations cost less on software rasterisers and change nothing on GPUs.
 const ROWS: u32 = 8u;
 
-fn linear(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return gid.x + gid.y * nwg.x * 64u;
-}
+#import dispatch
 
 // Word q of row y with pixels outside the row (q out of range, or padding bytes) set to the
 // identity.

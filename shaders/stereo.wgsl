@@ -65,9 +65,7 @@ struct Params {
 
 const NONE: u32 = 0xffffffffu;
 
-fn linear(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return gid.x + gid.y * nwg.x * 64u;
-}
+#import dispatch
 
 fn src_px(x: i32, y: i32) -> i32 {
     let i = u32(y) * P.stride + (u32(x) >> 2u);

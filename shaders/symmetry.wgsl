@@ -24,9 +24,7 @@ struct Params {
 @group(0) @binding(4) var<storage, read> acc_in: array<u32>;
 @group(0) @binding(5) var<storage, read_write> hist: array<u32>;
 
-fn linear(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return gid.x + gid.y * nwg.x * 64u;
-}
+#import dispatch
 
 fn lane(w: u32, x: u32) -> i32 {
     return i32(((w >> ((x & 1u) * 16u)) & 0xffffu) << 16u) >> 16u;

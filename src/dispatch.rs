@@ -38,7 +38,7 @@ impl Gpu {
                         .device
                         .create_shader_module(wgpu::ShaderModuleDescriptor {
                             label: Some(k.family),
-                            source: wgpu::ShaderSource::Wgsl(src.into()),
+                            source: wgpu::ShaderSource::Wgsl(src.as_str().into()),
                         });
                     if let Some(e) = pollster::block_on(scope.pop()) {
                         return Err(Error::Shader(format!("{}.wgsl: {e}", k.family)));

@@ -39,11 +39,51 @@ fn every_shader_file_is_embedded_and_up_to_date() {
         "embedded list differs from shaders/"
     );
     for (family, src) in &files {
+        let embedded = shaders::SOURCES.iter().find(|(n, _)| n == family);
         assert_eq!(
-            shaders::source(family),
+            embedded.map(|e| e.1),
             Some(src.as_str()),
             "shaders/{family}.wgsl is not embedded as `{family}`"
         );
+        assert_eq!(
+            shaders::source(family),
+            Some(shaders::expand(src).unwrap()),
+            "{family}: the embedded source expands"
+        );
+    }
+    // Every shared file is embedded and up to date.
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders/shared");
+    let mut names = Vec::new();
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        let name = p.file_stem().unwrap().to_string_lossy().into_owned();
+        let text = std::fs::read_to_string(&p).unwrap();
+        let embedded = shaders::SHARED.iter().find(|(n, _)| *n == name);
+        assert_eq!(
+            embedded.map(|e| e.1),
+            Some(text.as_str()),
+            "shared/{name}.wgsl"
+        );
+        names.push(name);
+    }
+    assert_eq!(names.len(), shaders::SHARED.len());
+}
+
+#[test]
+fn imports_expand_once_and_unknown_ones_are_named() {
+    let once = shaders::expand("#import dispatch\nfn a() {}\n#import dispatch\n").unwrap();
+    assert_eq!(once.matches("fn linear(").count(), 1, "{once}");
+    assert!(once.contains("fn a() {}"));
+    let e = shaders::expand("#import nothing_here\n").unwrap_err();
+    assert!(e.contains("nothing_here"), "{e}");
+    // Each helper exists once in the sources: the families import it.
+    for (family, src) in shader_files() {
+        assert!(
+            !src.contains("fn linear("),
+            "{family}.wgsl defines linear() itself"
+        );
+        let exp = shaders::source(&family).unwrap();
+        assert!(exp.matches("fn linear(").count() <= 1, "{family}");
     }
 }
 
