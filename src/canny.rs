@@ -6,6 +6,20 @@
 //! start of hysteresis; then hysteresis as connected components — union-find over the
 //! candidates with `atomicMin`, flagging the roots of strong candidates, and output. Components are unique whatever the order of
 //! the atomics, so the edges are too.
+//!
+//! # Example
+//! ```
+//! use vehicle_vision::{Backend, Context, Image};
+//! # fn main() -> vehicle_vision::Result<()> {
+//! let ctx = Context::new(Backend::Auto)?; // a hardware GPU, else the CPU reference
+//! // A bright square on a dark ground: its outline is the only edge.
+//! let img = Image::from_fn(64, 48, |x, y| if (16..48).contains(&x) && (12..36).contains(&y) { 200 } else { 20 })?;
+//! let edges = vehicle_vision::canny::canny(&ctx, &img, 50.0, 150.0, false)?;
+//! assert_eq!(edges, vehicle_vision::cpu::canny::canny(&img, 50.0, 150.0, false)?);
+//! assert!((15..=16).any(|x| edges.get(x, 20) == Some(255))); // on the left side
+//! assert_eq!(edges.get(32, 24), Some(0)); // inside
+//! # Ok(()) }
+//! ```
 
 use crate::buffers::{DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};

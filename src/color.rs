@@ -1,6 +1,20 @@
 //! Colour conversions and masks on the GPU: `shaders/color.wgsl`. Equals
 //! [`vehicle_vision_cpu::color`] (and OpenCV's `cvtColor` RGB2GRAY/RGB2HSV and `inRange`) byte
 //! for byte. Inputs are RGB images ([`PixelFormat::Rgb8`]); masks are `u8`.
+//!
+//! # Example
+//! ```
+//! use vehicle_vision::{Backend, Context, Image};
+//! # fn main() -> vehicle_vision::Result<()> {
+//! let ctx = Context::new(Backend::Auto)?;
+//! let img = Image::from_fn(32, 16, |x, _| if x < 16 { [200u8, 30, 30] } else { [30, 30, 200] })?;
+//! let grey = vehicle_vision::color::to_gray(&ctx, &img)?;
+//! assert_eq!(grey, vehicle_vision::cpu::color::to_gray(&img)?); // cv2.COLOR_RGB2GRAY
+//! // Red pixels in a range: the left half only.
+//! let red = vehicle_vision::color::in_range(&ctx, &img, [150, 0, 0], [255, 80, 80])?;
+//! assert_eq!((red.get(3, 3), red.get(20, 3)), (Some(255), Some(0)));
+//! # Ok(()) }
+//! ```
 
 use crate::buffers::{DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};

@@ -4,6 +4,20 @@
 //!
 //! A batch of templates runs in one submission: templates of one size (and mask use) form a
 //! group matched by one dispatch, one invocation per template and output pixel.
+//!
+//! # Example
+//! ```
+//! use vehicle_vision::correlation::{match_template, Method};
+//! use vehicle_vision::{Backend, Context, Image};
+//! # fn main() -> vehicle_vision::Result<()> {
+//! let ctx = Context::new(Backend::Auto)?;
+//! let img = Image::from_fn(40, 30, |x, y| ((x * 7 + y * 13) % 251) as u8)?;
+//! // The template is the patch at (12, 9): the best TM_SQDIFF score (0) is there.
+//! let templ = Image::from_fn(8, 6, |x, y| img.get(12 + x, 9 + y).unwrap())?;
+//! let scores = match_template(&ctx, &img, &templ, Method::SqDiff, None)?;
+//! assert_eq!(scores.get(12, 9), Some(0));
+//! # Ok(()) }
+//! ```
 
 use crate::buffers::{DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};

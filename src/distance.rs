@@ -4,6 +4,19 @@
 //! Two dispatches: one invocation a column (1-D distances), then one a row (Meijster's lower
 //! envelope with per-row scratch in device memory). The emphasis table is built on the host
 //! and looked up on the GPU, so no square root runs in a shader.
+//!
+//! # Example
+//! ```
+//! use vehicle_vision::{Backend, Context, Image};
+//! # fn main() -> vehicle_vision::Result<()> {
+//! let ctx = Context::new(Backend::Auto)?;
+//! // One edge pixel at (10, 5): squared Euclidean distances to it.
+//! let edges = Image::from_fn(20, 12, |x, y| if (x, y) == (10, 5) { 255u8 } else { 0 })?;
+//! let d2 = vehicle_vision::distance::distance_transform(&ctx, &edges)?;
+//! assert_eq!(d2, vehicle_vision::cpu::distance::distance_transform(&edges)?);
+//! assert_eq!((d2.get(10, 5), d2.get(13, 9)), (Some(0), Some(25)));
+//! # Ok(()) }
+//! ```
 
 use crate::buffers::{DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};

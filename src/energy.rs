@@ -3,6 +3,32 @@
 //! once a frame ([`Recorder::energy_tables`] from maps already on the device, or
 //! [`Context::energy_tables`] from host maps) and stay there; each generation of a search
 //! uploads its population and reads back only the energies (two words an individual).
+//!
+//! # Example
+//! ```
+//! use vehicle_vision::energy::{energies, EnergyMaps, Individual, Weights, INVALID_ENERGY};
+//! use vehicle_vision::{Backend, Context, Image};
+//! # fn main() -> vehicle_vision::Result<()> {
+//! let ctx = Context::new(Backend::Auto)?;
+//! let (w, h) = (40, 30);
+//! // A dark underside under a box from (10, 5) to (30, 21), nothing else.
+//! let maps = EnergyMaps {
+//!     gray: Image::from_fn(w, h, |x, y| if (10..=30).contains(&x) && (17..=21).contains(&y) { 10 } else { 200 })?,
+//!     gv: Image::filled(w, h, 0)?,
+//!     gh: Image::filled(w, h, 0)?,
+//!     dv: Image::filled(w, h, 0)?,
+//!     dh: Image::filled(w, h, 0)?,
+//!     sv: Image::filled(2 * w - 1, h, 0)?,
+//!     sh: Image::filled(2 * w - 1, h, 0)?,
+//! };
+//! let car = Individual { x: 10, y: 5, w: 20, h: 16, t: 5, m: 12, roof: 3 };
+//! let off = Individual { x: 2, ..car };
+//! let bad = Individual { m: 16, ..car }; // the bumper must lie above the bottom
+//! let e = energies(&ctx, &maps, &[car, off, bad], &Weights::default())?;
+//! assert!(e[0] < e[1]);
+//! assert_eq!(e[2], INVALID_ENERGY);
+//! # Ok(()) }
+//! ```
 
 use crate::buffers::{DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};

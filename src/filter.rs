@@ -4,6 +4,21 @@
 //!
 //! One mechanism serves all three filters: a row pass (`u8` to 16 bits, exact) and a column
 //! pass (16 bits to `u8` with one rounding, or to `i16`), with the taps in the uniform.
+//!
+//! # Example
+//! ```
+//! use vehicle_vision::{Backend, Border, Context, Image};
+//! # fn main() -> vehicle_vision::Result<()> {
+//! let ctx = Context::new(Backend::Auto)?;
+//! let img = Image::from_fn(48, 32, |x, y| ((x * 5 + y * 3) % 256) as u8)?;
+//! let blur = vehicle_vision::filter::gaussian_blur(&ctx, &img, 5, 1.2)?;
+//! assert_eq!(blur, vehicle_vision::cpu::filter::gaussian_blur(&img, 5, 1.2)?); // cv2.GaussianBlur
+//! // A ramp of 5 grey levels a column: Sobel dx (3x3) is 4 * 2 * 5 = 40 inside.
+//! let ramp = Image::from_fn(16, 8, |x, _| (x * 5) as u8)?;
+//! let dx = vehicle_vision::filter::sobel(&ctx, &ramp, 1, 0, 3, Border::Reflect101)?;
+//! assert_eq!(dx.get(8, 4), Some(40));
+//! # Ok(()) }
+//! ```
 
 use crate::buffers::{DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};

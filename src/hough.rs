@@ -5,6 +5,21 @@
 //! [`Subset`], only the hashed subset), an indirect dispatch lets every point vote in every
 //! angle bin with `atomicAdd`, and the peak finder appends local maxima. Only the peak list
 //! comes back; it is sorted on the host (votes, theta, rho), so the order is total.
+//!
+//! # Example
+//! ```
+//! use vehicle_vision::hough::{hough_lines, HoughParams};
+//! use vehicle_vision::{Backend, Context, Image};
+//! # fn main() -> vehicle_vision::Result<()> {
+//! let ctx = Context::new(Backend::Auto)?;
+//! // A vertical line of edge pixels at x = 20: the strongest line has theta 0, rho 20.
+//! let edges = Image::from_fn(48, 40, |x, _| if x == 20 { 255u8 } else { 0 })?;
+//! let params = HoughParams { threshold: 20, ..Default::default() };
+//! let (lines, _acc) = hough_lines(&ctx, &edges, &params, None)?;
+//! assert!((lines[0].rho - 20.0).abs() < 1e-9 && lines[0].theta.abs() < 1e-9);
+//! assert_eq!(lines[0].votes, 40);
+//! # Ok(()) }
+//! ```
 
 use crate::buffers::{DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};

@@ -1,6 +1,22 @@
 //! PISALA's row scan on the GPU: `shaders/line_edges.wgsl`, one invocation a row. Equals
 //! [`vehicle_vision_cpu::line_edges`] exactly (integers only; the width table is built on
 //! the host and read by both).
+//!
+//! # Example
+//! ```
+//! use vehicle_vision::line_edges::{edge_pairs, WidthTable};
+//! use vehicle_vision::{Backend, Context, Image};
+//! # fn main() -> vehicle_vision::Result<()> {
+//! let ctx = Context::new(Backend::Auto)?;
+//! // A bright band 6 px wide (x = 20..26) on every row; widths 3-10 px accepted.
+//! let img = Image::from_fn(48, 8, |x, _| if (20..26).contains(&x) { 180u8 } else { 0 })?;
+//! let table = WidthTable::uniform(8, 3 * 16, 10 * 16);
+//! let pairs = edge_pairs(&ctx, &img, &table, 30)?;
+//! assert_eq!(pairs, vehicle_vision::cpu::line_edges::edge_pairs(&img, &table, 30)?);
+//! assert_eq!(pairs.len(), 8); // one pair a row
+//! assert!(pairs.iter().all(|p| p.left < p.right));
+//! # Ok(()) }
+//! ```
 
 use crate::buffers::{DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};

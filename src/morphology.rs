@@ -11,6 +11,19 @@
 //! transposed (4x4 pixel blocks), run through the column pass and transposed back, so they
 //! are O(1) per pixel too. No kernel uses workgroup memory or barriers: on lavapipe and
 //! llvmpipe a barrier-tiled van Herk/Gil-Werman row kernel measured 5-40x slower.
+//!
+//! # Example
+//! ```
+//! use vehicle_vision::morphology::{erode, StructuringElement};
+//! use vehicle_vision::{Backend, Context, Image};
+//! # fn main() -> vehicle_vision::Result<()> {
+//! let ctx = Context::new(Backend::Auto)?;
+//! let img = Image::from_fn(40, 30, |x, y| ((x * 11 + y * 7) % 256) as u8)?;
+//! let se = StructuringElement::rect(5, 3);
+//! let out = erode(&ctx, &img, se, 2)?;
+//! assert_eq!(out, vehicle_vision::cpu::morphology::erode(&img, se, 2)?); // cv2.erode
+//! # Ok(()) }
+//! ```
 
 use crate::buffers::{DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};

@@ -5,6 +5,22 @@
 //! Maps are built once on the host ([`birdseye_map`], [`undistort_map`], [`perspective_map`]
 //! from the camera model in [`vehicle_vision_cpu::camera`]), uploaded once
 //! ([`Context::upload_map`]) and reused for every frame.
+//!
+//! # Example
+//! ```
+//! use vehicle_vision::remap::{remap, Interp, RemapBorder, RemapMap};
+//! use vehicle_vision::{Backend, Context, Image};
+//! use glam::DVec2;
+//! # fn main() -> vehicle_vision::Result<()> {
+//! let ctx = Context::new(Backend::Auto)?;
+//! let img = Image::from_fn(32, 24, |x, y| (x * 8 + y) as u8)?;
+//! // A map that shifts the image 3 px to the left (each output pixel reads x + 3).
+//! let map = RemapMap::from_fn(32, 24, |x, y| Some(DVec2::new(x as f64 + 3.0, y as f64)))?;
+//! let out = remap(&ctx, &img, &map, Interp::Bilinear, RemapBorder::Constant(0))?;
+//! assert_eq!(out.get(5, 10), img.get(8, 10));
+//! assert_eq!(out.get(30, 10), Some(0)); // read from outside the image
+//! # Ok(()) }
+//! ```
 
 use crate::buffers::{DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};

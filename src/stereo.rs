@@ -6,6 +6,22 @@
 //! disparity, so the cost does not grow with the block size); the left-right check and the
 //! valid rectangle; the speckle filter (union-find); packing to `i16`. The cost volume is cut
 //! into bands of rows so that one band fits the device's largest storage binding.
+//!
+//! # Example
+//! ```
+//! use vehicle_vision::stereo::{stereo_bm, StereoBmParams};
+//! use vehicle_vision::{Backend, Context, Image};
+//! # fn main() -> vehicle_vision::Result<()> {
+//! let ctx = Context::new(Backend::Auto)?;
+//! // A textured right image, and the left one shifted by 6 px: disparity 6 (96 in 1/16 px).
+//! let tex = |x: u32, y: u32| ((x * 37 + y * 91 + (x * y) % 17) % 256) as u8;
+//! let right = Image::from_fn(96, 48, |x, y| tex(x, y))?;
+//! let left = Image::from_fn(96, 48, |x, y| tex(x.saturating_sub(6), y))?;
+//! let p = StereoBmParams { num_disparities: 16, block_size: 9, ..Default::default() };
+//! let d = stereo_bm(&ctx, &left, &right, &p)?;
+//! assert_eq!(d.get(60, 24), Some(96));
+//! # Ok(()) }
+//! ```
 
 use crate::buffers::{DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};

@@ -1,6 +1,21 @@
 //! Symmetry accumulators (IVVI pedestrians and vehicles) on the GPU: `shaders/symmetry.wgsl`.
 //! Equals [`vehicle_vision_cpu::symmetry`] exactly: integer atomics, then the histogram and a
 //! deterministic peak order on the host.
+//!
+//! # Example
+//! ```
+//! use vehicle_vision::symmetry::{symmetry_axes, EdgeKind, Selection, SymmetryParams};
+//! use vehicle_vision::{Backend, Context, Image};
+//! # fn main() -> vehicle_vision::Result<()> {
+//! let ctx = Context::new(Backend::Auto)?;
+//! // Strong vertical edges at x = 10 and x = 30 on every row: the axis is x = 20.
+//! let gv = Image::from_fn(41, 20, |x, _| if x == 10 || x == 30 { 400i16 } else { 0 })?;
+//! let gh = Image::filled(41, 20, 0i16)?;
+//! let p = SymmetryParams { mode: Selection::Vertical, kind: EdgeKind::Vertical, tv: 100, th: 100, d_min: 4, d_max: 40 };
+//! let (axes, _hist) = symmetry_axes(&ctx, &gv, &gh, &p, None, 10, 2, 4)?;
+//! assert!((axes[0].x - 20.0).abs() < 1e-9);
+//! # Ok(()) }
+//! ```
 
 use crate::buffers::{DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};
