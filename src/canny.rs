@@ -23,7 +23,7 @@
 
 use crate::buffers::{DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};
-use crate::{Context, Error, Image, PixelFormat, Result};
+use crate::{Context, Image, PixelFormat, Result};
 use vehicle_vision_cpu::canny as cpu;
 pub use vehicle_vision_cpu::canny::{class, CannyThresholds};
 
@@ -67,9 +67,7 @@ impl Recorder<'_> {
         if let (Some(a), Some(b)) = (dx.cpu::<i16>(), dy.cpu::<i16>()) {
             return Ok(DeviceImage::from_cpu(cpu::classify(a, b, t)?));
         }
-        if dx.dimensions() != dy.dimensions() {
-            return Err(Error::invalid("dy", "size differs from dx"));
-        }
+        crate::image::ensure_same_size("dy", dy.dimensions(), "dx", dx.dimensions())?;
         let (w, h) = dx.dimensions();
         let n = w as u64 * h as u64;
         let grads = self.alloc_words("gradient buffer (bytes)", n)?;

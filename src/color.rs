@@ -214,9 +214,7 @@ impl Recorder<'_> {
                 MaskOp::Not => cpu::mask_not(x)?,
             }));
         }
-        if a.dimensions() != b.dimensions() {
-            return Err(Error::invalid("b", "size differs from a"));
-        }
+        crate::image::ensure_same_size("b", b.dimensions(), "a", a.dimensions())?;
         let (w, h) = a.dimensions();
         let out = self.alloc_image(w, h, PixelFormat::U8)?;
         let code = match op {

@@ -171,9 +171,7 @@ impl Recorder<'_> {
         tv: i32,
         th: i32,
     ) -> Result<(DeviceImage, DeviceImage)> {
-        if gv.dimensions() != gh.dimensions() {
-            return Err(Error::invalid("gh", "size differs from gv"));
-        }
+        crate::image::ensure_same_size("gh", gh.dimensions(), "gv", gv.dimensions())?;
         let mv = self.threshold_abs(gv, tv)?;
         let mh = self.threshold_abs(gh, th)?;
         Ok((self.distance_transform(&mv)?, self.distance_transform(&mh)?))

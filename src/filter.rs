@@ -291,9 +291,7 @@ impl Recorder<'_> {
                 Norm::L2Squared => DeviceImage::from_cpu(cpu::magnitude_l2_squared(a, b)?),
             });
         }
-        if gx.dimensions() != gy.dimensions() {
-            return Err(Error::invalid("gy", "size differs from gx"));
-        }
+        crate::image::ensure_same_size("gy", gy.dimensions(), "gx", gx.dimensions())?;
         let (w, h) = gx.dimensions();
         let (fmt, mode) = match norm {
             Norm::L1 => (PixelFormat::U16, 0),

@@ -205,16 +205,7 @@ impl Recorder<'_> {
         if let (Some(x), Some(y)) = (a.cpu::<u8>(), b.cpu::<u8>()) {
             return Ok(DeviceImage::from_cpu(cpu::subtract_saturating(x, y)?));
         }
-        if a.dimensions() != b.dimensions() {
-            return Err(crate::Error::invalid(
-                "b",
-                format!(
-                    "size {:?} differs from a's {:?}",
-                    b.dimensions(),
-                    a.dimensions()
-                ),
-            ));
-        }
+        crate::image::ensure_same_size("b", b.dimensions(), "a", a.dimensions())?;
         let out = self.alloc_image(a.width(), a.height(), PixelFormat::U8)?;
         self.dispatch(
             SUB_SAT,

@@ -173,18 +173,7 @@ impl Recorder<'_> {
         max_band_rows: u32,
     ) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U8, &[("left", left), ("right", right)])?;
-        if left.dimensions() != right.dimensions() {
-            return Err(crate::Error::invalid(
-                "right",
-                format!(
-                    "the images must have one size: left {}x{}, right {}x{}",
-                    left.width(),
-                    left.height(),
-                    right.width(),
-                    right.height()
-                ),
-            ));
-        }
+        crate::image::ensure_same_size("right", right.dimensions(), "left", left.dimensions())?;
         let g = params.geometry(left.width(), left.height())?;
         if let (Some(l), Some(r)) = (left.cpu::<u8>(), right.cpu::<u8>()) {
             return Ok(DeviceImage::from_cpu(cpu::stereo_bm(l, r, params)?));

@@ -62,9 +62,7 @@ impl Recorder<'_> {
         if let (Some(a), Some(b)) = (gv.cpu::<i16>(), gh.cpu::<i16>()) {
             return Ok(DeviceImage::from_cpu(cpu::accumulate(a, b, p)?));
         }
-        if gv.dimensions() != gh.dimensions() {
-            return Err(Error::invalid("gh", "size differs from gv"));
-        }
+        crate::image::ensure_same_size("gh", gh.dimensions(), "gv", gv.dimensions())?;
         let (w, h) = gv.dimensions();
         p.validate(w)?;
         let acc = self.alloc_image(2 * w - 1, h, PixelFormat::U32)?;

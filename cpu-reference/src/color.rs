@@ -201,9 +201,7 @@ pub fn achromatic_d3(p: [u8; 3]) -> u32 {
 
 fn zip_masks(a: &Image<u8>, b: &Image<u8>, f: impl Fn(u8, u8) -> u8) -> Result<Image<u8>> {
     ensure_not_empty("a", a)?;
-    if a.dimensions() != b.dimensions() {
-        return Err(Error::invalid("b", "size differs from a"));
-    }
+    crate::image::ensure_same_size("b", b.dimensions(), "a", a.dimensions())?;
     Image::from_vec(
         a.width(),
         a.height(),

@@ -234,9 +234,7 @@ pub fn edge_distances(
     tv: i32,
     th: i32,
 ) -> Result<(Image<u32>, Image<u32>)> {
-    if gv.dimensions() != gh.dimensions() {
-        return Err(Error::invalid("gh", "size differs from gv"));
-    }
+    crate::image::ensure_same_size("gh", gh.dimensions(), "gv", gv.dimensions())?;
     Ok((
         distance_transform(&threshold_abs(gv, tv)?)?,
         distance_transform(&threshold_abs(gh, th)?)?,

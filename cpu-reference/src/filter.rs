@@ -315,16 +315,7 @@ pub fn sobel(img: &Image<u8>, dx: u32, dy: u32, ksize: u32, border: Border) -> R
 
 fn same_size(gx: &Image<i16>, gy: &Image<i16>) -> Result<()> {
     ensure_not_empty("gx", gx)?;
-    if gx.dimensions() != gy.dimensions() {
-        return Err(Error::invalid(
-            "gy",
-            format!(
-                "size {:?} differs from gx's {:?}",
-                gy.dimensions(),
-                gx.dimensions()
-            ),
-        ));
-    }
+    crate::image::ensure_same_size("gy", gy.dimensions(), "gx", gx.dimensions())?;
     Ok(())
 }
 

@@ -406,6 +406,27 @@ impl Image<u8> {
     }
 }
 
+/// Rejects `arg` when its `size` (width, height) differs from the `size` of `reference_arg`:
+/// the one size check of every kernel that takes two images, on both sides. The error names
+/// `arg` and gives both sizes.
+pub fn ensure_same_size(
+    arg: &'static str,
+    size: (u32, u32),
+    reference_arg: &str,
+    reference: (u32, u32),
+) -> Result<()> {
+    if size != reference {
+        return Err(Error::invalid(
+            arg,
+            format!(
+                "is {}x{}, {reference_arg} is {}x{}: they must have one size",
+                size.0, size.1, reference.0, reference.1
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Rejects empty images: the common first check of every kernel.
 pub fn ensure_not_empty<T: Pixel>(arg: &'static str, img: &Image<T>) -> Result<()> {
     if img.is_empty() {
@@ -420,6 +441,15 @@ pub fn ensure_not_empty<T: Pixel>(arg: &'static str, img: &Image<T>) -> Result<(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn size_check_names_the_argument_and_both_sizes() {
+        assert!(ensure_same_size("b", (4, 3), "a", (4, 3)).is_ok());
+        let e = ensure_same_size("b", (5, 3), "a", (4, 3)).unwrap_err();
+        assert!(matches!(e, Error::InvalidInput { arg: "b", .. }), "{e:?}");
+        let t = e.to_string();
+        assert!(t.contains("5x3") && t.contains("a is 4x3"), "{t}");
+    }
 
     #[test]
     fn draw_line_covers_both_ends_and_clips() {

@@ -486,18 +486,7 @@ pub fn dilate(img: &Image<u8>, se: StructuringElement, iterations: u32) -> Resul
 
 /// `sat(a - b)` per pixel (negative results clamp to 0). Both images must have one size.
 pub fn subtract_saturating(a: &Image<u8>, b: &Image<u8>) -> Result<Image<u8>> {
-    if a.dimensions() != b.dimensions() {
-        return Err(Error::invalid(
-            "b",
-            format!(
-                "size {}x{} differs from a's {}x{}",
-                b.width(),
-                b.height(),
-                a.width(),
-                a.height()
-            ),
-        ));
-    }
+    crate::image::ensure_same_size("b", b.dimensions(), "a", a.dimensions())?;
     let mut out = a.clone();
     out.as_mut_slice()
         .iter_mut()

@@ -664,18 +664,7 @@ pub fn filter_speckles(disp: &mut Image<i32>, invalid: i32, max_size: i32, max_d
 pub fn check_pair(left: &Image<u8>, right: &Image<u8>) -> Result<()> {
     ensure_not_empty("left", left)?;
     ensure_not_empty("right", right)?;
-    if left.dimensions() != right.dimensions() {
-        return Err(Error::invalid(
-            "right",
-            format!(
-                "the images must have one size: left {}x{}, right {}x{}",
-                left.width(),
-                left.height(),
-                right.width(),
-                right.height()
-            ),
-        ));
-    }
+    crate::image::ensure_same_size("right", right.dimensions(), "left", left.dimensions())?;
     Ok(())
 }
 
@@ -851,18 +840,7 @@ pub fn disparity_errors(
     gt_scale: f64,
     invalid: i16,
 ) -> Result<DisparityErrors> {
-    if disp.dimensions() != gt.dimensions() {
-        return Err(Error::invalid(
-            "gt",
-            format!(
-                "ground truth is {}x{}, the disparity {}x{}",
-                gt.width(),
-                gt.height(),
-                disp.width(),
-                disp.height()
-            ),
-        ));
-    }
+    crate::image::ensure_same_size("gt", gt.dimensions(), "disp", disp.dimensions())?;
     if !(gt_scale.is_finite() && gt_scale > 0.0) {
         return Err(Error::invalid("gt_scale", "must be positive and finite"));
     }

@@ -97,9 +97,7 @@ impl SymmetryParams {
 
 fn check(gv: &Image<i16>, gh: &Image<i16>, p: &SymmetryParams) -> Result<()> {
     ensure_not_empty("gv", gv)?;
-    if gv.dimensions() != gh.dimensions() {
-        return Err(Error::invalid("gh", "size differs from gv"));
-    }
+    crate::image::ensure_same_size("gh", gh.dimensions(), "gv", gv.dimensions())?;
     p.validate(gv.width())
 }
 
