@@ -85,7 +85,7 @@ impl Recorder<'_> {
     }
 
     /// Grey image, BT.601 fixed point (see [`cpu::to_gray`]).
-    pub fn rgb_to_gray(&mut self, img: &DeviceImage) -> Result<DeviceImage> {
+    pub fn to_gray(&mut self, img: &DeviceImage) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::Rgb8, &[("img", img)])?;
         if let Some(c) = img.cpu::<[u8; 3]>() {
             return Ok(DeviceImage::from_cpu(cpu::to_gray(c)?));
@@ -120,7 +120,7 @@ impl Recorder<'_> {
     }
 
     /// HSV `[H, S, V]`, H in 0..180 (see [`cpu::to_hsv`]).
-    pub fn rgb_to_hsv(&mut self, img: &DeviceImage) -> Result<DeviceImage> {
+    pub fn to_hsv(&mut self, img: &DeviceImage) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::Rgb8, &[("img", img)])?;
         if let Some(c) = img.cpu::<[u8; 3]>() {
             return Ok(DeviceImage::from_cpu(cpu::to_hsv(c)?));
@@ -129,7 +129,7 @@ impl Recorder<'_> {
     }
 
     /// HSI `[H, S, I]` (see [`cpu::to_hsi`]).
-    pub fn rgb_to_hsi(&mut self, img: &DeviceImage) -> Result<DeviceImage> {
+    pub fn to_hsi(&mut self, img: &DeviceImage) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::Rgb8, &[("img", img)])?;
         if let Some(c) = img.cpu::<[u8; 3]>() {
             return Ok(DeviceImage::from_cpu(cpu::to_hsi(c)?));
@@ -238,17 +238,17 @@ impl Recorder<'_> {
 
 /// Grey image of a host RGB image.
 pub fn to_gray(ctx: &Context, img: &Image<[u8; 3]>) -> Result<Image<u8>> {
-    ctx.run(img, |r, i| r.rgb_to_gray(i))
+    ctx.run(img, |r, i| r.to_gray(i))
 }
 
 /// HSV image of a host RGB image.
 pub fn to_hsv(ctx: &Context, img: &Image<[u8; 3]>) -> Result<Image<[u8; 3]>> {
-    ctx.run(img, |r, i| r.rgb_to_hsv(i))
+    ctx.run(img, |r, i| r.to_hsv(i))
 }
 
 /// HSI image of a host RGB image.
 pub fn to_hsi(ctx: &Context, img: &Image<[u8; 3]>) -> Result<Image<[u8; 3]>> {
-    ctx.run(img, |r, i| r.rgb_to_hsi(i))
+    ctx.run(img, |r, i| r.to_hsi(i))
 }
 
 /// `inRange` of a host 3-channel image.

@@ -227,14 +227,14 @@ fn bad_input() {
         let grey = rec.upload(&Image::<u8>::new(4, 4).unwrap()).unwrap();
         assert!(
             matches!(
-                rec.rgb_to_hsv(&grey),
+                rec.to_hsv(&grey),
                 Err(Error::InvalidInput { arg: "img", .. })
             ),
             "{who}"
         );
         assert!(
             matches!(
-                rec.rgb_to_gray(&grey),
+                rec.to_gray(&grey),
                 Err(Error::InvalidInput { arg: "img", .. })
             ),
             "{who}"

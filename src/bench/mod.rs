@@ -348,10 +348,10 @@ impl Case {
                 let b = rec.gaussian_blur(img, k, 0.0)?;
                 rec.canny(&b, lo, hi, false)
             }
-            Op::Gray => rec.rgb_to_gray(img),
-            Op::Hsv => rec.rgb_to_hsv(img),
+            Op::Gray => rec.to_gray(img),
+            Op::Hsv => rec.to_hsv(img),
             Op::HsvInRange(lo, hi) => {
-                let h = rec.rgb_to_hsv(img)?;
+                let h = rec.to_hsv(img)?;
                 rec.in_range(&h, lo, hi)
             }
             Op::Red => rec.red_enhance(img, Default::default()),

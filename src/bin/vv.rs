@@ -1504,7 +1504,7 @@ fn run(cli: Cli) -> Result<()> {
             "HSV mask",
             |ctx, img| {
                 ctx.run::<[u8; 3], u8>(img, |r, i| {
-                    let hsv = r.rgb_to_hsv(i)?;
+                    let hsv = r.to_hsv(i)?;
                     r.in_range(&hsv, hsv_min, hsv_max)
                 })
             },

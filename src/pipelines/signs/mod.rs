@@ -858,7 +858,7 @@ impl SignDetector {
             crate::cpu::morphology::StructuringElement::rect(3, 3),
             1,
         )?;
-        let gray = rec.rgb_to_gray(&f)?;
+        let gray = rec.to_gray(&f)?;
         let (red_rb, red2_rb, gate_rb, gray_rb) = (
             rec.readback::<u8>(&red1)?,
             rec.readback::<u8>(&red2)?,
