@@ -191,7 +191,9 @@ fn energies(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     let e_sh = ratio(col_sum(P.csh, sw, axis, uy, uy + uh), 4u * (uw + 1u));
     let n_v = 255u * 2u * (uh + 1u);
     let n_h = 255u * ((uw - 2u * ur + 1u) + 3u * (uw + 1u));
-    let gv = col_sum(P.cgv, P.width, ux, uy, uy + uh) + col_sum(P.cgv, P.width, ux + uw, uy, uy + uh);
+    let gv_l = col_sum(P.cgv, P.width, ux, uy, uy + uh);
+    let gv_r = col_sum(P.cgv, P.width, ux + uw, uy, uy + uh);
+    let gv = gv_l + gv_r;
     let dv = col_sum(P.cdv, P.width, ux, uy, uy + uh) + col_sum(P.cdv, P.width, ux + uw, uy, uy + uh);
     let gh = row_sum(P.rgh, uy, ux + ur, ux + uw - ur) + row_sum(P.rgh, uy + ut, ux, ux + uw)
         + row_sum(P.rgh, uy + um, ux, ux + uw) + row_sum(P.rgh, uy + uh, ux, ux + uw);
@@ -208,7 +210,8 @@ fn energies(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     let s = tab[P.ii + y1 * w1 + x1] - tab[P.ii + y0 * w1 + x1] - tab[P.ii + y1 * w1 + ux]
         + tab[P.ii + y0 * w1 + ux];
     let area = (uw + 1u) * (uh - um + 1u);
-    let e_som = min(65536u - ratio(s, area) / 255u, 65536u);
+    let band = ratio(s, area);
+    let e_som = min(65536u - band / 255u, 65536u);
     // The road strip below the box (the CPU reference's E_SC).
     var e_sc = 0u;
     if (uy + uh + 1u < P.height) {
@@ -218,15 +221,13 @@ fn energies(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
         let sb = tab[P.ii + b1 * w1 + x1] - tab[P.ii + b0 * w1 + x1] - tab[P.ii + b1 * w1 + ux]
             + tab[P.ii + b0 * w1 + ux];
         let below = ratio(sb, (uw + 1u) * (b1 - b0));
-        let band = ratio(s, area);
         if (below > band) {
             e_sc = min((below - band) / 255u, 65536u);
         }
     }
     // The weaker side (the CPU reference's E_SIDES).
     let n_side = 255u * (uh + 1u);
-    let e_sides = min(ratio(col_sum(P.cgv, P.width, ux, uy, uy + uh), n_side),
-        ratio(col_sum(P.cgv, P.width, ux + uw, uy, uy + uh), n_side));
+    let e_sides = min(ratio(gv_l, n_side), ratio(gv_r, n_side));
     var acc: array<vec2<u32>, 2>;
     acc[0] = vec2<u32>(0u, 0u);
     acc[1] = vec2<u32>(0u, 0u);

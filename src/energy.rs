@@ -127,25 +127,7 @@ impl DeviceEnergyTables {
         }
         let k = weights.to_q16()?;
         if let Some(t) = &self.cpu {
-            // Large populations (exhaustive grids) share out over the host's threads in
-            // fixed chunks; each energy is independent, so the result is the same for any
-            // thread count.
-            let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-            if pop.len() < 8192 || threads == 1 {
-                return Ok(pop.iter().map(|i| t.energy(i, &k)).collect());
-            }
-            let chunk = pop.len().div_ceil(threads);
-            let mut out = vec![0i64; pop.len()];
-            std::thread::scope(|s| {
-                for (o, p) in out.chunks_mut(chunk).zip(pop.chunks(chunk)) {
-                    s.spawn(move || {
-                        for (e, i) in o.iter_mut().zip(p) {
-                            *e = t.energy(i, &k);
-                        }
-                    });
-                }
-            });
-            return Ok(out);
+            return Ok(t.energies(pop, &k));
         }
         let tab = self
             .gpu

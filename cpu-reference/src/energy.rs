@@ -324,6 +324,28 @@ impl Tables {
         .collect()
     }
 
+    /// The energies of a population (weights `k` from [`Weights::to_q16`]). Large
+    /// populations (exhaustive grids) share out over the host's threads in fixed chunks; each
+    /// energy is independent, so the result is the same for any thread count.
+    pub fn energies(&self, pop: &[Individual], k: &[i32; 6]) -> Vec<i64> {
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        if pop.len() < 8192 || threads == 1 {
+            return pop.iter().map(|i| self.energy(i, k)).collect();
+        }
+        let chunk = pop.len().div_ceil(threads);
+        let mut out = vec![0i64; pop.len()];
+        std::thread::scope(|s| {
+            for (o, p) in out.chunks_mut(chunk).zip(pop.chunks(chunk)) {
+                s.spawn(move || {
+                    for (e, i) in o.iter_mut().zip(p) {
+                        *e = self.energy(i, k);
+                    }
+                });
+            }
+        });
+        out
+    }
+
     /// The energy of one individual (Q32; see the module docs).
     pub fn energy(&self, ind: &Individual, k: &[i32; 6]) -> i64 {
         if !ind.is_valid(self.w as u32, self.h as u32) {
@@ -357,15 +379,23 @@ impl Tables {
         // Means of 8-bit strengths, divided by 255: the terms lie in [0, 1] as E_SOM does.
         let n_v = 255 * 2 * (bh + 1) as u32;
         let n_h = 255 * ((bw - 2 * r + 1) as u32 + 3 * (bw + 1) as u32);
-        let e_gv = ratio(vert(&self.cgv), n_v);
+        let (gv_l, gv_r) = (
+            col(&self.cgv, w, x, y, y + bh),
+            col(&self.cgv, w, x + bw, y, y + bh),
+        );
+        let e_gv = ratio(gv_l.wrapping_add(gv_r), n_v);
         let e_gh = ratio(horiz(&self.rgh), n_h);
         let e_dv = ratio(vert(&self.cdv), n_v);
         let e_dh = ratio(horiz(&self.rdh), n_h);
-        let (x1, y0, y1) = (x + bw + 1, y + m, y + bh + 1);
-        let s = self.ii[y1 * (w + 1) + x1]
-            .wrapping_sub(self.ii[y0 * (w + 1) + x1])
-            .wrapping_sub(self.ii[y1 * (w + 1) + x])
-            .wrapping_add(self.ii[y0 * (w + 1) + x]);
+        // The grey sum over columns x ..= x + w of rows y0 .. y1.
+        let x1 = x + bw + 1;
+        let rect = |y0: usize, y1: usize| {
+            self.ii[y1 * (w + 1) + x1]
+                .wrapping_sub(self.ii[y0 * (w + 1) + x1])
+                .wrapping_sub(self.ii[y1 * (w + 1) + x])
+                .wrapping_add(self.ii[y0 * (w + 1) + x])
+        };
+        let s = rect(y + m, y + bh + 1);
         let area = ((bw + 1) * (bh - m + 1)) as u32;
         let mean = ratio(s, area); // Q16, at most 255 << 16
         let e_som = 65536 - mean / 255;
@@ -373,20 +403,14 @@ impl Tables {
         let (hh, d) = (self.h, (bh / 8).max(1));
         let e_sc = if y + bh + 1 < hh {
             let (b0, b1) = (y + bh + 1, (y + bh + d).min(hh - 1) + 1);
-            let sb = self.ii[b1 * (w + 1) + x1]
-                .wrapping_sub(self.ii[b0 * (w + 1) + x1])
-                .wrapping_sub(self.ii[b1 * (w + 1) + x])
-                .wrapping_add(self.ii[b0 * (w + 1) + x]);
-            let below = ratio(sb, ((bw + 1) * (b1 - b0)) as u32);
+            let below = ratio(rect(b0, b1), ((bw + 1) * (b1 - b0)) as u32);
             below.saturating_sub(mean) / 255
         } else {
             0
         };
         let half = |a: u32, b: u32| ((a as u64 + b as u64) >> 1) as u32;
         let n_side = 255 * (bh + 1) as u32;
-        let e_sides = ratio(col(&self.cgv, w, x, y, y + bh), n_side)
-            .min(ratio(col(&self.cgv, w, x + bw, y, y + bh), n_side));
-
+        let e_sides = ratio(gv_l, n_side).min(ratio(gv_r, n_side));
         let terms = [
             half(e_sv, e_sh),
             half(e_gv, e_gh),
@@ -410,8 +434,7 @@ pub fn energies(maps: &EnergyMaps, pop: &[Individual], weights: &Weights) -> Res
         return Err(Error::invalid("pop", "the population is empty"));
     }
     let k = weights.to_q16()?;
-    let t = Tables::new(maps)?;
-    Ok(pop.iter().map(|i| t.energy(i, &k)).collect())
+    Ok(Tables::new(maps)?.energies(pop, &k))
 }
 
 #[cfg(test)]
