@@ -51,42 +51,18 @@ fn vehicles(c: &mut Criterion) {
 
 /// The whole detector on a 640x480 rendered road frame with one vehicle rear.
 fn rendered(c: &mut Criterion) {
-    use vehicle_vision::camera::{Camera, Distortion, Intrinsics, Pose};
-    use vehicle_vision::pipelines::vehicles::{detect_vehicles, VehicleParams};
-    let cam = Camera {
-        width: 640,
-        height: 480,
-        intrinsics: Intrinsics {
-            fx: 700.0,
-            fy: 700.0,
-            cx: 319.5,
-            cy: 239.5,
-            distortion: Distortion::default(),
-        },
-        pose: Pose {
-            height: 1.3,
-            pitch: 0.04,
-            ..Default::default()
-        },
-    };
-    let img = Image::from_fn(640, 480, |x, y| {
-        let v = if y < 212 { 200 } else { 170 };
-        let inside = (280..=360).contains(&x) && (200..=268).contains(&y);
-        match (inside, y) {
-            (false, _) => v,
-            (true, y) if y < 222 => 45,
-            (true, y) if y < 251 => 120,
-            (true, y) if y < 253 => 80,
-            _ => 15,
-        }
-    })
-    .unwrap();
-    let mut g = c.benchmark_group("vehicles/detector 640x480");
+    use rand::SeedableRng;
+    use vehicle_vision::pipelines::vehicles::rig::{render_rear, road_camera};
+    let cam = road_camera(640, 480);
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
+    let (img, _) = render_rear(&mut rng, &cam).unwrap();
+    let p = VehicleParams::default();
+    let mut g = c.benchmark_group("vehicles/rendered rear 640x480");
     g.sample_size(10);
     g.measurement_time(Duration::from_secs(3));
     for (name, ctx) in &common::contexts() {
         g.bench_function(BenchmarkId::new(name.as_str(), "1 frame"), |b| {
-            b.iter(|| detect_vehicles(ctx, &img, &cam, &VehicleParams::default()).unwrap())
+            b.iter(|| detect_vehicles(ctx, &img, &cam, &p).unwrap())
         });
     }
     g.finish();

@@ -2293,9 +2293,11 @@ fn vehicles(cmd: VehiclesCmd) -> Result<()> {
                     _ => 1,
                 };
                 println!(
-                    "{{\"detector\": {}, \"baseline\": {}}}",
-                    tallies[h][0].to_json(),
-                    tallies[h][1].to_json()
+                    "{}",
+                    serde_json::json!({
+                        "detector": tallies[h][0].to_json(),
+                        "baseline": tallies[h][1].to_json(),
+                    })
                 );
                 return Ok(());
             }

@@ -96,19 +96,12 @@ pub fn detect(frame: &Image<u8>, cam: &Camera, p: &BaselineParams) -> Result<Vec
     // 2-3. Runs of shadow on each row below the horizon.
     let mut cands: Vec<(BoxPx, f64)> = Vec::new();
     for y in 0..h {
-        let Some(g) = cam.pixel_to_ground(DVec2::new(cam.intrinsics.cx, y as f64)) else {
+        let Some((_, u0, ppm)) = super::ground_row(cam, y as f64) else {
             continue;
         };
-        let (Some(u0), Some(u1)) = (
-            cam.ground_to_pixel(DVec2::new(cam.pose.lateral, g.y)),
-            cam.ground_to_pixel(DVec2::new(cam.pose.lateral + 1.0, g.y)),
-        ) else {
-            continue;
-        };
-        let ppm = (u1.x - u0.x).abs();
         let band = (
-            (u0.x - p.lateral_m * ppm).max(0.0) as usize,
-            ((u0.x + p.lateral_m * ppm).max(0.0) as usize).min(w),
+            (u0 - p.lateral_m * ppm).max(0.0) as usize,
+            ((u0 + p.lateral_m * ppm).max(0.0) as usize).min(w),
         );
         let row = &px[y * w..(y + 1) * w];
         let mut x = band.0;

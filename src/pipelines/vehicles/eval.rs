@@ -8,9 +8,9 @@
 //!   vehicle and each detection matched once, greedily by IoU); the count at IoU >= 0.7 is
 //!   reported too.
 //! - A detection that finds no visible vehicle but overlaps another labelled vehicle (a
-//!   truncated or occluded car, a small one, a truck, a `DontCare` region) with IoU >= 0.5 or
-//!   lies mostly (>= 70 % of its area) inside a `DontCare` region is *ignored*, as KITTI's own
-//!   benchmark does; every other detection is a *false detection*.
+//!   truncated or occluded car or van, a small one, a truck, a tram) with IoU >= 0.5, or lies
+//!   mostly (>= 70 % of its area) inside a `DontCare` region, is *ignored*, as KITTI's own
+//!   benchmark does; every other detection (on a pedestrian too) is a *false detection*.
 //! - Distance bands by box height: near (>= 60 px), middle (40-60 px), far (25-40 px).
 //! - A found vehicle is *in the ego lane* when its box's bottom centre is within 1.8 m of the
 //!   camera's axis on the ground (the detector's own flag is printed beside the truth).
@@ -344,14 +344,12 @@ impl Tally {
                 continue;
             }
             let ignored = objects.iter().any(|o| {
-                if o.is_visible() {
-                    return false;
-                }
                 let b = o.pixel_box();
-                (o.kind != "DontCare" && iou(b, d.0) >= 0.5)
-                    || (o.kind == "DontCare" && inside_fraction(d.0, b) >= 0.7)
-                    || ((o.kind == "Car" || o.kind == "Van" || o.kind == "Truck")
-                        && iou(b, d.0) >= 0.5)
+                match o.kind.as_str() {
+                    "DontCare" => inside_fraction(d.0, b) >= 0.7,
+                    "Car" | "Van" | "Truck" | "Tram" => !o.is_visible() && iou(b, d.0) >= 0.5,
+                    _ => false,
+                }
             });
             if !ignored {
                 self.false_detections += 1;
@@ -405,33 +403,32 @@ impl Tally {
         }
     }
 
-    /// The tally as the JSON object of `vv vehicles eval --json`.
-    pub fn to_json(&self) -> String {
-        let bands: Vec<String> = BANDS
+    /// (Feature `eval`.) The tally as the JSON object of `vv vehicles eval --json`.
+    #[cfg(feature = "eval")]
+    pub fn to_json(&self) -> serde_json::Value {
+        let bands: serde_json::Map<String, serde_json::Value> = BANDS
             .iter()
             .zip(self.by_height)
             .map(|(b, (n, f))| {
-                format!(
-                    "\"{}\": {{\"vehicles\": {n}, \"found\": {f}, \"recall\": {:.4}}}",
-                    b.0,
-                    f as f64 / (n as f64).max(1.0)
+                let recall = f as f64 / (n as f64).max(1.0);
+                (
+                    b.0.to_string(),
+                    serde_json::json!({"vehicles": n, "found": f, "recall": recall}),
                 )
             })
             .collect();
-        format!(
-            "{{\"frames\": {}, \"vehicles\": {}, \"found\": {}, \"found_iou70\": {}, \"recall\": {:.4}, \"recall_40px\": {:.4}, \"false_per_frame\": {:.4}, \"precision\": {:.4}, \"ego_lane\": {{\"found\": {}, \"flagged\": {}}}, \"by_height\": {{{}}}}}",
-            self.frames,
-            self.vehicles,
-            self.found,
-            self.found_70,
-            self.recall(),
-            self.recall_tall(),
-            self.false_per_frame(),
-            self.precision(),
-            self.ego.0,
-            self.ego.1,
-            bands.join(", ")
-        )
+        serde_json::json!({
+            "frames": self.frames,
+            "vehicles": self.vehicles,
+            "found": self.found,
+            "found_iou70": self.found_70,
+            "recall": self.recall(),
+            "recall_40px": self.recall_tall(),
+            "false_per_frame": self.false_per_frame(),
+            "precision": self.precision(),
+            "ego_lane": {"found": self.ego.0, "flagged": self.ego.1},
+            "by_height": bands,
+        })
     }
 }
 

@@ -295,25 +295,33 @@ struct RowRange {
     c: (i32, i32),
 }
 
+/// The ground under image row `v` (full-resolution px) on the camera's axis: its distance
+/// ahead (the ground `Y`, metres), the column of the camera's axis there and the pixels per
+/// metre across; `None` above the horizon.
+pub(crate) fn ground_row(cam: &Camera, v: f64) -> Option<(f64, f64, f64)> {
+    let g = cam.pixel_to_ground(DVec2::new(cam.intrinsics.cx, v))?;
+    let u0 = cam.ground_to_pixel(DVec2::new(cam.pose.lateral, g.y))?;
+    let u1 = cam.ground_to_pixel(DVec2::new(cam.pose.lateral + 1.0, g.y))?;
+    Some((g.y, u0.x, (u1.x - u0.x).abs()))
+}
+
 fn road(cam: &Camera, p: &VehicleParams, scale: f64, w: u32, h: u32) -> Road {
     let mut rows = vec![None; h as usize];
     let mut valid_rows = Vec::new();
     let (lo, hi) = p.lane.unwrap_or((-p.lateral_m, p.lateral_m));
     for v in 0..h as i32 {
         let vf = (v as f64 + 0.5) * scale - 0.5;
-        let Some(g) = cam.pixel_to_ground(DVec2::new(cam.intrinsics.cx, vf)) else {
+        let Some((ahead, _, ppm)) = ground_row(cam, vf) else {
             continue;
         };
-        let px = |x: f64| cam.ground_to_pixel(DVec2::new(x, g.y)).map(|q| q.x / scale);
-        let (Some(u0), Some(u1), Some(ul), Some(ur)) = (
-            px(cam.pose.lateral),
-            px(cam.pose.lateral + 1.0),
-            px(cam.pose.lateral + lo),
-            px(cam.pose.lateral + hi),
-        ) else {
+        let ppm = ppm / scale;
+        let px = |x: f64| {
+            cam.ground_to_pixel(DVec2::new(x, ahead))
+                .map(|q| q.x / scale)
+        };
+        let (Some(ul), Some(ur)) = (px(cam.pose.lateral + lo), px(cam.pose.lateral + hi)) else {
             continue;
         };
-        let ppm = (u1 - u0).abs();
         let ppm_y = ppm * cam.intrinsics.fy / cam.intrinsics.fx;
         let wmax = ((p.width_m.1 * ppm).ceil() as i32).min(w as i32 - 2);
         let wmin = ((p.width_m.0 * ppm).floor() as i32)
@@ -605,8 +613,13 @@ fn band(k: usize, finest: usize, coarsest: usize, p: &VehicleParams) -> (i32, i3
     (lo, hi)
 }
 
+/// The parameters as a tie-break key (with the energy first, a total order).
+fn params_key(i: &Individual) -> (i32, i32, i32, i32, i32, i32, i32) {
+    (i.y, i.x, i.w, i.h, i.t, i.m, i.roof)
+}
+
 fn sort_scored(scored: &mut [(i64, Individual)]) {
-    scored.sort_by_key(|&(e, i)| (e, i.y, i.x, i.w, i.h, i.t, i.m, i.roof));
+    scored.sort_by_key(|(e, i)| (*e, params_key(i)));
 }
 
 fn level_box(ind: &Individual) -> BoxPx {
@@ -630,7 +643,7 @@ fn full_box(k: usize, ind: &Individual) -> BoxPx {
 
 /// Sorts by energy, then level and parameters (a total order).
 fn sort_levels(list: &mut [Scored]) {
-    list.sort_by_key(|&(e, k, i)| (e, k, i.y, i.x, i.w, i.h, i.t, i.m, i.roof));
+    list.sort_by_key(|(e, k, i)| (*e, *k, params_key(i)));
 }
 
 /// The lowest-energy individuals of a sorted list with overlaps (IoU > 0.3 at full
