@@ -65,7 +65,7 @@ impl Recorder<'_> {
     ) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::I16, &[("dx", dx), ("dy", dy)])?;
         if let (Some(a), Some(b)) = (dx.cpu::<i16>(), dy.cpu::<i16>()) {
-            return Ok(DeviceImage::from_cpu(cpu::classify(a, b, t)?));
+            return Ok(DeviceImage::from_cpu(cpu::canny_classes(a, b, t)?));
         }
         crate::image::ensure_same_size("dy", dy.dimensions(), "dx", dx.dimensions())?;
         let (w, h) = dx.dimensions();

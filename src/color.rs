@@ -20,7 +20,7 @@ use crate::buffers::{DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};
 use crate::{Context, Error, Image, PixelFormat, Result};
 use vehicle_vision_cpu::color as cpu;
-pub use vehicle_vision_cpu::color::{HsvTables, RedParams};
+pub use vehicle_vision_cpu::color::{HsvTables, MaskOp, RedParams};
 
 const fn k(entry: &'static str) -> Kernel {
     Kernel {
@@ -38,17 +38,6 @@ const MASK_LOGIC: Kernel = k("mask_logic");
 
 fn pack(c: [u8; 3]) -> u32 {
     u32::from_le_bytes([c[0], c[1], c[2], 0])
-}
-
-/// Bitwise mask operations for [`Recorder::mask_logic`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum MaskOp {
-    /// `a & b`.
-    And,
-    /// `a | b`.
-    Or,
-    /// `!a` (b ignored).
-    Not,
 }
 
 impl Recorder<'_> {
@@ -208,11 +197,7 @@ impl Recorder<'_> {
     ) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U8, &[("a", a), ("b", b)])?;
         if let (Some(x), Some(y)) = (a.cpu::<u8>(), b.cpu::<u8>()) {
-            return Ok(DeviceImage::from_cpu(match op {
-                MaskOp::And => cpu::mask_and(x, y)?,
-                MaskOp::Or => cpu::mask_or(x, y)?,
-                MaskOp::Not => cpu::mask_not(x)?,
-            }));
+            return Ok(DeviceImage::from_cpu(cpu::mask_logic(op, x, y)?));
         }
         crate::image::ensure_same_size("b", b.dimensions(), "a", a.dimensions())?;
         let (w, h) = a.dimensions();

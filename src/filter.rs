@@ -24,7 +24,9 @@ use crate::buffers::{DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};
 use crate::{Border, Context, Error, Image, PixelFormat, Result};
 use vehicle_vision_cpu::filter as cpu;
-pub use vehicle_vision_cpu::filter::{deriv_taps, isqrt, pyr_down_size, GaussianKernel};
+pub use vehicle_vision_cpu::filter::{
+    deriv_taps, isqrt, pyr_down_size, GaussianKernel, MagnitudePixel, Norm,
+};
 
 const fn k(entry: &'static str) -> Kernel {
     Kernel {
@@ -46,17 +48,6 @@ enum ColumnOut {
     U8 { round: u32, shift: u32 },
     /// `i16`: the sum.
     I16,
-}
-
-/// Gradient-magnitude norms for [`Recorder::magnitude`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Norm {
-    /// `|gx| + |gy|` as `u16`.
-    L1,
-    /// `floor(sqrt(gx² + gy²))` as `u16` (integer square root).
-    L2,
-    /// `gx² + gy²` as `u32`.
-    L2Squared,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -286,19 +277,18 @@ impl Recorder<'_> {
         self.check_inputs(PixelFormat::I16, &[("gx", gx), ("gy", gy)])?;
         if let (Some(a), Some(b)) = (gx.cpu::<i16>(), gy.cpu::<i16>()) {
             return Ok(match norm {
-                Norm::L1 => DeviceImage::from_cpu(cpu::magnitude_l1(a, b)?),
-                Norm::L2 => DeviceImage::from_cpu(cpu::magnitude_l2(a, b)?),
-                Norm::L2Squared => DeviceImage::from_cpu(cpu::magnitude_l2_squared(a, b)?),
+                Norm::L1 | Norm::L2 => DeviceImage::from_cpu(cpu::magnitude::<u16>(a, b, norm)?),
+                Norm::L2Squared => DeviceImage::from_cpu(cpu::magnitude::<u32>(a, b, norm)?),
             });
         }
         crate::image::ensure_same_size("gy", gy.dimensions(), "gx", gx.dimensions())?;
         let (w, h) = gx.dimensions();
-        let (fmt, mode) = match norm {
-            Norm::L1 => (PixelFormat::U16, 0),
-            Norm::L2 => (PixelFormat::U16, 1),
-            Norm::L2Squared => (PixelFormat::U32, 2),
+        let mode = match norm {
+            Norm::L1 => 0,
+            Norm::L2 => 1,
+            Norm::L2Squared => 2,
         };
-        let out = self.alloc_image(w, h, fmt)?;
+        let out = self.alloc_image(w, h, norm.format())?;
         self.dispatch(
             MAGNITUDE,
             &params(
@@ -362,33 +352,19 @@ pub fn sobel(
     ctx.run(img, |r, i| r.sobel(i, dx, dy, ksize, border))
 }
 
-/// Gradient magnitude of host gradients (`u16` for L1 and L2).
-pub fn magnitude_u16(
+/// Gradient magnitude of host gradients (see [`Recorder::magnitude`]); `T` is the norm's
+/// pixel type: `u16` for L1 and L2, `u32` for L2Squared (else an error naming `norm`).
+pub fn magnitude<T: MagnitudePixel>(
     ctx: &Context,
     gx: &Image<i16>,
     gy: &Image<i16>,
     norm: Norm,
-) -> Result<Image<u16>> {
-    if norm == Norm::L2Squared {
-        return Err(Error::invalid(
-            "norm",
-            "L2Squared gives u32: use magnitude_u32",
-        ));
-    }
+) -> Result<Image<T>> {
+    norm.ensure_format(T::FORMAT)?;
     let mut rec = ctx.recorder();
     let (a, b) = (rec.upload(gx)?, rec.upload(gy)?);
     let m = rec.magnitude(&a, &b, norm)?;
-    let rb = rec.readback::<u16>(&m)?;
-    rec.submit()?;
-    rb.wait()
-}
-
-/// Squared L2 gradient magnitude of host gradients.
-pub fn magnitude_u32(ctx: &Context, gx: &Image<i16>, gy: &Image<i16>) -> Result<Image<u32>> {
-    let mut rec = ctx.recorder();
-    let (a, b) = (rec.upload(gx)?, rec.upload(gy)?);
-    let m = rec.magnitude(&a, &b, Norm::L2Squared)?;
-    let rb = rec.readback::<u32>(&m)?;
+    let rb = rec.readback::<T>(&m)?;
     rec.submit()?;
     rb.wait()
 }

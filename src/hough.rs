@@ -84,7 +84,9 @@ impl Recorder<'_> {
     ) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U8, &[("edges", edges)])?;
         if let Some(e) = edges.cpu::<u8>() {
-            return Ok(DeviceImage::from_cpu(cpu::accumulate(e, table, subset)?));
+            return Ok(DeviceImage::from_cpu(cpu::hough_accumulate(
+                e, table, subset,
+            )?));
         }
         let (w, h) = edges.dimensions();
         let sub = subset

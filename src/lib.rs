@@ -18,7 +18,7 @@
 //!
 //! Chain kernels with a [`Recorder`]: everything recorded runs in one submission and only
 //! what you [`Recorder::readback`] comes back to the host.
-#![warn(missing_docs)]
+#![deny(missing_docs)]
 
 // Lets code shared with the benches (src/bench/peers.rs) name this crate as its users do.
 extern crate self as vehicle_vision;

@@ -96,9 +96,9 @@ impl Recorder<'_> {
         table.table.check(img.height())?;
         if let Some(c) = img.cpu::<u8>() {
             let out = if columns {
-                cpu::scan_columns(c, &table.table, floor)?
+                cpu::line_edges_columns(c, &table.table, floor)?
             } else {
-                cpu::scan(c, &table.table, floor)?
+                cpu::line_edges(c, &table.table, floor)?
             };
             return Ok(DeviceImage::from_cpu(out));
         }

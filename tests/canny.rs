@@ -213,7 +213,7 @@ fn classes_from_given_gradients_match() {
             rng.random(),
         )
         .unwrap();
-        let want = cpu::classify(&dx, &dy, t).unwrap();
+        let want = cpu::canny_classes(&dx, &dy, t).unwrap();
         for ctx in gpu_contexts() {
             let mut rec = ctx.recorder();
             let (a, b) = (rec.upload(&dx).unwrap(), rec.upload(&dy).unwrap());

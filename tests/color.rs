@@ -146,12 +146,23 @@ fn check(rng: &mut rand_pcg::Pcg64, label: &str, img: &Image<[u8; 3]>, ctxs: &[C
         let gr = ctx.run(&gray, |r, i| r.in_range_gray(i, glo, ghi)).unwrap();
         assert_same(&format!("{who} in_range_gray"), &gr, &gray_range);
         for op in [MaskOp::And, MaskOp::Or, MaskOp::Not] {
-            let want = match op {
-                MaskOp::And => cpu::mask_and(&range, &achro),
-                MaskOp::Or => cpu::mask_or(&range, &achro),
-                MaskOp::Not => cpu::mask_not(&range),
-            }
-            .unwrap();
+            // Bitwise logic, written out independently of either side's mask_logic.
+            let bits: Vec<u8> = range
+                .as_slice()
+                .iter()
+                .zip(achro.as_slice())
+                .map(|(&p, &q)| match op {
+                    MaskOp::And => p & q,
+                    MaskOp::Or => p | q,
+                    MaskOp::Not => !p,
+                })
+                .collect();
+            let want = Image::from_vec(range.width(), range.height(), bits).unwrap();
+            assert_same(
+                &format!("cpu {op:?}"),
+                &cpu::mask_logic(op, &range, &achro).unwrap(),
+                &want,
+            );
             assert_same(
                 &format!("{who} {op:?}"),
                 &gpu::mask_logic(ctx, op, &range, &achro).unwrap(),

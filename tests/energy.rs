@@ -58,7 +58,7 @@ fn real_maps() -> Option<EnergyMaps> {
         .unwrap()
     };
     let (dv, dh) = (inv(&gv), inv(&gh));
-    use vehicle_vision::cpu::symmetry::{accumulate, EdgeKind, Selection, SymmetryParams};
+    use vehicle_vision::cpu::symmetry::{symmetry_accumulate, EdgeKind, Selection, SymmetryParams};
     let p = |kind| SymmetryParams {
         mode: Selection::Vehicle,
         kind,
@@ -67,8 +67,8 @@ fn real_maps() -> Option<EnergyMaps> {
         d_min: 4,
         d_max: 120,
     };
-    let sv = accumulate(&sx, &sy, &p(EdgeKind::Vertical)).unwrap();
-    let sh = accumulate(&sx, &sy, &p(EdgeKind::Horizontal)).unwrap();
+    let sv = symmetry_accumulate(&sx, &sy, &p(EdgeKind::Vertical)).unwrap();
+    let sh = symmetry_accumulate(&sx, &sy, &p(EdgeKind::Horizontal)).unwrap();
     Some(EnergyMaps {
         gray,
         gv,

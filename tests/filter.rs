@@ -148,25 +148,25 @@ fn check_random_call(rng: &mut rand_pcg::Pcg64, label: &str, img: &Image<u8>, ct
             let gx = cpu::sobel(img, 1, 0, 3, Border::Reflect101).unwrap();
             let gy = cpu::sobel(img, 0, 1, 3, Border::Reflect101).unwrap();
             let (l1, l2, sq) = (
-                cpu::magnitude_l1(&gx, &gy).unwrap(),
-                cpu::magnitude_l2(&gx, &gy).unwrap(),
-                cpu::magnitude_l2_squared(&gx, &gy).unwrap(),
+                cpu::magnitude::<u16>(&gx, &gy, Norm::L1).unwrap(),
+                cpu::magnitude::<u16>(&gx, &gy, Norm::L2).unwrap(),
+                cpu::magnitude::<u32>(&gx, &gy, Norm::L2Squared).unwrap(),
             );
             for ctx in ctxs {
                 let who = ctx.adapter_info();
                 assert_same(
                     &format!("{label} L1 on {who}"),
-                    &gpu::magnitude_u16(ctx, &gx, &gy, Norm::L1).unwrap(),
+                    &gpu::magnitude::<u16>(ctx, &gx, &gy, Norm::L1).unwrap(),
                     &l1,
                 );
                 assert_same(
                     &format!("{label} L2 on {who}"),
-                    &gpu::magnitude_u16(ctx, &gx, &gy, Norm::L2).unwrap(),
+                    &gpu::magnitude::<u16>(ctx, &gx, &gy, Norm::L2).unwrap(),
                     &l2,
                 );
                 assert_same(
                     &format!("{label} L2² on {who}"),
-                    &gpu::magnitude_u32(ctx, &gx, &gy).unwrap(),
+                    &gpu::magnitude::<u32>(ctx, &gx, &gy, Norm::L2Squared).unwrap(),
                     &sq,
                 );
             }
@@ -254,7 +254,32 @@ fn bad_input() {
         );
         let a = Image::<i16>::new(4, 4).unwrap();
         let b = Image::<i16>::new(5, 4).unwrap();
-        assert!(gpu::magnitude_u16(ctx, &a, &b, Norm::L1).is_err(), "{who}");
+        assert!(
+            matches!(
+                gpu::magnitude::<u16>(ctx, &a, &b, Norm::L1),
+                Err(Error::InvalidInput { arg: "gy", .. })
+            ),
+            "{who}"
+        );
+        // The pixel type must be the norm's: u16 for L1 and L2, u32 for L2Squared.
+        for (norm, wide) in [
+            (Norm::L1, false),
+            (Norm::L2, false),
+            (Norm::L2Squared, true),
+        ] {
+            let (u16_ok, u32_ok) = (
+                gpu::magnitude::<u16>(ctx, &a, &a, norm).is_ok(),
+                gpu::magnitude::<u32>(ctx, &a, &a, norm),
+            );
+            assert_eq!(u16_ok, !wide, "{who} {norm:?}");
+            match u32_ok {
+                Ok(_) => assert!(wide, "{who} {norm:?}"),
+                Err(e) => assert!(
+                    !wide && matches!(e, Error::InvalidInput { arg: "norm", .. }),
+                    "{who} {norm:?}: {e}"
+                ),
+            }
+        }
         // Images smaller than the kernel and one-pixel rows have defined results.
         for (w, h) in [(1, 1), (2, 2), (1, 9), (9, 1), (3, 2)] {
             let small = Image::from_fn(w, h, |x, y| (x * 90 + y * 40) as u8).unwrap();

@@ -125,8 +125,8 @@ fn gpu_equals_cpu_on_random_images() {
         };
         let table = random_table(&mut rng, img.height());
         let floor = rng.random_range(0..40u8);
-        let want = cpu::scan(&img, &table, floor).unwrap();
-        let want_cols = cpu::scan_columns(&img, &table, floor).unwrap();
+        let want = cpu::line_edges(&img, &table, floor).unwrap();
+        let want_cols = cpu::line_edges_columns(&img, &table, floor).unwrap();
         assert_eq!(want_cols.height(), img.width());
         for ctx in gpu_contexts() {
             let got = scan_on(ctx, &img, &table, floor);
@@ -149,8 +149,8 @@ fn gpu_equals_cpu_on_real_images() {
         }
         let comp = background_compensation(img, &BackgroundParams::default()).unwrap();
         let table = WidthTable::uniform(img.height(), 24, 800);
-        let want = cpu::scan(&comp, &table, 10).unwrap();
-        let want_cols = cpu::scan_columns(&comp, &table, 10).unwrap();
+        let want = cpu::line_edges(&comp, &table, 10).unwrap();
+        let want_cols = cpu::line_edges_columns(&comp, &table, 10).unwrap();
         for ctx in gpu_contexts() {
             assert_same(name, &scan_on(ctx, &comp, &table, 10), &want);
             assert_same(name, &scan_dir(ctx, &comp, &table, 10, true), &want_cols);
@@ -163,7 +163,7 @@ fn raw_layout_and_helper_agree() {
     let f = vehicle_vision::cpu::synthetic::floor_line_frame(176, 144, 5).unwrap();
     let comp = background_compensation(&f.image, &BackgroundParams::default()).unwrap();
     let t = WidthTable::uniform(144, 32, 400);
-    let raw = cpu::scan(&comp, &t, 10).unwrap();
+    let raw = cpu::line_edges(&comp, &t, 10).unwrap();
     assert_eq!(raw.width(), WORDS_PER_ROW);
     let pairs = cpu::decode(&raw).unwrap();
     // The synthetic line crosses every row: most rows give a pair near the true line.

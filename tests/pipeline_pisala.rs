@@ -11,6 +11,7 @@ use vehicle_vision::pipelines::pisala::rig::{self, Board, Geometry, Suite};
 use vehicle_vision::pipelines::pisala::{LineDetector, LineParams, Polarity, Scan, Status};
 use vehicle_vision::{Context, Error, Image};
 
+#[cfg(feature = "eval")]
 fn run(suite: Suite, board: Board) -> SuiteRun {
     eval::run_suite(&Context::cpu(), suite, board, 0, &|_| ()).unwrap()
 }
@@ -409,6 +410,7 @@ fn bad_input_is_refused_or_not_detected() {
 }
 
 #[test]
+#[cfg(feature = "eval")]
 fn tables_and_maps_are_written() {
     let runs = vec![run(Suite::Nominal, Board::White)];
     let csv = eval::tables_csv(&runs);

@@ -131,7 +131,7 @@ fn parity_random_and_real_gradients() {
         }
         let (gv, gh) = gradients(&img);
         let p = random_params(&mut rng, img.width());
-        let want = cpu::accumulate(&gv, &gh, &p).unwrap();
+        let want = cpu::symmetry_accumulate(&gv, &gh, &p).unwrap();
         let (s, span) = cpu::histogram(&want, 0..img.height()).unwrap();
         let want_axes = cpu::axes(&s, &span, 1, 3, 20);
         for ctx in gpu_contexts() {

@@ -2,9 +2,11 @@
 
 /// How pixels outside the image are made up.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Border {
     /// `gfedcb|abcdefgh|gfedcba` — OpenCV's `BORDER_REFLECT_101`, its default.
     #[default]
+    #[cfg_attr(feature = "clap", value(name = "reflect101"))]
     Reflect101,
     /// `aaaaaa|abcdefgh|hhhhhhh` — OpenCV's `BORDER_REPLICATE` (Canny's Sobel uses it).
     Replicate,

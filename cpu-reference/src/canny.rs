@@ -84,7 +84,7 @@ fn magnitude(dx: i16, dy: i16, l2: bool) -> i32 {
 }
 
 /// Non-maximum suppression and double threshold: [`class`] per pixel.
-pub fn classify(dx: &Image<i16>, dy: &Image<i16>, t: CannyThresholds) -> Result<Image<u8>> {
+pub fn canny_classes(dx: &Image<i16>, dy: &Image<i16>, t: CannyThresholds) -> Result<Image<u8>> {
     ensure_not_empty("dx", dx)?;
     crate::image::ensure_same_size("dy", dy.dimensions(), "dx", dx.dimensions())?;
     let (w, h) = (dx.width() as usize, dx.height() as usize);

@@ -8,7 +8,7 @@
 //!   `round(255 (1 - 3 min / (R + G + B)))`, I = `round((R + G + B) / 3)` — integer divisions
 //!   only.
 //! - [`in_range`], [`red_enhance`] and [`achromatic_mask`] give 0/255 or strength images;
-//!   [`mask_and`], [`mask_or`], [`mask_not`] combine masks bitwise.
+//!   [`mask_logic`] combines masks bitwise.
 
 use crate::error::{Error, Result};
 use crate::image::{ensure_not_empty, Image};
@@ -213,24 +213,35 @@ fn zip_masks(a: &Image<u8>, b: &Image<u8>, f: impl Fn(u8, u8) -> u8) -> Result<I
     )
 }
 
-/// Bitwise AND of two masks.
-pub fn mask_and(a: &Image<u8>, b: &Image<u8>) -> Result<Image<u8>> {
-    zip_masks(a, b, |x, y| x & y)
+/// Bitwise mask operations of [`mask_logic`] (and `Recorder::mask_logic`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum MaskOp {
+    /// `a & b`.
+    And,
+    /// `a | b`.
+    Or,
+    /// `!a` (`b` ignored, but it must have `a`'s size).
+    Not,
 }
 
-/// Bitwise OR of two masks.
-pub fn mask_or(a: &Image<u8>, b: &Image<u8>) -> Result<Image<u8>> {
-    zip_masks(a, b, |x, y| x | y)
-}
-
-/// Bitwise NOT of a mask.
-pub fn mask_not(a: &Image<u8>) -> Result<Image<u8>> {
-    ensure_not_empty("a", a)?;
-    Image::from_vec(
-        a.width(),
-        a.height(),
-        a.as_slice().iter().map(|v| !v).collect(),
-    )
+/// Bitwise logic of two masks of one size (`b` is ignored for [`MaskOp::Not`] but must
+/// match in size, as on the GPU).
+///
+/// ```
+/// use vehicle_vision_cpu::color::{mask_logic, MaskOp};
+/// use vehicle_vision_cpu::Image;
+/// let a = Image::<u8>::from_vec(2, 1, vec![255, 0]).unwrap();
+/// let b = Image::<u8>::from_vec(2, 1, vec![255, 255]).unwrap();
+/// assert_eq!(mask_logic(MaskOp::And, &a, &b).unwrap().as_slice(), &[255, 0]);
+/// assert_eq!(mask_logic(MaskOp::Or, &a, &b).unwrap().as_slice(), &[255, 255]);
+/// assert_eq!(mask_logic(MaskOp::Not, &a, &b).unwrap().as_slice(), &[0, 255]);
+/// ```
+pub fn mask_logic(op: MaskOp, a: &Image<u8>, b: &Image<u8>) -> Result<Image<u8>> {
+    match op {
+        MaskOp::And => zip_masks(a, b, |x, y| x & y),
+        MaskOp::Or => zip_masks(a, b, |x, y| x | y),
+        MaskOp::Not => zip_masks(a, b, |x, _| !x),
+    }
 }
 
 #[cfg(test)]

@@ -47,18 +47,25 @@ pub const MAX_TEMPLATE_AREA: u32 = 33_025;
 
 /// OpenCV's `TM_*` methods.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Method {
     /// `TM_SQDIFF`: sum of squared differences (lower is better).
+    #[cfg_attr(feature = "clap", value(name = "sqdiff"))]
     SqDiff,
     /// `TM_SQDIFF_NORMED` (lower is better).
+    #[cfg_attr(feature = "clap", value(name = "sqdiff-normed"))]
     SqDiffNormed,
     /// `TM_CCORR`: cross-correlation.
+    #[cfg_attr(feature = "clap", value(name = "ccorr"))]
     CCorr,
     /// `TM_CCORR_NORMED`.
+    #[cfg_attr(feature = "clap", value(name = "ccorr-normed"))]
     CCorrNormed,
     /// `TM_CCOEFF`: correlation of the mean-removed template and window.
+    #[cfg_attr(feature = "clap", value(name = "ccoeff"))]
     CCoeff,
     /// `TM_CCOEFF_NORMED`: normalised cross-correlation, in [-1, 1].
+    #[cfg_attr(feature = "clap", value(name = "ccoeff-normed"))]
     CCoeffNormed,
 }
 
@@ -367,12 +374,12 @@ pub fn match_template(
 
 /// [`match_template`] with a prepared template.
 pub fn match_prepared(img: &Image<u8>, t: &Template, method: Method) -> Result<Image<i32>> {
-    Ok(match_batch(img, std::slice::from_ref(t), method)?.remove(0))
+    Ok(match_templates(img, std::slice::from_ref(t), method)?.remove(0))
 }
 
 /// Every template against `img` (see [`match_template`]); the image's box sums and spectrum
 /// are computed once for the batch.
-pub fn match_batch(
+pub fn match_templates(
     img: &Image<u8>,
     templates: &[Template],
     method: Method,

@@ -11,7 +11,7 @@
 
 use crate::border::Border;
 use crate::error::{Error, Result};
-use crate::image::{ensure_not_empty, Image};
+use crate::image::{ensure_not_empty, Image, Pixel, PixelFormat};
 
 /// A Gaussian kernel in Q8 fixed point (taps sum to 256), built once on the host and read by
 /// both the CPU reference and the GPU.
@@ -319,30 +319,6 @@ fn same_size(gx: &Image<i16>, gy: &Image<i16>) -> Result<()> {
     Ok(())
 }
 
-/// `|gx| + |gy|` per pixel.
-pub fn magnitude_l1(gx: &Image<i16>, gy: &Image<i16>) -> Result<Image<u16>> {
-    same_size(gx, gy)?;
-    let data = gx
-        .as_slice()
-        .iter()
-        .zip(gy.as_slice())
-        .map(|(&a, &b)| a.unsigned_abs() + b.unsigned_abs())
-        .collect();
-    Image::from_vec(gx.width(), gx.height(), data)
-}
-
-/// `gx² + gy²` per pixel, exact.
-pub fn magnitude_l2_squared(gx: &Image<i16>, gy: &Image<i16>) -> Result<Image<u32>> {
-    same_size(gx, gy)?;
-    let data = gx
-        .as_slice()
-        .iter()
-        .zip(gy.as_slice())
-        .map(|(&a, &b)| (a as i32 * a as i32 + b as i32 * b as i32) as u32)
-        .collect();
-    Image::from_vec(gx.width(), gx.height(), data)
-}
-
 /// `floor(sqrt(v))` for any `u32`, exactly (integer Newton-free bit method, as the shader).
 pub fn isqrt(v: u32) -> u32 {
     let mut rem = v;
@@ -363,10 +339,97 @@ pub fn isqrt(v: u32) -> u32 {
     root
 }
 
-/// `floor(sqrt(gx² + gy²))` per pixel, exact (integer square root).
-pub fn magnitude_l2(gx: &Image<i16>, gy: &Image<i16>) -> Result<Image<u16>> {
-    let sq = magnitude_l2_squared(gx, gy)?;
-    let data = sq.as_slice().iter().map(|&v| isqrt(v) as u16).collect();
+/// Gradient-magnitude norms of [`magnitude`] (and of the GPU crate's `magnitude` and
+/// `Recorder::magnitude`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum Norm {
+    /// `|gx| + |gy|` as `u16`.
+    L1,
+    /// `floor(sqrt(gx² + gy²))` as `u16` (integer square root).
+    L2,
+    /// `gx² + gy²` as `u32`.
+    L2Squared,
+}
+
+impl Norm {
+    /// The pixel format of this norm's magnitude: `U16` for L1 and L2, `U32` for L2Squared.
+    pub const fn format(self) -> PixelFormat {
+        match self {
+            Norm::L1 | Norm::L2 => PixelFormat::U16,
+            Norm::L2Squared => PixelFormat::U32,
+        }
+    }
+
+    /// `Ok` when `format` is this norm's [`Norm::format`], else an error naming `norm`.
+    pub fn ensure_format(self, format: PixelFormat) -> Result<()> {
+        if format == self.format() {
+            return Ok(());
+        }
+        Err(Error::invalid(
+            "norm",
+            format!("{self:?} gives {:?} pixels, not {format:?}", self.format()),
+        ))
+    }
+
+    /// The magnitude of one gradient, exactly (the kernels' arithmetic).
+    #[inline]
+    pub fn of(self, gx: i16, gy: i16) -> u32 {
+        let sq = || (gx as i32 * gx as i32 + gy as i32 * gy as i32) as u32;
+        match self {
+            Norm::L1 => gx.unsigned_abs() as u32 + gy.unsigned_abs() as u32,
+            Norm::L2 => isqrt(sq()),
+            Norm::L2Squared => sq(),
+        }
+    }
+}
+
+/// The pixel types a gradient magnitude comes in: `u16` (L1, L2) and `u32` (L2Squared).
+pub trait MagnitudePixel: Pixel + sealed::Sealed {}
+impl MagnitudePixel for u16 {}
+impl MagnitudePixel for u32 {}
+mod sealed {
+    pub trait Sealed {}
+    impl Sealed for u16 {}
+    impl Sealed for u32 {}
+}
+
+/// Gradient magnitude of Sobel gradients `gx`, `gy` under `norm`, exact; `T` is the norm's
+/// pixel type ([`Norm::format`]): `u16` for L1 and L2, `u32` for L2Squared.
+///
+/// Errors: `gx` empty, `gy` of another size, or `T` not the norm's type (named `norm`).
+///
+/// ```
+/// use vehicle_vision_cpu::filter::{magnitude, Norm};
+/// use vehicle_vision_cpu::Image;
+/// let gx = Image::<i16>::from_vec(2, 1, vec![3, -300]).unwrap();
+/// let gy = Image::<i16>::from_vec(2, 1, vec![-4, 400]).unwrap();
+/// let l1: Image<u16> = magnitude(&gx, &gy, Norm::L1).unwrap();
+/// let l2: Image<u16> = magnitude(&gx, &gy, Norm::L2).unwrap();
+/// let sq: Image<u32> = magnitude(&gx, &gy, Norm::L2Squared).unwrap();
+/// assert_eq!((l1.as_slice(), l2.as_slice(), sq.as_slice()), (&[7, 700][..], &[5, 500][..], &[25, 250_000][..]));
+/// assert!(magnitude::<u32>(&gx, &gy, Norm::L1).is_err());
+/// ```
+pub fn magnitude<T: MagnitudePixel>(
+    gx: &Image<i16>,
+    gy: &Image<i16>,
+    norm: Norm,
+) -> Result<Image<T>> {
+    same_size(gx, gy)?;
+    norm.ensure_format(T::FORMAT)?;
+    fn map<T: Pixel>(gx: &[i16], gy: &[i16], f: impl Fn(i16, i16) -> u32) -> Vec<T> {
+        gx.iter()
+            .zip(gy)
+            .map(|(&a, &b)| T::from_bits(f(a, b)))
+            .collect()
+    }
+    let (a, b) = (gx.as_slice(), gy.as_slice());
+    // One loop a norm, so that each vectorises.
+    let data = match norm {
+        Norm::L1 => map(a, b, |x, y| Norm::L1.of(x, y)),
+        Norm::L2 => map(a, b, |x, y| Norm::L2.of(x, y)),
+        Norm::L2Squared => map(a, b, |x, y| Norm::L2Squared.of(x, y)),
+    };
     Image::from_vec(gx.width(), gx.height(), data)
 }
 

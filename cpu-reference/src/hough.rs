@@ -234,7 +234,7 @@ pub fn edge_points(edges: &Image<u8>, subset: Option<&Subset>) -> Result<Vec<(u3
 }
 
 /// The accumulator: `num_rho` wide, `num_theta` tall, votes as `u32`.
-pub fn accumulate(
+pub fn hough_accumulate(
     edges: &Image<u8>,
     table: &HoughTable,
     subset: Option<&Subset>,
@@ -340,7 +340,7 @@ pub fn hough_lines(
 ) -> Result<(Vec<Line>, Image<u32>)> {
     ensure_not_empty("edges", edges)?;
     let table = HoughTable::new(params, edges.width(), edges.height())?;
-    let acc = accumulate(edges, &table, subset)?;
+    let acc = hough_accumulate(edges, &table, subset)?;
     Ok((peaks(&acc, &table), acc))
 }
 
@@ -531,7 +531,7 @@ pub fn hough_segments(
 ) -> Result<Vec<Segment>> {
     ensure_not_empty("edges", edges)?;
     let table = HoughTable::new(&sp.hough, edges.width(), edges.height())?;
-    let acc = accumulate(edges, &table, subset)?;
+    let acc = hough_accumulate(edges, &table, subset)?;
     let lines = peaks(&acc, &table);
     Ok(segments_of(edges, &table, &lines, sp))
 }

@@ -6,7 +6,7 @@
 //! embedded default where no GPU adapter exists, so it is written to be fast.
 //!
 //! This crate has no `wgpu` dependency; the GPU crate re-exports all of its types.
-#![warn(missing_docs)]
+#![deny(missing_docs)]
 
 pub mod border;
 pub mod camera;

@@ -23,7 +23,7 @@
 //! `(left, right, strength)` for each kept pair, zeros after the last.
 //!
 //! # Column scan
-//! [`scan_columns`] applies the same definition down every column (`left` is then the top
+//! [`line_edges_columns`] applies the same definition down every column (`left` is then the top
 //! edge, `right` the bottom edge, both in 1/16 px of the row coordinate), with one
 //! difference: the window is that of the row at the pair's centre,
 //! `table.rows[(left + right) / 32]`, since a line's vertical thickness depends on the row
@@ -203,7 +203,7 @@ fn scan_line(c: &[u8], floor: u8, window: Window<'_>, out: &mut [u32]) {
 ///
 /// `floor` is the response (grey levels) a pixel must exceed to belong to a line; `table`
 /// has one width window a row.
-pub fn scan(img: &Image<u8>, table: &WidthTable, floor: u8) -> Result<Image<u32>> {
+pub fn line_edges(img: &Image<u8>, table: &WidthTable, floor: u8) -> Result<Image<u32>> {
     validate(img, table)?;
     let (w, h) = img.dimensions();
     let mut out = Image::<u32>::new(WORDS_PER_ROW, h)?;
@@ -220,7 +220,7 @@ pub fn scan(img: &Image<u8>, table: &WidthTable, floor: u8) -> Result<Image<u32>
 /// The raw column scan of `img` (see the module docs): `WORDS_PER_ROW x width` words, one
 /// line a column; `table` has one window a row (the vertical thickness of a line crossing
 /// that row).
-pub fn scan_columns(img: &Image<u8>, table: &WidthTable, floor: u8) -> Result<Image<u32>> {
+pub fn line_edges_columns(img: &Image<u8>, table: &WidthTable, floor: u8) -> Result<Image<u32>> {
     validate(img, table)?;
     let (w, h) = img.dimensions();
     let mut out = Image::<u32>::new(WORDS_PER_ROW, w)?;
@@ -274,15 +274,15 @@ pub fn decode(raw: &Image<u32>) -> Result<Vec<EdgePair>> {
     Ok(v)
 }
 
-/// [`scan`] then [`decode`].
+/// [`line_edges`] then [`decode`].
 pub fn edge_pairs(img: &Image<u8>, table: &WidthTable, floor: u8) -> Result<Vec<EdgePair>> {
-    decode(&scan(img, table, floor)?)
+    decode(&line_edges(img, table, floor)?)
 }
 
-/// [`scan_columns`] then [`decode`]: each pair's `y` is its column, `left`/`right` its top
+/// [`line_edges_columns`] then [`decode`]: each pair's `y` is its column, `left`/`right` its top
 /// and bottom edges (1/16 px).
 pub fn column_edge_pairs(img: &Image<u8>, table: &WidthTable, floor: u8) -> Result<Vec<EdgePair>> {
-    decode(&scan_columns(img, table, floor)?)
+    decode(&line_edges_columns(img, table, floor)?)
 }
 
 #[cfg(test)]
@@ -362,16 +362,16 @@ mod tests {
         let tr = Image::from_fn(16, 12, |x, y| img.get(y, x).unwrap()).unwrap();
         let u = WidthTable::uniform(16, 0, 1000);
         assert_eq!(
-            scan_columns(&img, &u, 5).unwrap(),
-            scan(&tr, &WidthTable::uniform(12, 0, 1000), 5).unwrap()
+            line_edges_columns(&img, &u, 5).unwrap(),
+            line_edges(&tr, &WidthTable::uniform(12, 0, 1000), 5).unwrap()
         );
-        assert!(scan_columns(&img, &WidthTable::uniform(12, 0, 9), 0).is_err());
+        assert!(line_edges_columns(&img, &WidthTable::uniform(12, 0, 9), 0).is_err());
     }
 
     #[test]
     fn bad_input() {
         let img = row_image(&[1, 2, 3]);
-        assert!(scan(&img, &WidthTable::uniform(2, 0, 9), 0).is_err());
+        assert!(line_edges(&img, &WidthTable::uniform(2, 0, 9), 0).is_err());
         assert!(decode(&Image::<u32>::new(3, 1).unwrap()).is_err());
     }
 }

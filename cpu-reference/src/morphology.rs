@@ -24,6 +24,7 @@ use crate::image::{ensure_not_empty, Image};
 
 /// Shape of a structuring element.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Shape {
     /// A filled `width` x `height` rectangle.
     Rect,
@@ -118,6 +119,7 @@ impl Extremum {
 
 /// A composite morphology operation (as `cv2.morphologyEx`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum MorphOp {
     /// Minimum over the element.
     Erode,
@@ -128,8 +130,10 @@ pub enum MorphOp {
     /// Dilate then erode (removes dark details smaller than the element).
     Close,
     /// `src - open(src)`: bright details smaller than the element.
+    #[cfg_attr(feature = "clap", value(name = "tophat"))]
     TopHat,
     /// `close(src) - src`: dark details smaller than the element.
+    #[cfg_attr(feature = "clap", value(name = "blackhat"))]
     BlackHat,
     /// `dilate(src) - erode(src)`: a morphological edge strength.
     Gradient,

@@ -53,11 +53,14 @@ pub const DISP_SCALE: i32 = 16;
 
 /// The prefilter applied to both images before matching.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum PreFilter {
     /// OpenCV's `PREFILTER_XSOBEL` (its default).
     #[default]
+    #[cfg_attr(feature = "clap", value(name = "xsobel"))]
     XSobel,
     /// OpenCV's `PREFILTER_NORMALIZED_RESPONSE` over `prefilter_size`².
+    #[cfg_attr(feature = "clap", value(name = "normalized"))]
     NormalizedResponse,
 }
 

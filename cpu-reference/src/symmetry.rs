@@ -15,6 +15,7 @@ use crate::image::{ensure_not_empty, Image};
 
 /// Which pixels vote.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Selection {
     /// Vertical edges: `|gv| > tv` (pedestrians: the `Sv` accumulator).
     Vertical,
@@ -102,7 +103,11 @@ fn check(gv: &Image<i16>, gh: &Image<i16>, p: &SymmetryParams) -> Result<()> {
 }
 
 /// The per-row accumulator: `2 W - 1` wide (index `xi + xj`), one row per image row.
-pub fn accumulate(gv: &Image<i16>, gh: &Image<i16>, p: &SymmetryParams) -> Result<Image<u32>> {
+pub fn symmetry_accumulate(
+    gv: &Image<i16>,
+    gh: &Image<i16>,
+    p: &SymmetryParams,
+) -> Result<Image<u32>> {
     check(gv, gh, p)?;
     let (w, h) = gv.dimensions();
     let aw = 2 * w - 1;
@@ -219,7 +224,7 @@ mod tests {
             d_min: 2,
             d_max: 30,
         };
-        let acc = accumulate(&gv, &gh, &p).unwrap();
+        let acc = symmetry_accumulate(&gv, &gh, &p).unwrap();
         let (s, span) = histogram(&acc, 0..10).unwrap();
         let a = axes(&s, &span, 1, 2, 5);
         assert_eq!(a.len(), 1);
@@ -228,13 +233,13 @@ mod tests {
             (17.5, 10, 0, 9)
         );
         let far = SymmetryParams { d_max: 15, ..p };
-        assert!(accumulate(&gv, &gh, &far)
+        assert!(symmetry_accumulate(&gv, &gh, &far)
             .unwrap()
             .as_slice()
             .iter()
             .all(|&v| v == 0));
-        assert!(accumulate(&gv, &gh, &SymmetryParams { d_min: 30, ..p }).is_err());
-        assert!(accumulate(&gv, &gh, &SymmetryParams { d_max: 41, ..p }).is_err());
-        assert!(accumulate(&gv, &gh, &SymmetryParams { tv: -1, ..p }).is_err());
+        assert!(symmetry_accumulate(&gv, &gh, &SymmetryParams { d_min: 30, ..p }).is_err());
+        assert!(symmetry_accumulate(&gv, &gh, &SymmetryParams { d_max: 41, ..p }).is_err());
+        assert!(symmetry_accumulate(&gv, &gh, &SymmetryParams { tv: -1, ..p }).is_err());
     }
 }

@@ -82,6 +82,7 @@ use rand_pcg::Pcg64;
 
 /// Which lines the detector looks for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Polarity {
     /// A line darker than the floor (black tape, the paper's case): closing minus image.
     #[default]

@@ -131,10 +131,11 @@ pub struct SignParams {
 
 /// The colour space of the red enhancement.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum RedSpace {
     /// HSI: the `red_enhance` kernel (hue window, least saturation).
     Hsi,
-    /// Normalised RGB on the host ([`red_normalised_rgb`]).
+    /// Normalised RGB on the host (`red_normalised_rgb`).
     NormalisedRgb,
 }
 
@@ -938,7 +939,7 @@ impl SignDetector {
             // depend on the thread count.
             let one = |(meta, crop, fits): &((u32, u32, u32), Image<u8>, Vec<&ModelEntry>)| -> Result<Vec<Detection>> {
                 let ts: Vec<Template> = fits.iter().map(|m| m.template.clone()).collect();
-                let maps = crate::cpu::correlation::match_batch(crop, &ts, Method::CCoeffNormed)?;
+                let maps = crate::cpu::correlation::match_templates(crop, &ts, Method::CCoeffNormed)?;
                 Ok(fits.iter().zip(&maps).flat_map(|(m, map)| peaks(*meta, m, map)).collect())
             };
             let n = std::thread::available_parallelism().map_or(1, |n| n.get());

@@ -230,10 +230,11 @@ pub fn load_kitti(dir: &Path) -> Result<Vec<KittiFrame>> {
 
 /// The two halves of the shared frames.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Half {
-    /// Frames numbered below [`Half::SPLIT`]: weights and thresholds are fitted on these.
+    /// Frames numbered below 20 (`Half::SPLIT`): weights and thresholds are fitted on these.
     Design,
-    /// Frames numbered [`Half::SPLIT`] and above: reported, never tuned on.
+    /// Frames numbered 20 (`Half::SPLIT`) and above: reported, never tuned on.
     Report,
 }
 

@@ -1,0 +1,169 @@
+//! `vv info` and `vv bench`: the adapters, and every family's speed on every backend.
+
+use crate::args::{ms, parse_size, BackendArg};
+use clap::Args;
+use std::time::Duration;
+use vehicle_vision::{bench, Backend, Context, Error, Result};
+
+/// The adapters this machine offers and the one a `--backend` gives.
+#[derive(Args)]
+pub struct InfoArgs {
+    #[command(flatten)]
+    backend: BackendArg,
+}
+
+impl InfoArgs {
+    pub fn run(self) -> Result<()> {
+        let backend = self.backend;
+        println!("adapters (best first):");
+        for a in Context::adapters(Backend::Auto) {
+            println!("  {a}");
+        }
+        let ctx = Context::new(backend.backend)?;
+        println!(
+            "chosen for --backend {}: {}",
+            backend.backend,
+            ctx.adapter_info()
+        );
+        Ok(())
+    }
+}
+
+#[derive(Args)]
+pub struct BenchArgs {
+    /// Kernel family (default: all).
+    #[arg(long)]
+    kernel: Option<String>,
+    /// Frame sizes, e.g. 640x480,1280x720 (default: 176x144 to 1920x1080).
+    #[arg(long, value_delimiter = ',', value_parser = parse_size)]
+    sizes: Vec<(u32, u32)>,
+    /// Time budget per measurement, milliseconds.
+    #[arg(long, default_value_t = 300)]
+    budget_ms: u64,
+}
+
+impl BenchArgs {
+    pub fn run(self) -> Result<()> {
+        let BenchArgs {
+            kernel,
+            sizes,
+            budget_ms,
+        } = self;
+        bench_table(kernel.as_deref(), &sizes, Duration::from_millis(budget_ms))
+    }
+}
+
+fn bench_table(kernel: Option<&str>, sizes: &[(u32, u32)], budget: Duration) -> Result<()> {
+    if let Some(k) = kernel {
+        if !bench::FAMILIES.iter().any(|(f, _)| *f == k) {
+            let names: Vec<&str> = bench::FAMILIES.iter().map(|(f, _)| *f).collect();
+            return Err(Error::invalid(
+                "kernel",
+                format!("`{k}` has no bench cases; families: {}", names.join(", ")),
+            ));
+        }
+    }
+    let mut backends: Vec<(String, Context)> = Vec::new();
+    for b in [Backend::Vulkan, Backend::Gl] {
+        match Context::new(b) {
+            Ok(c) => backends.push((format!("{b}"), c)),
+            Err(e) => eprintln!("{b}: not measured ({e})"),
+        }
+    }
+    backends.push(("cpu-ref".into(), Context::cpu()));
+    println!("Adapters:");
+    for (n, c) in &backends {
+        println!("- {n}: {}", c.adapter_info());
+    }
+    println!();
+    let peer = cfg!(feature = "peers");
+    if !peer {
+        eprintln!("peer columns need `--features peers` (imageproc)");
+    }
+    let mut header = String::from("| case | size |");
+    let mut rule = String::from("|---|---|");
+    for (n, _) in &backends {
+        header += &format!(" {n} MPix/s (ms) |");
+        rule += "---:|";
+    }
+    if peer {
+        header += " imageproc MPix/s (ms) |";
+        rule += "---:|";
+    }
+    for (n, _) in backends.iter().filter(|(n, _)| n != "cpu-ref") {
+        header += &format!(" {n}/cpu-ref |");
+        rule += "---:|";
+    }
+    if peer {
+        header += " cpu-ref/imageproc |";
+        rule += "---:|";
+    }
+    for (n, _) in backends.iter().filter(|(n, _)| n != "cpu-ref") {
+        header += &format!(" {n} upload / download ms |");
+        rule += "---:|";
+    }
+    println!("{header}\n{rule}");
+    let cell = |px: u64, t: Duration| format!("{:.0} ({:.3})", bench::mpix_per_s(px, t), ms(t));
+    for case in bench::cases(kernel) {
+        if !sizes.is_empty() && !sizes.contains(&(case.width, case.height)) {
+            continue;
+        }
+        let mut row = format!("| {} | {}x{} |", case.name, case.width, case.height);
+        let mut times = Vec::new();
+        for (_, ctx) in &backends {
+            let t = bench::time_on(ctx, &case, budget)?;
+            row += &format!(" {} |", cell(case.pixels(), t.kernel));
+            times.push(t);
+        }
+        let cpu_t = times.last().unwrap().kernel;
+        #[cfg(feature = "peers")]
+        let peer_t = {
+            match bench::peers::prepare(&case.op).zip(bench::peers::input(&case.input())) {
+                Some((f, g)) => {
+                    let t = bench::time_median(budget, || {
+                        f(std::hint::black_box(&g));
+                        Ok(())
+                    })?;
+                    row += &format!(" {} |", cell(case.pixels(), t));
+                    Some(t)
+                }
+                None => {
+                    row += " n/a |";
+                    None
+                }
+            }
+        };
+        for t in &times[..times.len() - 1] {
+            row += &format!(" {:.2} |", cpu_t.as_secs_f64() / t.kernel.as_secs_f64());
+        }
+        #[cfg(feature = "peers")]
+        match peer_t {
+            Some(p) => row += &format!(" {:.2} |", p.as_secs_f64() / cpu_t.as_secs_f64()),
+            None => row += " n/a |",
+        }
+        for t in &times[..times.len() - 1] {
+            row += &format!(" {:.3} / {:.3} |", ms(t.upload), ms(t.download));
+        }
+        println!("{row}");
+    }
+    for case in bench::cases(kernel) {
+        if !sizes.is_empty() && !sizes.contains(&(case.width, case.height)) {
+            continue;
+        }
+        if case.build_map()?.is_some() {
+            let t = bench::time_median(budget, || case.build_map().map(drop))?;
+            println!(
+                "\nMap build for {} from {}x{} (host, once per calibration): {:.3} ms",
+                case.name,
+                case.width,
+                case.height,
+                ms(t)
+            );
+        }
+    }
+    println!(
+        "\nMPix/s = frame pixels / median kernel time (record + submit + wait; data on the device). \
+         Ratios > 1 mean the first is faster. Single run on one machine; compare within a run."
+    );
+    Ok(())
+}

@@ -1,0 +1,316 @@
+//! `vv signs detect` and `vv signs db` (and the flags `vv signs eval` shares): the signs
+//! pipeline on frames, and a database from labelled scenes.
+
+use crate::args::{context, BackendArg};
+use clap::{Args, Subcommand, ValueEnum};
+use std::path::PathBuf;
+use std::time::Instant;
+use vehicle_vision::pipelines::signs::eval::*;
+use vehicle_vision::pipelines::signs::*;
+use vehicle_vision::{Error, Image, Result};
+
+/// The signs subcommands.
+#[derive(Subcommand)]
+pub enum SignsCmd {
+    /// Red-border models correlated with the red-enhanced image, then classification
+    /// against a database folder (GTSRB format: labels.csv + images).
+    Detect(DetectArgs),
+    /// Evaluate the detector and the colour-threshold baseline on labelled scenes (GTSDB
+    /// gt.txt): recall at IoU >= 0.5, false detections a frame, precision, top-1, by
+    /// category and size, for the design half, the report half and all frames.
+    Eval(crate::signs_eval::EvalArgs),
+    /// Write a GTSRB-format database folder (labels.csv + PNG crops) from labelled scenes.
+    Db(DbArgs),
+}
+
+impl SignsCmd {
+    pub fn run(self) -> Result<()> {
+        match self {
+            SignsCmd::Detect(a) => a.run(),
+            SignsCmd::Eval(a) => a.run(),
+            SignsCmd::Db(a) => a.run(),
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct DetectArgs {
+    /// Input RGB frame.
+    input: PathBuf,
+    /// The database folder.
+    #[arg(long)]
+    db: Option<PathBuf>,
+    /// Least correlation of a detection (0..1); the detector's default when left out.
+    #[arg(long)]
+    threshold: Option<f64>,
+    /// Correlate circles with the achromatic mask too (end-of-prohibition signs).
+    #[arg(long)]
+    achromatic: bool,
+    /// The vehicle's speed, km/h: run the speed supervisor on the recognised signs.
+    #[arg(long)]
+    speed: Option<f64>,
+    /// Warning signs alert above this speed, km/h.
+    #[arg(long, default_value_t = 50.0)]
+    warning_speed: f64,
+    /// Print the detections as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Draw the boxes over the frame (circles red, triangles yellow, classified white).
+    #[arg(long)]
+    draw: Option<PathBuf>,
+    #[command(flatten)]
+    backend: BackendArg,
+}
+
+impl DetectArgs {
+    pub fn run(self) -> Result<()> {
+        let DetectArgs {
+            input,
+            db,
+            threshold,
+            achromatic,
+            speed,
+            warning_speed,
+            json,
+            draw,
+            backend,
+        } = self;
+
+        let ctx = context(&backend)?;
+        let frame = Image::<[u8; 3]>::open_rgb(&input)?;
+        let db = db.map(SignDatabase::load).transpose()?;
+        let d = SignParams::default();
+        let det = SignDetector::new(SignParams {
+            detect_threshold: threshold.unwrap_or(d.detect_threshold),
+            achromatic,
+            ..d
+        })?;
+        let t = Instant::now();
+        let found = det.detect(&ctx, &frame, db.as_ref())?;
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        let ids: Vec<u32> = found
+            .iter()
+            .filter_map(|d| d.class.as_ref().map(|c| c.class_id))
+            .collect();
+        let alerts = match speed {
+            Some(v) => SpeedSupervisor::new(warning_speed)?.update(&ids, v)?,
+            None => Vec::new(),
+        };
+        if json {
+            let v: Vec<serde_json::Value> = found.iter().map(sign_json).collect();
+            let a: Vec<String> = alerts.iter().map(|a| format!("{a:?}")).collect();
+            println!("{}", serde_json::json!({"signs": v, "alerts": a}));
+        } else {
+            println!(
+                "{} signs in {ms:.1} ms on {}",
+                found.len(),
+                ctx.adapter_info()
+            );
+            for d in &found {
+                let class = d
+                    .class
+                    .as_ref()
+                    .map(|c| format!("class {} ({:.2})", c.class_id, c.confidence))
+                    .unwrap_or_else(|| "unclassified".into());
+                println!(
+                    "{:?} {}x{} at ({}, {}) score {:.2}: {class}",
+                    d.shape, d.size, d.size, d.x, d.y, d.score
+                );
+            }
+            for a in &alerts {
+                println!("alert: {a:?}");
+            }
+        }
+        if let Some(p) = draw {
+            let mut out = frame.clone();
+            for d in &found {
+                let col = match (d.class.is_some(), d.shape) {
+                    (true, _) => [255, 255, 255],
+                    (false, Shape::Circle) => [255, 0, 0],
+                    _ => [255, 220, 0],
+                };
+                out.draw_rect(d.bbox(), col);
+            }
+            out.save(&p)?;
+        }
+        Ok(())
+    }
+}
+
+#[derive(Args)]
+pub struct DbArgs {
+    /// The folder of frames.
+    #[arg(long = "from-gtsdb")]
+    from_gtsdb: PathBuf,
+    /// Their ground truth (GTSDB format).
+    #[arg(long)]
+    gt: PathBuf,
+    /// The output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Also copy the entries of this GTSRB-format folder (e.g. traffic_sign_gtsrb).
+    #[arg(long)]
+    with: Option<PathBuf>,
+    /// Which frames give crops: the design half (default; the report half stays unseen).
+    #[arg(long, value_enum, default_value = "design")]
+    half: HalfArg,
+    /// Mine this many non-signs a frame with the detector and train the learned
+    /// classifier (classifier.txt); 0 writes the crops only (the paper's correlation
+    /// classifier).
+    #[arg(long, default_value_t = 30)]
+    negatives: usize,
+    /// Training passes of the learned classifier.
+    #[arg(long, default_value_t = 30)]
+    epochs: usize,
+    /// Its L2 penalty.
+    #[arg(long, default_value_t = vehicle_vision::pipelines::signs::linear::TRAIN_LAMBDA)]
+    lambda: f64,
+    #[command(flatten)]
+    backend: BackendArg,
+}
+
+impl DbArgs {
+    pub fn run(self) -> Result<()> {
+        let DbArgs {
+            from_gtsdb,
+            gt,
+            out,
+            with,
+            half,
+            negatives,
+            epochs,
+            lambda,
+            backend,
+        } = self;
+
+        let labels = load_gt(&gt)?;
+        let frames = frames_of(&from_gtsdb, &labels)?;
+        let ctx = context(&backend)?;
+        let det = SignDetector::new(SignParams::default())?;
+        let miner = (negatives > 0).then_some(Miner {
+            ctx: &ctx,
+            detector: &det,
+            per_frame: negatives,
+        });
+        let n = write_database(
+            &from_gtsdb,
+            &frames,
+            |f| half.admits(f),
+            miner.as_ref(),
+            with.as_deref(),
+            &out,
+        )?;
+        println!("{n} entries written to {}", out.display());
+        if negatives > 0 {
+            let t = Instant::now();
+            let c = train_classifier_with(&out, 1, epochs, lambda)?;
+            let p = out.join(CLASSIFIER_FILE);
+            std::fs::write(&p, c.to_text())
+                .map_err(|e| Error::Io(format!("{}: {e}", p.display())))?;
+            println!(
+                "classifier of {} classes trained in {:.1} s: {}",
+                c.classes.len(),
+                t.elapsed().as_secs_f64(),
+                p.display()
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Overrides of the detector's fitted parameters (to refit them on other data).
+#[derive(Args)]
+pub struct SignTuneArgs {
+    /// Least correlation of a detection (0..1).
+    #[arg(long)]
+    pub threshold: Option<f64>,
+    /// Least correlation of a classification (0..1).
+    #[arg(long)]
+    pub class_threshold: Option<f64>,
+    /// The gate's least red level on the half-resolution map.
+    #[arg(long)]
+    pub gate: Option<u8>,
+    /// Half-width of the red hue window, OpenCV hue units (2 degrees).
+    #[arg(long)]
+    pub hue_window: Option<u8>,
+    /// Least HSI saturation of a red pixel.
+    #[arg(long)]
+    pub sat_min: Option<u8>,
+    /// The suppression's bonus for larger models, score units per octave.
+    #[arg(long)]
+    pub size_bonus: Option<f64>,
+    /// The Gaussian sigma of the models' borders as a fraction of the side (0: sharp).
+    #[arg(long)]
+    pub sigma: Option<f64>,
+    /// The red enhancement's colour space (the paper compares the two).
+    #[arg(long, value_enum)]
+    pub space: Option<RedSpace>,
+    /// No grey-world white balance before the red enhancement.
+    #[arg(long)]
+    pub no_white_balance: bool,
+}
+
+impl SignTuneArgs {
+    /// The detector's parameters with these overrides.
+    pub fn params(&self) -> vehicle_vision::pipelines::signs::SignParams {
+        let mut p = vehicle_vision::pipelines::signs::SignParams::default();
+        if let Some(v) = self.threshold {
+            p.detect_threshold = v;
+        }
+        if let Some(v) = self.class_threshold {
+            p.class_threshold = v;
+        }
+        if let Some(v) = self.gate {
+            p.gate = v;
+        }
+        if let Some(v) = self.hue_window {
+            p.red.hue_window = v;
+        }
+        if let Some(v) = self.sat_min {
+            p.red.sat_min = v;
+        }
+        if let Some(v) = self.size_bonus {
+            p.size_bonus = v;
+        }
+        if let Some(v) = self.sigma {
+            p.sigma = v;
+        }
+        if let Some(v) = self.space {
+            p.space = v;
+        }
+        if self.no_white_balance {
+            p.white_balance = false;
+        }
+        p
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum HalfArg {
+    Design,
+    Report,
+    All,
+}
+
+impl HalfArg {
+    /// Whether the frame file `file` is in this half.
+    pub fn admits(self, file: &str) -> bool {
+        use vehicle_vision::pipelines::signs::eval::Half;
+        match self {
+            HalfArg::All => true,
+            HalfArg::Design => Half::of(file) == Half::Design,
+            HalfArg::Report => Half::of(file) == Half::Report,
+        }
+    }
+}
+
+pub fn sign_json(d: &vehicle_vision::pipelines::signs::Detection) -> serde_json::Value {
+    serde_json::json!({
+        "x": d.x, "y": d.y, "size": d.size, "box": d.bbox(),
+        "shape": format!("{:?}", d.shape),
+        "channel": format!("{:?}", d.channel),
+        "score": d.score,
+        "class_id": d.class.as_ref().map(|c| c.class_id),
+        "confidence": d.class.as_ref().map(|c| c.confidence),
+    })
+}

@@ -1,0 +1,209 @@
+//! The `vv` command line: every subcommand parses and documents itself, image commands write
+//! what the library computes, library enums are the flags' values, and bad input is named.
+//! Runs on the CPU reference (`--backend cpu`), so it needs no GPU.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use vehicle_vision::cpu;
+use vehicle_vision::morphology::{MorphOp, Shape, StructuringElement};
+use vehicle_vision::{Border, Image};
+
+fn vv(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_vv"))
+        .args(args)
+        .env("RUST_LOG", "off")
+        .output()
+        .expect("vv runs")
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = vv(args);
+    assert!(
+        out.status.success(),
+        "vv {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn scratch(test: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vv-cli-{test}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A textured grey test frame (gradients, a bright bar, a dark square).
+fn frame(w: u32, h: u32) -> Image<u8> {
+    Image::from_fn(w, h, |x, y| {
+        let base = ((x * 7 + y * 3) % 200) as u8;
+        if (20..26).contains(&x) {
+            250
+        } else if (40..52).contains(&x) && (10..22).contains(&y) {
+            5
+        } else {
+            base
+        }
+    })
+    .unwrap()
+}
+
+fn save(img: &Image<u8>, dir: &Path, name: &str) -> String {
+    let p = dir.join(name);
+    img.save(&p).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+#[test]
+fn every_subcommand_has_help() {
+    let top = ok(&["--help"]);
+    let groups = ["signs", "vehicles", "pisala"];
+    let mut names = Vec::new();
+    // The "Commands:" block lists `name  about`.
+    for line in top
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+    {
+        let Some(name) = line.split_whitespace().next() else {
+            break;
+        };
+        if name != "help" {
+            names.push(name.to_string());
+        }
+    }
+    assert!(names.len() >= 20, "{names:?}");
+    for n in &names {
+        let h = ok(&[n, "--help"]);
+        assert!(h.contains("Usage: vv"), "{n}: {h}");
+    }
+    for g in groups {
+        assert!(names.iter().any(|n| n == g), "{g} missing from {names:?}");
+        for sub in ["detect", "eval"] {
+            ok(&[g, sub, "--help"]);
+        }
+    }
+    ok(&["signs", "db", "--help"]);
+}
+
+#[test]
+fn morph_writes_what_the_library_computes() {
+    let dir = scratch("morph");
+    let img = frame(64, 40);
+    let input = save(&img, &dir, "in.png");
+    let out = dir.join("out.png");
+    // `tophat` and `cross` are the library enums' values (MorphOp::TopHat, Shape::Cross).
+    ok(&[
+        "morph",
+        "--op",
+        "tophat",
+        "--shape",
+        "cross",
+        "--size",
+        "5x3",
+        "--backend",
+        "cpu",
+        &input,
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    let se = StructuringElement {
+        shape: Shape::Cross,
+        width: 5,
+        height: 3,
+    };
+    let want = cpu::morphology::morphology(&img, MorphOp::TopHat, se, 1).unwrap();
+    assert_eq!(Image::<u8>::open(&out).unwrap(), want);
+}
+
+#[test]
+fn sobel_magnitude_in_every_norm() {
+    let dir = scratch("sobel");
+    let img = frame(48, 32);
+    let input = save(&img, &dir, "in.png");
+    let gx = cpu::filter::sobel(&img, 1, 0, 3, Border::Reflect101).unwrap();
+    let gy = cpu::filter::sobel(&img, 0, 1, 3, Border::Reflect101).unwrap();
+    for (norm, name) in [
+        (cpu::filter::Norm::L1, "l1"),
+        (cpu::filter::Norm::L2, "l2"),
+        (cpu::filter::Norm::L2Squared, "l2-squared"),
+    ] {
+        let out = dir.join(format!("{name}.png"));
+        ok(&[
+            "sobel",
+            "--magnitude",
+            name,
+            "--backend",
+            "cpu",
+            &input,
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        let got = Image::<u8>::open(&out).unwrap();
+        let wide: Vec<u32> = match norm {
+            cpu::filter::Norm::L2Squared => cpu::filter::magnitude::<u32>(&gx, &gy, norm)
+                .unwrap()
+                .into_vec(),
+            _ => cpu::filter::magnitude::<u16>(&gx, &gy, norm)
+                .unwrap()
+                .into_vec()
+                .into_iter()
+                .map(u32::from)
+                .collect(),
+        };
+        let want: Vec<u8> = wide.iter().map(|&v| v.min(255) as u8).collect();
+        assert_eq!(got.as_slice(), &want[..], "{name}");
+    }
+}
+
+#[test]
+fn match_finds_a_cropped_template() {
+    let dir = scratch("match");
+    let img = frame(80, 50);
+    let templ = Image::from_fn(12, 9, |x, y| img.get(x + 33, y + 17).unwrap()).unwrap();
+    let input = save(&img, &dir, "img.png");
+    let t = save(&templ, &dir, "templ.png");
+    for method in ["sqdiff", "ccoeff-normed"] {
+        let json = ok(&[
+            "match",
+            "--method",
+            method,
+            "--max",
+            "1",
+            "--json",
+            "--backend",
+            "cpu",
+            &input,
+            &t,
+        ]);
+        let v: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
+        assert_eq!(
+            (v[0]["x"].as_u64(), v[0]["y"].as_u64()),
+            (Some(33), Some(17)),
+            "{method}: {json}"
+        );
+    }
+}
+
+#[test]
+fn bad_values_are_named() {
+    let out = vv(&["morph", "--op", "nope", "in.png", "-o", "out.png"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--op") && err.contains("tophat"), "{err}");
+    let out = vv(&[
+        "blur",
+        "--backend",
+        "cpu",
+        "/no/such/file.png",
+        "-o",
+        "x.png",
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.starts_with("vv: ") && err.contains("/no/such/file.png"),
+        "{err}"
+    );
+    let out = vv(&["vehicles", "eval", "/no/such/kitti", "--backend", "cpu"]);
+    assert!(!out.status.success());
+}
