@@ -39,7 +39,7 @@ fn energy(c: &mut Criterion) {
     g.sample_size(10);
     for (name, ctx) in &ctxs {
         g.bench_function(BenchmarkId::new(name.as_str(), "build"), |b| {
-            b.iter(|| ctx.energy_tables(&m).unwrap())
+            b.iter(|| vehicle_vision::energy::energy_tables(ctx, &m).unwrap())
         });
     }
     g.finish();
@@ -67,7 +67,7 @@ fn energy(c: &mut Criterion) {
         g.warm_up_time(Duration::from_millis(300));
         g.measurement_time(Duration::from_millis(1500));
         for (name, ctx) in &ctxs {
-            let t = ctx.energy_tables(&m).unwrap();
+            let t = vehicle_vision::energy::energy_tables(ctx, &m).unwrap();
             g.bench_function(BenchmarkId::new(name.as_str(), n), |b| {
                 b.iter(|| t.energies(ctx, &pop, &weights).unwrap())
             });

@@ -16,12 +16,12 @@ struct Params {
     radius: u32,      // NMS half-size, bins
     capacity: u32,    // peak list capacity
     max_groups: u32,  // most workgroups in one dispatch dimension
-    n_lines: u32,     // segments: lines to walk
+    n_lines: u32,     // segments: lines to walk (the room of the list when counted)
     min_len_sq: u32,  // segments: shortest kept, squared pixels
     max_gap: u32,     // segments: longest run of missing pixels inside a segment
     corridor: u32,    // segments: half-width searched across the line, pixels
-    _p0: u32,
-    _p1: u32,
+    line_stride: u32, // segments: words a line in lines_in: 2 (theta, rho) or 3 (votes, theta, rho)
+    counted: u32,     // segments: 1 when counters[1] (the peak finder's count) gives the lines
     _p2: u32,
 }
 
@@ -187,16 +187,23 @@ fn emit(line: u32, ax: i32, ay: i32, bx: i32, by: i32, votes: u32) {
     }
 }
 
-// Walks line i (lines_in: theta bin, rho bin pairs) over the edge map and appends its runs
-// of edge pixels as segments (x1, y1, x2, y2, votes, line); counters[2] counts them.
+// Walks line i over the edge map and appends its runs of edge pixels as segments
+// (x1, y1, x2, y2, votes, line); counters[2] counts them. lines_in holds (theta bin, rho bin)
+// pairs from the host, or the peak finder's (votes, theta bin, rho bin) triples, as many as
+// counters[1] says (at most n_lines), so that peaks and segments share one submission.
 @compute @workgroup_size(64, 1, 1)
 fn segments(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = linear(gid, nwg);
-    if (i >= P.n_lines) {
+    var count = P.n_lines;
+    if (P.counted == 1u) {
+        count = min(atomicLoad(&counters[1]), P.n_lines);
+    }
+    if (i >= count) {
         return;
     }
-    let n = lines_in[2u * i];
-    let goal = (i32(lines_in[2u * i + 1u]) - P.rho_offset) << TRIG_BITS;
+    let at = P.line_stride * i + P.line_stride - 2u;
+    let n = lines_in[at];
+    let goal = (i32(lines_in[at + 1u]) - P.rho_offset) << TRIG_BITS;
     let c = trig[n];
     let s = trig[P.num_theta + n];
     let steep = abs(c) >= abs(s);

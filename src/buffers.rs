@@ -119,6 +119,93 @@ impl DeviceImage {
     }
 }
 
+enum SliceStorage<T> {
+    Gpu(wgpu::Buffer),
+    Cpu(Vec<T>),
+}
+
+/// A typed list on the device: `len` values of a plain type `T` (`u32`, `i32`, `f32`, or a
+/// `#[repr(C)]` [`bytemuck::Pod`] struct), for results that are not images — Hough peaks and
+/// segments, tables, populations, corners, flow. On the CPU reference it is a host `Vec`.
+/// Cloning is cheap (the storage is shared).
+///
+/// Upload with [`Recorder::upload_slice`], read back with [`Recorder::readback_slice`]; like a
+/// [`DeviceImage`] it stays on the device between the stages of one submission.
+pub struct DeviceBuffer<T> {
+    len: usize,
+    storage: Arc<SliceStorage<T>>,
+}
+
+impl<T> Clone for DeviceBuffer<T> {
+    fn clone(&self) -> Self {
+        DeviceBuffer {
+            len: self.len,
+            storage: self.storage.clone(),
+        }
+    }
+}
+
+impl<T> std::fmt::Debug for DeviceBuffer<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let at = match *self.storage {
+            SliceStorage::Gpu(_) => "gpu",
+            SliceStorage::Cpu(_) => "cpu",
+        };
+        write!(
+            f,
+            "DeviceBuffer<{}>({} values, {at})",
+            std::any::type_name::<T>(),
+            self.len
+        )
+    }
+}
+
+impl<T: bytemuck::Pod> DeviceBuffer<T> {
+    /// The number of values.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True when the buffer holds no value.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The values, when this lives on the CPU reference.
+    pub(crate) fn cpu(&self) -> Option<&[T]> {
+        match &*self.storage {
+            SliceStorage::Cpu(v) => Some(v),
+            SliceStorage::Gpu(_) => None,
+        }
+    }
+
+    /// The GPU buffer (at least 4 bytes, so that an empty list can still be bound).
+    pub(crate) fn buffer(&self) -> Option<&wgpu::Buffer> {
+        match &*self.storage {
+            SliceStorage::Gpu(b) => Some(b),
+            SliceStorage::Cpu(_) => None,
+        }
+    }
+
+    pub(crate) fn from_cpu(values: Vec<T>) -> DeviceBuffer<T> {
+        DeviceBuffer {
+            len: values.len(),
+            storage: Arc::new(SliceStorage::Cpu(values)),
+        }
+    }
+}
+
+/// Bytes of `len` values of `T`, checked against `u64`.
+fn slice_bytes<T>(what: &'static str, len: usize) -> Result<u64> {
+    (len as u64)
+        .checked_mul(std::mem::size_of::<T>() as u64)
+        .ok_or(Error::TooLarge {
+            what,
+            size: u64::MAX,
+            limit: u64::MAX,
+        })
+}
+
 fn row_bytes(format: PixelFormat, width: u32) -> usize {
     format.stride_words(width) as usize * 4
 }
@@ -207,6 +294,14 @@ impl Context {
         let input = rec.upload(img)?;
         let out = f(&mut rec, &input)?;
         let rb = rec.readback::<U>(&out)?;
+        rec.submit()?;
+        rb.wait()
+    }
+
+    /// Copies a device buffer back to the host in its own submission (blocking).
+    pub fn download_slice<T: bytemuck::Pod>(&self, buf: &DeviceBuffer<T>) -> Result<Vec<T>> {
+        let mut rec = self.recorder();
+        let rb = rec.readback_slice(buf)?;
         rec.submit()?;
         rb.wait()
     }
@@ -378,6 +473,70 @@ impl<'c> Recorder<'c> {
         })
     }
 
+    /// A new list of `len` values on the GPU (zeroed), for a kernel to fill.
+    pub(crate) fn alloc_slice<T: bytemuck::Pod>(
+        &self,
+        what: &'static str,
+        len: usize,
+    ) -> Result<DeviceBuffer<T>> {
+        let bytes = slice_bytes::<T>(what, len)?;
+        let buf = self.alloc_words(what, bytes.div_ceil(4))?;
+        Ok(DeviceBuffer {
+            len,
+            storage: Arc::new(SliceStorage::Gpu(buf)),
+        })
+    }
+
+    /// Uploads a host slice (it may be empty). On a GPU the copy happens at the start of
+    /// [`Recorder::submit`].
+    pub fn upload_slice<T: bytemuck::Pod>(&mut self, values: &[T]) -> Result<DeviceBuffer<T>> {
+        let Some(g) = self.gpu() else {
+            return Ok(DeviceBuffer::from_cpu(values.to_vec()));
+        };
+        let out = self.alloc_slice::<T>("uploaded list (bytes)", values.len())?;
+        let bytes: &[u8] = bytemuck::cast_slice(values);
+        if bytes.len().is_multiple_of(4) {
+            g.queue.write_buffer(out.buffer().unwrap(), 0, bytes);
+        } else {
+            // Writes are whole words; the buffer is rounded up to them.
+            let mut padded = bytes.to_vec();
+            padded.resize(bytes.len().div_ceil(4) * 4, 0);
+            g.queue.write_buffer(out.buffer().unwrap(), 0, &padded);
+        }
+        Ok(out)
+    }
+
+    /// Records a copy of `buf` to a host-readable buffer; the returned [`SliceReadback`]
+    /// yields the values once this recorder has been submitted.
+    pub fn readback_slice<T: bytemuck::Pod>(
+        &mut self,
+        buf: &DeviceBuffer<T>,
+    ) -> Result<SliceReadback<T>> {
+        let inner = match (self.gpu(), buf.buffer()) {
+            (Some(g), Some(b)) => {
+                let staging = g.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("list readback"),
+                    size: b.size(),
+                    usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                });
+                let enc = self.encoder.as_mut().expect("GPU recorder has an encoder");
+                enc.copy_buffer_to_buffer(b, 0, &staging, 0, b.size());
+                SliceInner::Gpu {
+                    gpu: g.clone(),
+                    staging,
+                    len: buf.len,
+                }
+            }
+            (None, None) => SliceInner::Cpu(buf.cpu().unwrap().to_vec()),
+            _ => return Err(Error::invalid("buf", "buffer belongs to another backend")),
+        };
+        Ok(SliceReadback {
+            inner,
+            submitted: self.submitted.clone(),
+        })
+    }
+
     /// Submits everything recorded, in order, as one command buffer. Errors from recording
     /// (validation, out of memory, device lost) surface here.
     pub fn submit(mut self) -> Result<()> {
@@ -476,38 +635,8 @@ impl<T: Pixel> Readback<T> {
                 width,
                 height,
             } => {
-                let state = Arc::new((Mutex::new(MapState::default()), std::sync::Condvar::new()));
-                let s2 = state.clone();
-                staging.map_async(wgpu::MapMode::Read, .., move |r| {
-                    s2.0.lock().unwrap().done = Some(r.map_err(|e| e.to_string()));
-                    s2.1.notify_all();
-                });
-                // Another thread polling the same device may be the one that runs our
-                // callback, after our own poll returns: wait for it, polling again now and then.
-                let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
-                let done = loop {
-                    gpu.device
-                        .poll(wgpu::PollType::wait_indefinitely())
-                        .map_err(|e| Error::DeviceLost(format!("waiting for the GPU: {e}")))?;
-                    let st = state.0.lock().unwrap();
-                    let (mut st, _) = state
-                        .1
-                        .wait_timeout_while(st, std::time::Duration::from_millis(5), |s| {
-                            s.done.is_none()
-                        })
-                        .unwrap();
-                    if let Some(d) = st.done.take() {
-                        break Some(d);
-                    }
-                    if std::time::Instant::now() > deadline {
-                        break None;
-                    }
-                };
-                match done {
-                    Some(Ok(())) => Self::finish(&gpu, &staging, width, height),
-                    Some(Err(e)) => Err(Error::DeviceLost(format!("readback failed: {e}"))),
-                    None => Err(Error::DeviceLost("readback never completed".into())),
-                }
+                map_blocking(&gpu, &staging)?;
+                Self::finish(&gpu, &staging, width, height)
             }
         }
     }
@@ -519,6 +648,85 @@ impl<T: Pixel> Readback<T> {
             readback: Some(self),
             state: Arc::new(Mutex::new(MapState::default())),
             started: false,
+        }
+    }
+}
+
+/// Maps `staging` for reading and blocks until it is mapped.
+fn map_blocking(gpu: &Gpu, staging: &wgpu::Buffer) -> Result<()> {
+    let state = Arc::new((Mutex::new(MapState::default()), std::sync::Condvar::new()));
+    let s2 = state.clone();
+    staging.map_async(wgpu::MapMode::Read, .., move |r| {
+        s2.0.lock().unwrap().done = Some(r.map_err(|e| e.to_string()));
+        s2.1.notify_all();
+    });
+    // Another thread polling the same device may be the one that runs our
+    // callback, after our own poll returns: wait for it, polling again now and then.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    let done = loop {
+        gpu.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| Error::DeviceLost(format!("waiting for the GPU: {e}")))?;
+        let st = state.0.lock().unwrap();
+        let (mut st, _) = state
+            .1
+            .wait_timeout_while(st, std::time::Duration::from_millis(5), |s| {
+                s.done.is_none()
+            })
+            .unwrap();
+        if let Some(d) = st.done.take() {
+            break Some(d);
+        }
+        if std::time::Instant::now() > deadline {
+            break None;
+        }
+    };
+    match done {
+        Some(Ok(())) => Ok(()),
+        Some(Err(e)) => Err(Error::DeviceLost(format!("readback failed: {e}"))),
+        None => Err(Error::DeviceLost("readback never completed".into())),
+    }
+}
+
+enum SliceInner<T> {
+    Gpu {
+        gpu: Arc<Gpu>,
+        staging: wgpu::Buffer,
+        len: usize,
+    },
+    Cpu(Vec<T>),
+}
+
+/// A pending copy of a [`DeviceBuffer`] to the host (see [`Recorder::readback_slice`]).
+pub struct SliceReadback<T> {
+    inner: SliceInner<T>,
+    submitted: Arc<AtomicBool>,
+}
+
+impl<T: bytemuck::Pod> SliceReadback<T> {
+    /// Blocks until the copy is done and returns the values.
+    pub fn wait(self) -> Result<Vec<T>> {
+        if !self.submitted.load(Ordering::Acquire) {
+            return Err(Error::invalid(
+                "readback",
+                "waited on before its recorder was submitted",
+            ));
+        }
+        match self.inner {
+            SliceInner::Cpu(v) => Ok(v),
+            SliceInner::Gpu { gpu, staging, len } => {
+                map_blocking(&gpu, &staging)?;
+                let data = staging
+                    .get_mapped_range(..)
+                    .map_err(|e| Error::DeviceLost(format!("mapping the readback failed: {e}")))?;
+                let mut out = vec![T::zeroed(); len];
+                let n = std::mem::size_of_val(out.as_slice());
+                bytemuck::cast_slice_mut::<T, u8>(&mut out).copy_from_slice(&data[..n]);
+                drop(data);
+                staging.unmap();
+                gpu.check_lost()?;
+                Ok(out)
+            }
         }
     }
 }

@@ -72,7 +72,6 @@ impl Recorder<'_> {
                 .map(DeviceImage::from_cpu)
                 .collect());
         }
-        let g = self.gpu().unwrap().clone();
         let mut out: Vec<Option<DeviceImage>> = vec![None; templates.len()];
         // Groups of equal size and mask use, in first-appearance order.
         let mut groups: Vec<((u32, u32, bool), Vec<usize>)> = Vec::new();
@@ -101,12 +100,9 @@ impl Recorder<'_> {
                     [t.n, t.t1, t.t2, b as u32, (b >> 32) as u32, 0, 0, 0]
                 })
                 .collect();
-            let tb = self.alloc_words("template pixels (words)", twords.len() as u64)?;
-            let mb = self.alloc_words("template masks (words)", mwords.len() as u64)?;
-            let cb = self.alloc_words("template constants (words)", consts.len() as u64)?;
-            g.queue.write_buffer(&tb, 0, bytemuck::cast_slice(&twords));
-            g.queue.write_buffer(&mb, 0, bytemuck::cast_slice(&mwords));
-            g.queue.write_buffer(&cb, 0, bytemuck::cast_slice(&consts));
+            let tb = self.upload_slice(&twords)?;
+            let mb = self.upload_slice(&mwords)?;
+            let cb = self.upload_slice(&consts)?;
             let (ow, oh) = (w - tw + 1, h - th + 1);
             let npix = ow as u64 * oh as u64;
             let k = members.len() as u64;
@@ -129,9 +125,9 @@ impl Recorder<'_> {
                 ],
                 &[
                     (1, img.buffer().unwrap()),
-                    (2, &tb),
-                    (3, &mb),
-                    (4, &cb),
+                    (2, tb.buffer().unwrap()),
+                    (3, mb.buffer().unwrap()),
+                    (4, cb.buffer().unwrap()),
                     (5, &res),
                 ],
                 linear_groups(npix * k),

@@ -81,17 +81,13 @@ impl Recorder<'_> {
         }
         let (w, h) = dist_sq.dimensions();
         let words = lut.to_words();
-        let table = self.alloc_words("distance table (bytes)", words.len() as u64)?;
-        self.gpu()
-            .unwrap()
-            .queue
-            .write_buffer(&table, 0, bytemuck::cast_slice(&words));
+        let table = self.upload_slice(&words)?;
         let out = self.alloc_image(w, h, PixelFormat::U8)?;
         self.dispatch(
             EMPHASIS,
             &[w, h, 0, 0, words.len() as u32, out.stride_words(), 0, 0],
             &[
-                (7, &table),
+                (7, table.buffer().unwrap()),
                 (8, out.buffer().unwrap()),
                 (9, dist_sq.buffer().unwrap()),
             ],

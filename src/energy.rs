@@ -30,7 +30,7 @@
 //! # Ok(()) }
 //! ```
 
-use crate::buffers::{DeviceImage, Recorder};
+use crate::buffers::{DeviceBuffer, DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};
 use crate::{Context, Error, PixelFormat, Result};
 use vehicle_vision_cpu::energy as cpu;
@@ -49,15 +49,13 @@ const COL_U32: Kernel = k("col_prefix_u32");
 const ROW: Kernel = k("row_prefix");
 const ENERGIES: Kernel = k("energies");
 const STRENGTH: Kernel = k("strength");
-const ROW_WORDS: u32 = 1024;
 
 /// The prefix tables of one frame, on the device (or on the host for the CPU reference).
 pub struct DeviceEnergyTables {
     width: u32,
     height: u32,
-    words: u64,
     offsets: [u32; 7],
-    gpu: Option<wgpu::Buffer>,
+    gpu: Option<DeviceBuffer<u32>>,
     cpu: Option<Tables>,
 }
 
@@ -71,19 +69,7 @@ impl DeviceEnergyTables {
     pub fn words(&self, ctx: &Context) -> Result<Vec<u32>> {
         match (&self.gpu, &self.cpu) {
             (_, Some(t)) => Ok(t.words()),
-            (Some(b), None) => {
-                // The buffer is a whole number of 1024-word rows.
-                let rows = (b.size() / 4 / ROW_WORDS as u64) as u32;
-                let img = crate::buffers::DeviceImage::from_buffer(
-                    ROW_WORDS,
-                    rows,
-                    PixelFormat::U32,
-                    b.clone(),
-                );
-                let mut v = ctx.download::<u32>(&img)?.as_slice().to_vec();
-                v.truncate(self.words as usize);
-                Ok(v)
-            }
+            (Some(b), None) => ctx.download_slice(b),
             (None, None) => unreachable!("tables are built on one side"),
         }
     }
@@ -133,32 +119,36 @@ impl DeviceEnergyTables {
             .gpu
             .as_ref()
             .ok_or_else(|| Error::invalid("tables", "not built"))?;
-        let g = ctx
-            .gpu()
-            .ok_or_else(|| Error::invalid("ctx", "the tables were built on a GPU context"))?;
+        if !ctx.is_gpu() {
+            return Err(Error::invalid(
+                "ctx",
+                "the tables were built on a GPU context",
+            ));
+        }
+        let n = u32::try_from(pop.len()).map_err(|_| Error::TooLarge {
+            what: "population (individuals)",
+            size: pop.len() as u64,
+            limit: u32::MAX as u64,
+        })?;
         let mut rec = ctx.recorder();
         let words: Vec<u32> = pop.iter().flat_map(|i| i.words()).collect();
-        let pb = rec.alloc_words("population (words)", words.len() as u64)?;
-        g.queue.write_buffer(&pb, 0, bytemuck::cast_slice(&words));
-        let n = pop.len() as u64;
-        // Two words an individual, in rows of ROW_WORDS (any population size fits).
-        let rows = (2 * n).div_ceil(ROW_WORDS as u64);
-        let rows = u32::try_from(rows).map_err(|_| Error::TooLarge {
-            what: "population (individuals)",
-            size: n,
-            limit: u32::MAX as u64 / 2,
-        })?;
-        let out = rec.alloc_image(ROW_WORDS, rows, PixelFormat::U32)?;
+        let pb = rec.upload_slice(&words)?;
+        // Two words an individual: the low and high halves of its Q32 energy.
+        let out = rec.alloc_slice::<u32>("energies (words)", 2 * pop.len())?;
         rec.dispatch(
             ENERGIES,
-            &self.params(n as u32, &k),
-            &[(4, &pb), (5, out.buffer().unwrap()), (6, tab)],
-            linear_groups(n),
+            &self.params(n, &k),
+            &[
+                (4, pb.buffer().unwrap()),
+                (5, out.buffer().unwrap()),
+                (6, tab.buffer().unwrap()),
+            ],
+            linear_groups(n as u64),
         )?;
-        let rb = rec.readback::<u32>(&out)?;
+        let rb = rec.readback_slice(&out)?;
         rec.submit()?;
-        let img = rb.wait()?;
-        Ok(img.as_slice()[..2 * n as usize]
+        Ok(rb
+            .wait()?
             .chunks_exact(2)
             .map(|p| (p[0] as u64 | ((p[1] as u64) << 32)) as i64)
             .collect())
@@ -270,16 +260,12 @@ impl Recorder<'_> {
             return Ok(DeviceEnergyTables {
                 width: w,
                 height: h,
-                words: total,
                 offsets,
                 gpu: None,
                 cpu: Some(Tables::new(&host)?),
             });
         }
-        let tab = self.alloc_words(
-            "energy tables (words)",
-            total.div_ceil(ROW_WORDS as u64) * ROW_WORDS as u64,
-        )?;
+        let tab = self.alloc_slice::<u32>("energy tables (words)", total as usize)?;
         let tmp = self.alloc_words("row sums of the frame (words)", hl * (wl + 1))?;
         let stride = PixelFormat::U8.stride_words(w);
         let p = |src_w: u32, dst: u32| -> [u32; 20] {
@@ -296,7 +282,7 @@ impl Recorder<'_> {
             self.dispatch(
                 COL_U8,
                 &p(0, o),
-                &[(1, &buf(img)), (3, &tab)],
+                &[(1, &buf(img)), (3, tab.buffer().unwrap())],
                 linear_groups(wl),
             )?;
         }
@@ -304,7 +290,7 @@ impl Recorder<'_> {
             self.dispatch(
                 COL_U32,
                 &p(2 * w - 1, o),
-                &[(2, &buf(img)), (3, &tab)],
+                &[(2, &buf(img)), (3, tab.buffer().unwrap())],
                 linear_groups(2 * wl - 1),
             )?;
         }
@@ -312,7 +298,7 @@ impl Recorder<'_> {
             self.dispatch(
                 ROW,
                 &p(0, o),
-                &[(1, &buf(img)), (3, &tab)],
+                &[(1, &buf(img)), (3, tab.buffer().unwrap())],
                 linear_groups(hl),
             )?;
         }
@@ -325,13 +311,12 @@ impl Recorder<'_> {
         self.dispatch(
             COL_U32,
             &p(w + 1, offsets[6]),
-            &[(2, &tmp), (3, &tab)],
+            &[(2, &tmp), (3, tab.buffer().unwrap())],
             linear_groups(wl + 1),
         )?;
         Ok(DeviceEnergyTables {
             width: w,
             height: h,
-            words: total,
             offsets,
             gpu: Some(tab),
             cpu: None,
@@ -339,25 +324,24 @@ impl Recorder<'_> {
     }
 }
 
-impl Context {
-    /// Builds the prefix tables of host `maps` on this context (one submission on a GPU;
-    /// the tables stay on the device).
-    pub fn energy_tables(&self, maps: &EnergyMaps) -> Result<DeviceEnergyTables> {
-        maps.check()?;
-        let mut rec = self.recorder();
-        let dev = DeviceEnergyMaps {
-            gray: rec.upload(&maps.gray)?,
-            gv: rec.upload(&maps.gv)?,
-            gh: rec.upload(&maps.gh)?,
-            dv: rec.upload(&maps.dv)?,
-            dh: rec.upload(&maps.dh)?,
-            sv: rec.upload(&maps.sv)?,
-            sh: rec.upload(&maps.sh)?,
-        };
-        let t = rec.energy_tables(&dev)?;
-        rec.submit()?;
-        Ok(t)
-    }
+/// Builds the prefix tables of host `maps` on `ctx` (one submission on a GPU; the tables
+/// stay on the device for [`DeviceEnergyTables::energies`]). Within a submission, use
+/// [`Recorder::energy_tables`] on maps already on the device.
+pub fn energy_tables(ctx: &Context, maps: &EnergyMaps) -> Result<DeviceEnergyTables> {
+    maps.check()?;
+    let mut rec = ctx.recorder();
+    let dev = DeviceEnergyMaps {
+        gray: rec.upload(&maps.gray)?,
+        gv: rec.upload(&maps.gv)?,
+        gh: rec.upload(&maps.gh)?,
+        dv: rec.upload(&maps.dv)?,
+        dh: rec.upload(&maps.dh)?,
+        sv: rec.upload(&maps.sv)?,
+        sh: rec.upload(&maps.sh)?,
+    };
+    let t = rec.energy_tables(&dev)?;
+    rec.submit()?;
+    Ok(t)
 }
 
 /// The energies of a population over `maps` on `ctx` (tables built, then evaluated).
@@ -374,5 +358,5 @@ pub fn energies(
     if !ctx.is_gpu() {
         return cpu::energies(maps, pop, weights);
     }
-    ctx.energy_tables(maps)?.energies(ctx, pop, weights)
+    energy_tables(ctx, maps)?.energies(ctx, pop, weights)
 }

@@ -45,21 +45,17 @@ impl DeviceWidthTable {
     }
 }
 
-impl Context {
-    /// Uploads a width table for [`Recorder::line_edges`].
-    pub fn upload_width_table(&self, table: &WidthTable) -> Result<DeviceWidthTable> {
+impl Recorder<'_> {
+    /// Uploads a width table for [`Recorder::line_edges`]; upload it once and reuse it for
+    /// every frame (on a GPU the copy happens at the context's next submission).
+    pub fn upload_width_table(&mut self, table: &WidthTable) -> Result<DeviceWidthTable> {
         let img = table.to_image()?;
-        let mut rec = self.recorder();
-        let image = rec.upload(&img)?;
-        rec.submit()?;
         Ok(DeviceWidthTable {
             table: table.clone(),
-            image,
+            image: self.upload(&img)?,
         })
     }
-}
 
-impl Recorder<'_> {
     /// The raw row scan (`u32`, [`WORDS_PER_ROW`] x height) of a background-compensated
     /// `u8` image; see [`vehicle_vision_cpu::line_edges`]. Decode with [`decode`].
     pub fn line_edges(
@@ -153,8 +149,8 @@ fn pairs_on(
             cpu::edge_pairs(img, table, floor)
         };
     }
-    let t = ctx.upload_width_table(table)?;
     let mut rec = ctx.recorder();
+    let t = rec.upload_width_table(table)?;
     let i = rec.upload(img)?;
     let raw = rec.scan_lines(&i, &t, floor, columns)?;
     let rb = rec.readback::<u32>(&raw)?;

@@ -4,7 +4,7 @@
 //!
 //! Maps are built once on the host ([`birdseye_map`], [`undistort_map`], [`perspective_map`]
 //! from the camera model in [`vehicle_vision_cpu::camera`]), uploaded once
-//! ([`Context::upload_map`]) and reused for every frame.
+//! ([`Recorder::upload_map`]) and reused for every frame.
 //!
 //! # Example
 //! ```
@@ -22,7 +22,7 @@
 //! # Ok(()) }
 //! ```
 
-use crate::buffers::{DeviceImage, Recorder};
+use crate::buffers::{DeviceBuffer, DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};
 use crate::{Context, Error, Image, PixelFormat, Result};
 use std::sync::Arc;
@@ -46,7 +46,7 @@ pub struct DeviceMap {
 
 #[derive(Clone)]
 enum MapStorage {
-    Gpu(Arc<wgpu::Buffer>),
+    Gpu(DeviceBuffer<u32>),
     Cpu(Arc<RemapMap>),
 }
 
@@ -61,18 +61,14 @@ impl DeviceMap {
     }
 }
 
-impl Context {
-    /// Uploads a remap table (8 bytes a pixel on a GPU).
-    pub fn upload_map(&self, map: &RemapMap) -> Result<DeviceMap> {
-        let storage = match self.gpu() {
-            None => MapStorage::Cpu(Arc::new(map.clone())),
-            Some(g) => {
-                let rec = self.recorder();
-                let words = map.to_words();
-                let buf = rec.alloc_words("remap table (bytes)", words.len() as u64)?;
-                g.queue.write_buffer(&buf, 0, bytemuck::cast_slice(&words));
-                MapStorage::Gpu(Arc::new(buf))
-            }
+impl Recorder<'_> {
+    /// Uploads a remap table (8 bytes a pixel on a GPU) for [`Recorder::remap`]; upload it
+    /// once and reuse it for every frame (on a GPU the copy happens at the context's next submission).
+    pub fn upload_map(&mut self, map: &RemapMap) -> Result<DeviceMap> {
+        let storage = if self.is_gpu() {
+            MapStorage::Gpu(self.upload_slice(&map.to_words())?)
+        } else {
+            MapStorage::Cpu(Arc::new(map.clone()))
         };
         Ok(DeviceMap {
             width: map.width(),
@@ -80,9 +76,7 @@ impl Context {
             storage,
         })
     }
-}
 
-impl Recorder<'_> {
     /// `dst(x, y) = img(map(x, y))` (see [`cpu::remap`]); the output has the map's size.
     pub fn remap(
         &mut self,
@@ -125,7 +119,7 @@ impl Recorder<'_> {
                     &[
                         (1, img.buffer().unwrap()),
                         (2, out.buffer().unwrap()),
-                        (3, buf),
+                        (3, buf.buffer().unwrap()),
                     ],
                     linear_groups(out.stride_words() as u64 * map.height as u64),
                 )?;
@@ -141,8 +135,8 @@ impl Recorder<'_> {
     }
 }
 
-/// Remaps a host image on `ctx` (the map is uploaded for this call; upload it once with
-/// [`Context::upload_map`] and use [`Recorder::remap`] for a stream of frames).
+/// Remaps a host image on `ctx` in one submission (the map is uploaded for this call; upload
+/// it once with [`Recorder::upload_map`] and use [`Recorder::remap`] for a stream of frames).
 pub fn remap(
     ctx: &Context,
     img: &Image<u8>,
@@ -150,8 +144,10 @@ pub fn remap(
     interp: Interp,
     border: RemapBorder,
 ) -> Result<Image<u8>> {
-    let m = ctx.upload_map(map)?;
-    ctx.run(img, |r, i| r.remap(i, &m, interp, border))
+    ctx.run(img, |r, i| {
+        let m = r.upload_map(map)?;
+        r.remap(i, &m, interp, border)
+    })
 }
 
 /// Perspective warp of a host image: `h` maps source pixels to output pixels

@@ -141,7 +141,7 @@ fn gpu_equals_cpu_for_many_individuals() {
         assert!(want.contains(&INVALID_ENERGY) && want.iter().any(|&e| e != INVALID_ENERGY));
         let tables = cpu::Tables::new(maps).unwrap().words();
         for ctx in gpu_contexts() {
-            let t = ctx.energy_tables(maps).unwrap();
+            let t = vehicle_vision::energy::energy_tables(ctx, maps).unwrap();
             assert_eq!(
                 t.words(ctx).unwrap(),
                 tables,
@@ -168,7 +168,7 @@ fn gpu_equals_cpu_for_many_individuals() {
     let want = cpu::energies(maps, &pop, &weights).unwrap();
     for ctx in gpu_contexts() {
         assert_eq!(
-            ctx.energy_tables(maps)
+            vehicle_vision::energy::energy_tables(ctx, maps)
                 .unwrap()
                 .energies(ctx, &pop, &weights)
                 .unwrap(),

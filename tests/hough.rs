@@ -391,6 +391,17 @@ fn edges_already_on_the_device_give_the_same_lines_and_segments() {
             assert_same(&who, &ctx.download::<u32>(&acc).unwrap(), &want_acc);
             let segs = gpu::hough_segments_on(ctx, &e, &sp, None).unwrap();
             assert_eq!(segs, want_segs, "{who}: segments");
+            // Canny, Hough lines and segments recorded into one submission.
+            let mut rec = ctx.recorder();
+            let i = rec.upload(img).unwrap();
+            let e = rec.canny(&i, 50.0, 150.0, false).unwrap();
+            let lines = rec.hough_lines(&e, &sp.hough, None).unwrap();
+            let acc = rec.readback::<u32>(lines.accumulator()).unwrap();
+            let segs = rec.hough_segments(&e, &sp, None).unwrap();
+            rec.submit().unwrap();
+            assert_eq!(lines.wait().unwrap(), want_lines, "{who}: recorded lines");
+            assert_same(&who, &acc.wait().unwrap(), &want_acc);
+            assert_eq!(segs.wait().unwrap(), want_segs, "{who}: recorded segments");
         }
     }
     // An edge map of another backend or format is refused.
@@ -404,6 +415,52 @@ fn edges_already_on_the_device_give_the_same_lines_and_segments() {
         assert!(gpu::hough_lines_on(g, &on_cpu, &sp.hough, None).is_err());
         assert!(gpu::hough_segments_on(g, &on_cpu, &sp, None).is_err());
         assert!(gpu::hough_lines_on(&cpu_ctx, &wide, &sp.hough, None).is_err());
+    }
+}
+
+/// A dense random edge map whose lists overflow their first guesses: more peaks than the
+/// first peak list holds, or (on a small accumulator) more segments than the first walk of
+/// every peak holds. The second submissions must give exactly the CPU's result.
+#[test]
+fn overflowing_peak_and_segment_lists_fall_back_exactly() {
+    let mut rng = rng("hough::overflow");
+    let edges = Image::from_fn(
+        100,
+        100,
+        |_, _| if rng.random_bool(0.5) { 255u8 } else { 0 },
+    )
+    .unwrap();
+    let many_peaks = HoughParams {
+        threshold: 1,
+        nms_radius: 0,
+        theta_step: 0.5f64.to_radians(),
+        max_lines: 25,
+        ..Default::default()
+    };
+    let few_cells = HoughParams {
+        rho_step: 2.0,
+        theta_step: 2f64.to_radians(),
+        ..many_peaks
+    };
+    for (what, hp) in [("peaks", many_peaks), ("segments", few_cells)] {
+        // No corridor and no gap: a random map gives a segment every few steps.
+        let sp = SegmentParams {
+            corridor: 0,
+            ..SegmentParams::new(hp, 0, 0)
+        };
+        let (want_lines, _) = cpu::hough_lines(&edges, &hp, None).unwrap();
+        let want = cpu::hough_segments(&edges, &sp, None).unwrap();
+        assert_eq!(want_lines.len(), 25, "{what}");
+        for ctx in gpu_contexts() {
+            let who = format!("{what} overflow on {}", ctx.adapter_info());
+            let (lines, _) = gpu::hough_lines(ctx, &edges, &hp, None).unwrap();
+            assert_eq!(lines, want_lines, "{who}");
+            assert_eq!(
+                gpu::hough_segments(ctx, &edges, &sp, None).unwrap(),
+                want,
+                "{who}"
+            );
+        }
     }
 }
 

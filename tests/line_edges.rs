@@ -26,7 +26,7 @@ fn scan_dir(
     floor: u8,
     columns: bool,
 ) -> Image<u32> {
-    let table = ctx.upload_width_table(t).unwrap();
+    let table = ctx.recorder().upload_width_table(t).unwrap();
     let mut rec = ctx.recorder();
     let i = rec.upload(img).unwrap();
     let raw = if columns {
@@ -179,6 +179,7 @@ fn bad_input_is_refused() {
     for ctx in all_contexts() {
         // Table of another height.
         let t = ctx
+            .recorder()
             .upload_width_table(&WidthTable::uniform(9, 0, 10))
             .unwrap();
         let mut rec = ctx.recorder();
@@ -196,17 +197,20 @@ fn bad_input_is_refused() {
             .upload(&Image::<u16>::filled(20, 10, 0).unwrap())
             .unwrap();
         let t = ctx
+            .recorder()
             .upload_width_table(&WidthTable::uniform(10, 0, 10))
             .unwrap();
         assert!(rec.line_edges(&wide, &t, 0).is_err());
         // An empty table cannot be uploaded.
         assert!(ctx
+            .recorder()
             .upload_width_table(&WidthTable { rows: vec![] })
             .is_err());
     }
     // A table uploaded on one backend, used on another.
     if let Some(g) = gpu_contexts().first() {
         let t = g
+            .recorder()
             .upload_width_table(&WidthTable::uniform(10, 0, 10))
             .unwrap();
         let cpu_ctx = vehicle_vision::Context::cpu();

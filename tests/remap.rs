@@ -477,7 +477,7 @@ fn bad_input() {
         }
         let map = RemapMap::from_fn(side, side, |_, _| Some(DVec2::ZERO)).unwrap();
         assert!(
-            matches!(ctx.upload_map(&map), Err(Error::TooLarge { .. })),
+            matches!(ctx.recorder().upload_map(&map), Err(Error::TooLarge { .. })),
             "{}",
             ctx.adapter_info()
         );
@@ -486,7 +486,7 @@ fn bad_input() {
     let img = Image::<u8>::new(8, 8).unwrap();
     let small = RemapMap::from_fn(4, 4, |x, y| Some(DVec2::new(x as f64, y as f64))).unwrap();
     if let Some(g) = gpu_contexts().first() {
-        let m = g.upload_map(&small).unwrap();
+        let m = g.recorder().upload_map(&small).unwrap();
         let cpu_ctx = Context::cpu();
         let r = cpu_ctx.run::<u8, u8>(&img, |r, i| {
             r.remap(i, &m, Interp::Bilinear, RemapBorder::Replicate)

@@ -268,18 +268,21 @@ impl Case {
 
     /// Builds and uploads what the case needs on `ctx`, once.
     pub fn prepare(&self, ctx: &Context) -> Result<Prepared> {
-        Ok(Prepared {
+        let mut rec = ctx.recorder();
+        let prepared = Prepared {
             map: match self.build_map()? {
-                Some(m) => Some(ctx.upload_map(&m)?),
+                Some(m) => Some(rec.upload_map(&m)?),
                 None => None,
             },
             table: match self.op {
-                Op::LineEdges => Some(ctx.upload_width_table(
+                Op::LineEdges => Some(rec.upload_width_table(
                     &crate::line_edges::WidthTable::uniform(self.height, 32, 640),
                 )?),
                 _ => None,
             },
-        })
+        };
+        rec.submit()?;
+        Ok(prepared)
     }
 
     /// The case's input: a seeded synthetic floor-line frame of its size (tinted for RGB).

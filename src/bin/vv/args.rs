@@ -118,15 +118,6 @@ impl EdgeArgs {
             rec.canny(i, self.canny.0, self.canny.1, false)
         }
     }
-
-    /// The edge map of `img` left on `ctx`'s device: one submission, nothing read back.
-    pub fn on_device(&self, ctx: &Context, img: &Image<u8>) -> Result<vehicle_vision::DeviceImage> {
-        let mut rec = ctx.recorder();
-        let i = rec.upload(img)?;
-        let e = self.record(&mut rec, &i)?;
-        rec.submit()?;
-        Ok(e)
-    }
 }
 
 #[derive(Args, Clone)]

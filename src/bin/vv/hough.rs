@@ -49,18 +49,26 @@ impl HoughArgs {
 
         let ctx = context(&backend)?;
         let img = Image::<u8>::open(&edge_args.input)?;
-        let t = Instant::now();
-        let edge_map = edge_args.on_device(&ctx, &img)?;
         let params = vehicle_vision::hough::HoughParams {
             nms_radius,
             ..grid.params(threshold, max_lines)
         };
         let subset = subset.subset();
-        let (lines, acc) =
-            vehicle_vision::hough::hough_lines_on(&ctx, &edge_map, &params, subset.as_ref())?;
+        // Upload, edges, voting, peaks (and the accumulator's readback): one submission.
+        let t = Instant::now();
+        let mut rec = ctx.recorder();
+        let i = rec.upload(&img)?;
+        let edge_map = edge_args.record(&mut rec, &i)?;
+        let pending = rec.hough_lines(&edge_map, &params, subset.as_ref())?;
+        let acc = accumulator
+            .is_some()
+            .then(|| rec.readback::<u32>(pending.accumulator()))
+            .transpose()?;
+        rec.submit()?;
+        let lines = pending.wait()?;
         let dt = t.elapsed();
-        if let Some(p) = accumulator {
-            let acc = ctx.download::<u32>(&acc)?;
+        if let (Some(p), Some(acc)) = (accumulator, acc) {
+            let acc = acc.wait()?;
             let max = acc.as_slice().iter().copied().max().unwrap_or(0).max(1);
             let data = acc
                 .as_slice()
@@ -139,15 +147,20 @@ impl SegmentsArgs {
         let ctx = context(&backend)?;
         let rgb = Image::<[u8; 3]>::open_rgb(&edge_args.input)?;
         let img = Image::<u8>::open(&edge_args.input)?;
-        let t = Instant::now();
-        let edge_map = edge_args.on_device(&ctx, &img)?;
         let sp = SegmentParams::new(
             grid.params(threshold, max_lines),
             min_line_length,
             max_line_gap,
         );
         let subset = subset.subset();
-        let segs = vehicle_vision::hough::hough_segments_on(&ctx, &edge_map, &sp, subset.as_ref())?;
+        // Upload, edges, voting, peaks and the walk of every peak: one submission.
+        let t = Instant::now();
+        let mut rec = ctx.recorder();
+        let i = rec.upload(&img)?;
+        let edge_map = edge_args.record(&mut rec, &i)?;
+        let pending = rec.hough_segments(&edge_map, &sp, subset.as_ref())?;
+        rec.submit()?;
+        let segs = pending.wait()?;
         let dt = t.elapsed();
         if json {
             let v: Vec<serde_json::Value> = segs

@@ -54,7 +54,9 @@ impl BirdseyeArgs {
         let t = Instant::now();
         let map = vehicle_vision::remap::birdseye_map(&cam, &region)?;
         let build = t.elapsed();
-        let dmap = ctx.upload_map(&map)?;
+        let mut rec = ctx.recorder();
+        let dmap = rec.upload_map(&map)?;
+        rec.submit()?;
         let t = Instant::now();
         let out = ctx.run::<u8, u8>(&img, |r, i| r.birdseye(i, &dmap))?;
         let dt = t.elapsed();

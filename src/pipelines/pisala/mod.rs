@@ -451,8 +451,11 @@ impl<'c> LineDetector<'c> {
                 repeat: 2,
             }
         });
-        let table = ctx.upload_width_table(&table)?;
-        let column_table = columns.map(|t| ctx.upload_width_table(&t)).transpose()?;
+        // The tables go to the device once, for every frame.
+        let mut rec = ctx.recorder();
+        let table = rec.upload_width_table(&table)?;
+        let column_table = columns.map(|t| rec.upload_width_table(&t)).transpose()?;
+        rec.submit()?;
         Ok(LineDetector {
             ctx,
             camera: *camera,
