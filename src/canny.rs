@@ -56,7 +56,7 @@ fn params(w: u32, h: u32, t: CannyThresholds) -> [u32; 8] {
 
 impl Recorder<'_> {
     /// Non-maximum suppression and double threshold of `i16` gradients: a `u8` image of
-    /// [`class`] values (see [`cpu::classify`]).
+    /// [`class`] values (see [`cpu::canny_classes`]).
     pub fn canny_classes(
         &mut self,
         dx: &DeviceImage,

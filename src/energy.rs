@@ -1,7 +1,7 @@
 //! Vehicle-model energies on the GPU: `shaders/energy.wgsl`, equal to
 //! [`vehicle_vision_cpu::energy`] bit for bit. The prefix tables are built on the device
 //! once a frame ([`Recorder::energy_tables`] from maps already on the device, or
-//! [`Context::energy_tables`] from host maps) and stay there; each generation of a search
+//! [`energy_tables`] from host maps) and stay there; each generation of a search
 //! uploads its population and reads back only the energies (two words an individual).
 //!
 //! # Example

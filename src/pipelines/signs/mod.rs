@@ -934,7 +934,7 @@ impl SignDetector {
                 cands.extend(peaks(meta, m, &rb.wait()?));
             }
         } else {
-            // The CPU reference: the same sums (`match_batch` is what its recorder runs), the
+            // The CPU reference: the same sums (`match_templates` is what its recorder runs), the
             // regions shared out over the host's threads in order, so the result does not
             // depend on the thread count.
             let one = |(meta, crop, fits): &((u32, u32, u32), Image<u8>, Vec<&ModelEntry>)| -> Result<Vec<Detection>> {
