@@ -307,3 +307,16 @@ pub fn parse_size(s: &str) -> std::result::Result<(u32, u32), String> {
     let p = |v: &str| v.trim().parse::<u32>().map_err(|e| format!("`{v}`: {e}"));
     Ok((p(w)?, p(h)?))
 }
+
+/// A progress bar of `len` `unit`s on stderr: position, elapsed time and rate. It draws only
+/// when stderr is a terminal, so piped output and logs stay clean.
+pub fn progress(len: u64, unit: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{{bar:40}} {{pos}}/{{len}} {unit} {{elapsed}} ({{per_sec}})"
+        ))
+        .expect("a valid template"),
+    );
+    bar
+}

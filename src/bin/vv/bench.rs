@@ -1,6 +1,6 @@
 //! `vv info` and `vv bench`: the adapters, and every family's speed on every backend.
 
-use crate::args::{ms, parse_size, BackendArg};
+use crate::args::{ms, parse_size, progress, BackendArg};
 use clap::Args;
 use std::time::Duration;
 use vehicle_vision::{bench, Backend, Context, Error, Result};
@@ -104,14 +104,17 @@ fn bench_table(kernel: Option<&str>, sizes: &[(u32, u32)], budget: Duration) -> 
     }
     println!("{header}\n{rule}");
     let cell = |px: u64, t: Duration| format!("{:.0} ({:.3})", bench::mpix_per_s(px, t), ms(t));
-    for case in bench::cases(kernel) {
-        if !sizes.is_empty() && !sizes.contains(&(case.width, case.height)) {
-            continue;
-        }
+    let cases: Vec<_> = bench::cases(kernel)
+        .into_iter()
+        .filter(|c| sizes.is_empty() || sizes.contains(&(c.width, c.height)))
+        .collect();
+    let bar = progress(cases.len() as u64, "cases");
+    for case in &cases {
+        bar.inc(1);
         let mut row = format!("| {} | {}x{} |", case.name, case.width, case.height);
         let mut times = Vec::new();
         for (_, ctx) in &backends {
-            let t = bench::time_on(ctx, &case, budget)?;
+            let t = bench::time_on(ctx, case, budget)?;
             row += &format!(" {} |", cell(case.pixels(), t.kernel));
             times.push(t);
         }
@@ -144,8 +147,9 @@ fn bench_table(kernel: Option<&str>, sizes: &[(u32, u32)], budget: Duration) -> 
         for t in &times[..times.len() - 1] {
             row += &format!(" {:.3} / {:.3} |", ms(t.upload), ms(t.download));
         }
-        println!("{row}");
+        bar.suspend(|| println!("{row}"));
     }
+    bar.finish_and_clear();
     for case in bench::cases(kernel) {
         if !sizes.is_empty() && !sizes.contains(&(case.width, case.height)) {
             continue;

@@ -1,7 +1,7 @@
 //! `vv pisala eval`: the paper's evaluation on the synthetic rig (Tables 1-2, the
 //! calibration sweep and its heat maps), beside the baseline.
 
-use crate::args::{context, BackendArg};
+use crate::args::{context, progress, BackendArg};
 use clap::{Args, ValueEnum};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -103,13 +103,7 @@ impl EvalArgs {
             }
         }
         let total = jobs.len() as u64 * 165 + if sweep { 25 * 165 } else { 0 };
-        let bar = indicatif::ProgressBar::new(total);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{bar:40} {pos}/{len} frames {elapsed} ({per_sec})",
-            )
-            .expect("valid template"),
-        );
+        let bar = progress(total, "frames");
         let t = Instant::now();
         let mut runs = Vec::new();
         for (g, s, b) in jobs {

@@ -1,6 +1,6 @@
 //! `vv signs eval`: the signs pipeline and the colour-threshold baseline on labelled scenes.
 
-use crate::args::{context, BackendArg};
+use crate::args::{context, progress, BackendArg};
 use crate::signs::{HalfArg, SignTuneArgs};
 use clap::Args;
 use std::path::PathBuf;
@@ -88,7 +88,9 @@ impl EvalArgs {
         let mut sum = Summary::new(2);
         let mut fails = String::new();
         let (mut t_det, mut t_base) = (0.0, 0.0);
+        let bar = progress(frames.len() as u64, "frames");
         for (file, signs) in &frames {
+            bar.inc(1);
             let frame = Image::<[u8; 3]>::open_rgb(dir.join(file))?;
             check_boxes(signs, frame.width(), frame.height())?;
             let t = Instant::now();
@@ -159,6 +161,7 @@ impl EvalArgs {
                 out.save(d.join(format!("{stem}.png")))?;
             }
         }
+        bar.finish_and_clear();
         let n = frames.len().max(1) as f64;
         if json {
             let mut j = sum.all[0].to_json();

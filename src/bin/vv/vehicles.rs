@@ -1,7 +1,7 @@
 //! `vv vehicles detect` and `vv vehicles eval`: the vehicles pipeline on frames and on a
 //! KITTI-format folder beside the shadow baseline.
 
-use crate::args::{context, open_cv_gray, BackendArg, CameraFlags};
+use crate::args::{context, open_cv_gray, progress, BackendArg, CameraFlags};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -229,7 +229,9 @@ impl EvalArgs {
         // [design, report] x [detector, baseline]
         let mut tallies = vec![vec![Tally::default(); 2]; 2];
         let (mut t_det, mut t_base) = (0.0, 0.0);
+        let bar = progress(frames.len() as u64, "frames");
         for f in &frames {
+            bar.inc(1);
             let rgb = Image::<[u8; 3]>::open_rgb(&f.image)?;
             let gray = vehicle_vision::cpu::color::to_gray(&rgb)?;
             let cam = kitti_camera(f.intrinsics, gray.width(), gray.height());
@@ -296,6 +298,7 @@ impl EvalArgs {
                 out.save(dir.join(format!("{:06}.png", f.number)))?;
             }
         }
+        bar.finish_and_clear();
         if json {
             let h = match half {
                 Some(Half::Design) => 0,
