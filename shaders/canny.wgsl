@@ -18,7 +18,7 @@ struct Params {
 @group(0) @binding(1) var<storage, read> src: array<u32>;
 @group(0) @binding(2) var<storage, read_write> dst: array<u32>;
 @group(0) @binding(3) var<storage, read> aux: array<u32>;
-@group(0) @binding(4) var<storage, read_write> lab: array<atomic<u32>>;
+@group(0) @binding(4) var<storage, read_write> labels: array<atomic<u32>>;
 @group(0) @binding(5) var<storage, read_write> flag: array<atomic<u32>>;
 @group(0) @binding(6) var<storage, read_write> mag_out: array<u32>;
 @group(0) @binding(7) var<storage, read> mag_in: array<u32>;
@@ -27,6 +27,7 @@ const TG22: i32 = 13573; // tan(22.5°) in Q15, as OpenCV
 const NONE: u32 = 0xffffffffu;
 
 #import dispatch
+#import union_find
 
 fn lane16(w: u32, x: u32) -> i32 {
     return i32(((w >> ((x & 1u) * 16u)) & 0xffffu) << 16u) >> 16u;
@@ -148,7 +149,7 @@ fn classify_label(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_wo
             let c = class_from_mag(i32(x), i32(y));
             word = word | (c << (8u * k));
             let p = y * P.width + x;
-            atomicStore(&lab[p], select(NONE, p, c != 0u));
+            atomicStore(&labels[p], select(NONE, p, c != 0u));
             atomicStore(&flag[p], 0u);
         }
     }
@@ -167,45 +168,8 @@ fn labels_init(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
         return;
     }
     let c = class_at(p % P.width, p / P.width);
-    atomicStore(&lab[p], select(NONE, p, c != 0u));
+    atomicStore(&labels[p], select(NONE, p, c != 0u));
     atomicStore(&flag[p], 0u);
-}
-
-fn find(x: u32) -> u32 {
-    var r = x;
-    loop {
-        let up = atomicLoad(&lab[r]);
-        if (up == r) {
-            break;
-        }
-        r = up;
-    }
-    return r;
-}
-
-fn unite(a0: u32, b0: u32) {
-    var a = a0;
-    var b = b0;
-    loop {
-        a = find(a);
-        b = find(b);
-        if (a == b) {
-            break;
-        }
-        if (a < b) {
-            let old = atomicMin(&lab[b], a);
-            if (old == b) {
-                break;
-            }
-            b = old;
-        } else {
-            let old = atomicMin(&lab[a], b);
-            if (old == a) {
-                break;
-            }
-            a = old;
-        }
-    }
 }
 
 // Joins every candidate with its candidate neighbours above and to the left (8-connectivity).
@@ -276,7 +240,7 @@ fn edges(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
         let x = wx * 4u + k;
         if (x < P.width) {
             let p = y * P.width + x;
-            if (atomicLoad(&lab[p]) != NONE && atomicLoad(&flag[find(p)]) != 0u) {
+            if (atomicLoad(&labels[p]) != NONE && atomicLoad(&flag[find(p)]) != 0u) {
                 word = word | (255u << (8u * k));
             }
         }

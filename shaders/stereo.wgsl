@@ -66,6 +66,7 @@ struct Params {
 const NONE: u32 = 0xffffffffu;
 
 #import dispatch
+#import union_find
 
 fn src_px(x: i32, y: i32) -> i32 {
     let i = u32(y) * P.stride + (u32(x) >> 2u);
@@ -357,40 +358,6 @@ fn connected(a: u32, b: u32) -> bool {
     let da = disp[a];
     let db = disp[b];
     return db != P.invalid && abs(da - db) <= P.speckle_range;
-}
-
-fn find(start: u32) -> u32 {
-    var x = start;
-    loop {
-        let p = atomicLoad(&labels[x]);
-        if (p == x) {
-            return x;
-        }
-        x = p;
-    }
-    return x;
-}
-
-// Links the trees of a and b: the larger root points at the smaller; retried when another
-// invocation re-linked the root first. Parents are always smaller than their children.
-fn unite(a0: u32, b0: u32) {
-    var a = a0;
-    var b = b0;
-    loop {
-        a = find(a);
-        b = find(b);
-        if (a == b) {
-            return;
-        }
-        let lo = min(a, b);
-        let hi = max(a, b);
-        let old = atomicMin(&labels[hi], lo);
-        if (old == hi) {
-            return;
-        }
-        a = old;
-        b = lo;
-    }
 }
 
 @compute @workgroup_size(64, 1, 1)

@@ -29,6 +29,10 @@ pub const SOURCES: &[(&str, &str)] = &[
 pub const SHARED: &[(&str, &str)] = &[
     ("dispatch", include_str!("../shaders/shared/dispatch.wgsl")),
     ("u64", include_str!("../shaders/shared/u64.wgsl")),
+    (
+        "union_find",
+        include_str!("../shaders/shared/union_find.wgsl"),
+    ),
 ];
 
 /// The expanded WGSL source of `family` (its `#import` lines replaced), if the family exists.

@@ -78,12 +78,21 @@ fn imports_expand_once_and_unknown_ones_are_named() {
     assert!(e.contains("nothing_here"), "{e}");
     // Each helper exists once in the sources: the families import it.
     for (family, src) in shader_files() {
-        assert!(
-            !src.contains("fn linear("),
-            "{family}.wgsl defines linear() itself"
-        );
         let exp = shaders::source(&family).unwrap();
-        assert!(exp.matches("fn linear(").count() <= 1, "{family}");
+        for helper in [
+            "fn linear(",
+            "fn mul32(",
+            "fn add64(",
+            "fn sub64(",
+            "fn find(",
+            "fn unite(",
+        ] {
+            assert!(
+                !src.contains(helper),
+                "{family}.wgsl defines `{helper}` itself instead of importing it"
+            );
+            assert!(exp.matches(helper).count() <= 1, "{family}: {helper}");
+        }
     }
 }
 
