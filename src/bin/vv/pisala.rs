@@ -1,11 +1,14 @@
 //! `vv pisala detect`: the PISALA floor-line detector on frames.
 
-use crate::args::{context, ms, BackendArg, CameraFlags};
+use crate::args::{context, ms, progress, BackendArg, CameraFlags};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 use vehicle_vision::pipelines::pisala::{self, LineDetector, LineParams, Polarity};
 use vehicle_vision::{Error, Image, Result};
+
+/// Frames decoded and detected together by `vv pisala detect` (one submission each).
+const BATCH: usize = 64;
 
 /// The PISALA subcommands.
 #[derive(Subcommand)]
@@ -61,12 +64,10 @@ impl DetectArgs {
         } = self;
 
         let ctx = context(&backend)?;
-        let mut frames = Vec::new();
-        for p in &inputs {
-            let rgb = Image::<[u8; 3]>::open_rgb(p)?;
-            frames.push(vehicle_vision::cpu::color::to_gray(&rgb)?);
-        }
-        let (w, h) = frames[0].dimensions();
+        let open = |p: &PathBuf| -> Result<Image<u8>> {
+            vehicle_vision::cpu::color::to_gray(&Image::<[u8; 3]>::open_rgb(p)?)
+        };
+        let (w, h) = open(&inputs[0])?.dimensions();
         let camera = cam.camera(w, h)?;
         let params = LineParams {
             line_width_mm,
@@ -77,16 +78,20 @@ impl DetectArgs {
         if let Some(d) = &draw {
             std::fs::create_dir_all(d).map_err(|e| Error::Io(format!("{}: {e}", d.display())))?;
         }
-        let t = Instant::now();
-        let refs: Vec<&Image<u8>> = frames.iter().collect();
-        let found = det.detect_batch(&refs)?;
-        let dt = t.elapsed();
-        let mut n = 0;
-        for ((path, frame), d) in inputs.iter().zip(&frames).zip(&found) {
-            n += d.centre.is_some() as usize;
-            if json {
-                println!(
-                    "{}",
+        // Frames are decoded and detected BATCH at a time (one submission a batch), so that
+        // memory stays bounded however many frames are given.
+        let bar = progress(inputs.len() as u64, "frames");
+        let (mut n, mut dt) = (0, Duration::ZERO);
+        for chunk in inputs.chunks(BATCH) {
+            let frames = chunk.iter().map(open).collect::<Result<Vec<_>>>()?;
+            let t = Instant::now();
+            let refs: Vec<&Image<u8>> = frames.iter().collect();
+            let found = det.detect_batch(&refs)?;
+            dt += t.elapsed();
+            bar.inc(chunk.len() as u64);
+            for ((path, frame), d) in chunk.iter().zip(&frames).zip(&found) {
+                n += d.centre.is_some() as usize;
+                let line = if json {
                     serde_json::json!({
                         "file": path.display().to_string(),
                         "status": d.status.as_str(),
@@ -94,29 +99,32 @@ impl DetectArgs {
                         "left": line_json(&d.left),
                         "right": line_json(&d.right),
                     })
-                );
-            } else {
-                match &d.centre {
-                        Some(c) => println!(
+                    .to_string()
+                } else {
+                    match &d.centre {
+                        Some(c) => format!(
                             "{}: centre ({:.1}, {:.1}) - ({:.1}, {:.1}) px, rho {:.1} mm, phi {:.1}°, inliers {}/{}",
                             path.display(), c.x1, c.y1, c.x2, c.y2, c.rho_mm, c.phi_deg,
                             d.inliers[0], d.inliers[1]
                         ),
-                        None => println!("{}: {}", path.display(), d.status.as_str()),
+                        None => format!("{}: {}", path.display(), d.status.as_str()),
                     }
-            }
-            if let Some(dir) = &draw {
-                let name = path
-                    .file_stem()
-                    .map(|s| s.to_string_lossy().to_string())
-                    .unwrap_or_default();
-                pisala::draw(frame, d)?.save(dir.join(format!("{name}.png")))?;
+                };
+                bar.suspend(|| println!("{line}"));
+                if let Some(dir) = &draw {
+                    let name = path
+                        .file_stem()
+                        .map(|s| s.to_string_lossy().to_string())
+                        .unwrap_or_default();
+                    pisala::draw(frame, d)?.save(dir.join(format!("{name}.png")))?;
+                }
             }
         }
+        bar.finish_and_clear();
         eprintln!(
             "{n} of {} frames with a line, {:.2} ms a frame ({})",
-            frames.len(),
-            ms(dt) / frames.len() as f64,
+            inputs.len(),
+            ms(dt) / inputs.len() as f64,
             ctx.adapter_info()
         );
         Ok(())
