@@ -59,6 +59,7 @@ pub mod distance;
 pub mod energy;
 pub mod filter;
 pub mod hough;
+pub mod lane_marks;
 pub mod line_edges;
 pub mod morphology;
 pub mod pipelines;

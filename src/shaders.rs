@@ -17,6 +17,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("energy", include_str!("../shaders/energy.wgsl")),
     ("filter", include_str!("../shaders/filter.wgsl")),
     ("hough", include_str!("../shaders/hough.wgsl")),
+    ("lane_marks", include_str!("../shaders/lane_marks.wgsl")),
     ("line_edges", include_str!("../shaders/line_edges.wgsl")),
     ("morphology", include_str!("../shaders/morphology.wgsl")),
     ("remap", include_str!("../shaders/remap.wgsl")),

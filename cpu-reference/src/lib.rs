@@ -19,6 +19,7 @@ pub mod error;
 pub mod filter;
 pub mod hough;
 pub mod image;
+pub mod lane_marks;
 pub mod line_edges;
 pub mod morphology;
 pub mod remap;

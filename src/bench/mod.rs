@@ -56,6 +56,9 @@ pub enum Op {
     Symmetry,
     /// PISALA's row scan of the background-compensated frame (widths 2 to 40 px accepted).
     LineEdges,
+    /// Lane marks of the frame (read as a bird's-eye view): Sobel x, then bands of 2-8 px
+    /// between borders of |gx| >= 120.
+    LaneMarks,
 }
 
 impl Op {
@@ -135,6 +138,8 @@ const HOUGH: CaseList = &[
 
 const LINE_EDGES: CaseList = &[("row scan (PISALA edge pairs)", Op::LineEdges)];
 
+const LANE_MARKS: CaseList = &[("Sobel x + lane marks (2-8 px)", Op::LaneMarks)];
+
 const DISTANCE: CaseList = &[("distance transform (exact EDT)", Op::Distance)];
 
 const SYMMETRY: CaseList = &[("symmetry accumulator (Dmax - Dmin = 100)", Op::Symmetry)];
@@ -161,6 +166,7 @@ pub const FAMILIES: &[(&str, CaseList)] = &[
     ("distance", DISTANCE),
     ("symmetry", SYMMETRY),
     ("line_edges", LINE_EDGES),
+    ("lane_marks", LANE_MARKS),
 ];
 
 /// The frame sizes of the remap cases: 640x480 for the 400x600 view, 1280x720 for 800x1000.
@@ -391,6 +397,15 @@ impl Case {
                     .as_ref()
                     .ok_or_else(|| crate::Error::invalid("prep", "prepare the case first"))?;
                 rec.line_edges(img, t, 10)
+            }
+            Op::LaneMarks => {
+                let gx = rec.sobel(img, 1, 0, 3, crate::Border::Replicate)?;
+                let p = crate::lane_marks::MarkParams {
+                    threshold: 120,
+                    min_width: 2,
+                    max_width: 8,
+                };
+                rec.lane_marks(&gx, &p)
             }
             Op::Birdseye(..) => {
                 let map = prep
