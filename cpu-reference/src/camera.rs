@@ -302,7 +302,8 @@ impl Camera {
     pub fn horizon(&self) -> Option<DVec3> {
         // Directions with no vertical component: world ray z = (R^T n).z = R.row? -> column 2.
         let r = self.rotation();
-        let nz = DVec3::new(r.x_axis.z, r.y_axis.z, r.z_axis.z);
+        // Camera directions d with (R^T d).z = 0: d . (the third column of R) = 0.
+        let nz = r.z_axis;
         let k = self.intrinsics.matrix();
         let l = k.inverse().transpose() * nz;
         let s = (l.x * l.x + l.y * l.y).sqrt();
@@ -405,6 +406,23 @@ mod tests {
             .pixel_to_ground(DVec2::new(c.intrinsics.cx, c.intrinsics.cy + 50.0))
             .unwrap();
         assert!(g.x.abs() < 1e-6 && g.y > 0.0);
+    }
+
+    #[test]
+    fn the_horizon_passes_through_every_ground_vanishing_point() {
+        // A pitched, yawed and rolled camera: the horizon is not symmetric about cy.
+        let mut c = test_camera();
+        c.intrinsics.distortion = Distortion::default();
+        c.pose.pitch = 0.12;
+        c.pose.yaw = -0.05;
+        c.pose.roll = 0.02;
+        for dir in [DVec2::new(0.0, 1.0), DVec2::new(0.3, 1.0), DVec2::new(-0.2, 1.0)] {
+            let vp = c.vanishing_point(dir).unwrap();
+            let row = c.horizon_row(vp.x).unwrap();
+            assert!((row - vp.y).abs() < 1e-6, "{dir:?}: {vp:?} vs row {row}");
+        }
+        // Looking down, the horizon is above the principal point.
+        assert!(c.horizon_row(c.intrinsics.cx).unwrap() < c.intrinsics.cy);
     }
 
     #[test]
