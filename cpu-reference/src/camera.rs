@@ -416,7 +416,11 @@ mod tests {
         c.pose.pitch = 0.12;
         c.pose.yaw = -0.05;
         c.pose.roll = 0.02;
-        for dir in [DVec2::new(0.0, 1.0), DVec2::new(0.3, 1.0), DVec2::new(-0.2, 1.0)] {
+        for dir in [
+            DVec2::new(0.0, 1.0),
+            DVec2::new(0.3, 1.0),
+            DVec2::new(-0.2, 1.0),
+        ] {
             let vp = c.vanishing_point(dir).unwrap();
             let row = c.horizon_row(vp.x).unwrap();
             assert!((row - vp.y).abs() < 1e-6, "{dir:?}: {vp:?} vs row {row}");

@@ -9,6 +9,7 @@ mod color;
 mod distance;
 mod filter;
 mod hough;
+mod lanes;
 mod matching;
 mod morph;
 mod pisala;
@@ -111,6 +112,13 @@ enum Cmd {
         cmd: vehicles::VehiclesCmd,
     },
 
+    /// IVVI lanes: lane lines from bird's-eye marks (detect), evaluated on TuSimple-format
+    /// folders beside the Canny + Hough baseline (eval).
+    Lanes {
+        #[command(subcommand)]
+        cmd: lanes::LanesCmd,
+    },
+
     /// Symmetry axes (IVVI): pairs of edge pixels on each row vote for the axis between them.
     Symmetry(symmetry::SymmetryArgs),
 
@@ -158,6 +166,7 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Match(a) => a.run(),
         Cmd::Signs { cmd } => cmd.run(),
         Cmd::Vehicles { cmd } => cmd.run(),
+        Cmd::Lanes { cmd } => cmd.run(),
         Cmd::Symmetry(a) => a.run(),
         Cmd::Pisala { cmd } => cmd.run(),
         Cmd::Bench(a) => a.run(),

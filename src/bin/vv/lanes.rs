@@ -1,0 +1,327 @@
+//! `vv lanes detect` and `vv lanes eval`: the IVVI lanes pipeline on frames, and on
+//! TuSimple-format folders beside the baseline.
+
+use crate::args::{context, progress, BackendArg, CameraFlags};
+use clap::{Args, Subcommand};
+use std::path::PathBuf;
+use vehicle_vision::pipelines::lanes::eval::{self, load_set, FrameOutcome};
+use vehicle_vision::pipelines::lanes::{
+    auto_calibrate, default_focal, LaneDetector, LaneParams, Lanes,
+};
+use vehicle_vision::{Error, Image, Result};
+
+/// The lanes subcommands.
+#[derive(Subcommand)]
+pub enum LanesCmd {
+    /// Lane lines in frames (bird's-eye marks, Hough): the camera from `--camera` or the
+    /// flags of `vv birdseye`, or auto-calibrated on the frames given.
+    Detect(DetectArgs),
+    /// Evaluate on TuSimple-format folders (label_data.json, or LaneNet's
+    /// gt_instance_image/): TuSimple accuracy, false and missed lanes over the near rows and
+    /// all rows, for the design and report halves, beside the Canny + Hough baseline. The
+    /// camera of each folder is auto-calibrated on its design half.
+    Eval(EvalArgs),
+}
+
+impl LanesCmd {
+    pub fn run(self) -> Result<()> {
+        match self {
+            LanesCmd::Detect(a) => a.run(),
+            LanesCmd::Eval(a) => a.run(),
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct DetectArgs {
+    /// Input frames (colour converted as cv2 BGR2GRAY), all of one size.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    #[command(flatten)]
+    camera: CameraFlags,
+    /// Estimate the camera from the frames given (straight road) instead of the flags.
+    #[arg(long)]
+    auto_calibrate: bool,
+    /// Focal length for --auto-calibrate, px (default: a 60° horizontal field of view).
+    #[arg(long = "focal")]
+    focal: Option<f64>,
+    /// Print one JSON object a frame.
+    #[arg(long)]
+    json: bool,
+    /// Write an overlay a frame into this folder (ego lane red, other lines magenta).
+    #[arg(long)]
+    draw: Option<PathBuf>,
+    #[command(flatten)]
+    backend: BackendArg,
+}
+
+impl DetectArgs {
+    pub fn run(self) -> Result<()> {
+        let ctx = context(&self.backend)?;
+        let mut frames = Vec::new();
+        for p in &self.inputs {
+            let rgb = Image::<[u8; 3]>::open_rgb(p)?;
+            let gray = vehicle_vision::cpu::color::to_gray(&rgb)?;
+            frames.push((rgb, gray));
+        }
+        let (w, h) = frames[0].1.dimensions();
+        let params = LaneParams::default();
+        let camera = if self.auto_calibrate {
+            let refs: Vec<&Image<u8>> = frames.iter().map(|f| &f.1).collect();
+            let fx = self.focal.unwrap_or_else(|| default_focal(w));
+            let c = auto_calibrate(&ctx, &refs, fx, &params)?;
+            eprintln!(
+                "calibrated: pitch {:.2}°, yaw {:.2}°, height {:.2} m (focal {fx:.1} px)",
+                c.pose.pitch.to_degrees(),
+                c.pose.yaw.to_degrees(),
+                c.pose.height
+            );
+            c
+        } else {
+            self.camera.camera(w, h)?
+        };
+        let det = LaneDetector::new(&ctx, &camera, params)?;
+        if let Some(d) = &self.draw {
+            std::fs::create_dir_all(d).map_err(|e| Error::Io(format!("{}: {e}", d.display())))?;
+        }
+        for (path, (rgb, gray)) in self.inputs.iter().zip(&frames) {
+            let lanes = det.detect(gray)?;
+            if self.json {
+                println!("{}", lanes_json(path, &lanes, h));
+            } else {
+                println!(
+                    "{}: {} lines, ego lane {}",
+                    path.display(),
+                    lanes.lines.len(),
+                    match (lanes.width_m, lanes.offset_m) {
+                        (Some(wm), Some(o)) => format!("{wm:.2} m wide, offset {o:+.2} m"),
+                        _ => "not found".into(),
+                    }
+                );
+            }
+            if let Some(d) = &self.draw {
+                let name = path
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().to_string())
+                    .unwrap_or_default();
+                let mut out = rgb.clone();
+                draw_lanes(&mut out, &lanes, &camera);
+                out.save(d.join(format!("{name}.png")))?;
+            }
+        }
+        Ok(())
+    }
+}
+
+fn lanes_json(path: &std::path::Path, lanes: &Lanes, h: u32) -> serde_json::Value {
+    let lines: Vec<serde_json::Value> = lanes
+        .lines
+        .iter()
+        .enumerate()
+        .map(|(i, l)| {
+            let side = match lanes.ego {
+                Some((a, _)) if a == i => "left",
+                Some((_, b)) if b == i => "right",
+                _ => "other",
+            };
+            let pts: Vec<[f64; 2]> = [h as f64 - 1.0, h as f64 * 0.6]
+                .iter()
+                .filter_map(|&v| l.x_at(v).map(|x| [x, v]))
+                .collect();
+            serde_json::json!({
+                "points": pts, "side": side, "votes": l.votes,
+                "ground_near_m": [l.near.x, l.near.y], "ground_far_m": [l.far.x, l.far.y],
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "file": path.display().to_string(),
+        "lines": lines,
+        "lane": {"width_m": lanes.width_m, "offset_m": lanes.offset_m},
+        "vanishing_point": lanes.vanishing_point.map(|p| [p.x, p.y]),
+        "pitch_deg": lanes.pitch_deg,
+    })
+}
+
+/// Draws the lines from the bottom of the frame to their far ground point.
+fn draw_lanes(out: &mut Image<[u8; 3]>, lanes: &Lanes, camera: &vehicle_vision::camera::Camera) {
+    let h = out.height() as f64;
+    for (i, l) in lanes.lines.iter().enumerate() {
+        let ego = lanes.ego.is_some_and(|(a, b)| a == i || b == i);
+        let colour = if ego { [255, 0, 0] } else { [255, 0, 255] };
+        let top = camera.ground_to_pixel(l.far).map_or(h * 0.6, |p| p.y);
+        if let (Some(x0), Some(x1)) = (l.x_at(h - 1.0), l.x_at(top)) {
+            for dx in -1..=1 {
+                out.draw_line(
+                    (x0.round() as i64 + dx, h as i64 - 1),
+                    (x1.round() as i64 + dx, top.round() as i64),
+                    colour,
+                );
+            }
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct EvalArgs {
+    /// TuSimple-format folders (label_data.json, or image/ + gt_instance_image/).
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+    /// Focal length of every folder's camera, px (default: a 60° horizontal field of view).
+    #[arg(long = "focal")]
+    focal: Option<f64>,
+    /// Print the tables as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Write an overlay a frame here: labelled points green, the detector's lines (ego red,
+    /// others magenta), the baseline's blue.
+    #[arg(long)]
+    draw: Option<PathBuf>,
+    /// List every frame's scores.
+    #[arg(long)]
+    failures: bool,
+    /// Fewest mark pixels on a line (default: the detector's).
+    #[arg(long)]
+    min_votes: Option<u32>,
+    /// Least Sobel response of a mark's border (default: the detector's).
+    #[arg(long)]
+    mark_threshold: Option<i32>,
+    /// Largest angle of a line from the driving direction, degrees (default: the detector's).
+    #[arg(long)]
+    max_angle: Option<f64>,
+    #[command(flatten)]
+    backend: BackendArg,
+}
+
+impl EvalArgs {
+    fn params(&self) -> LaneParams {
+        let d = LaneParams::default();
+        LaneParams {
+            min_votes: self.min_votes.unwrap_or(d.min_votes),
+            mark_threshold: self.mark_threshold.unwrap_or(d.mark_threshold),
+            max_angle_deg: self.max_angle.unwrap_or(d.max_angle_deg),
+            ..d
+        }
+    }
+
+    pub fn run(self) -> Result<()> {
+        let ctx = context(&self.backend)?;
+        let sets = self
+            .dirs
+            .iter()
+            .map(|d| load_set(d))
+            .collect::<Result<Vec<_>>>()?;
+        if let Some(d) = &self.draw {
+            std::fs::create_dir_all(d).map_err(|e| Error::Io(format!("{}: {e}", d.display())))?;
+        }
+        let total: usize = sets.iter().map(|s| s.frames.len()).sum();
+        let bar = progress(total as u64, "frames");
+        let mut reports = Vec::new();
+        for set in &sets {
+            let draw = self.draw.clone();
+            let failures = self.failures;
+            let r = eval::evaluate(&ctx, set, &self.params(), self.focal, |o| {
+                bar.inc(1);
+                if failures {
+                    bar.suspend(|| outcome_line(o));
+                }
+                if let Some(d) = &draw {
+                    save_overlay(o, d)?;
+                }
+                Ok(())
+            })?;
+            reports.push(r);
+        }
+        bar.finish_and_clear();
+        if self.json {
+            let v: Vec<serde_json::Value> = reports.iter().map(report_json).collect();
+            println!("{}", serde_json::Value::Array(v));
+            return Ok(());
+        }
+        print!("{}", eval::table(&reports));
+        for r in &reports {
+            println!(
+                "{}: camera pitch {:.2}°, yaw {:.2}°, height {:.2} m, focal {:.1} px (auto-calibrated on the design half); the first near row lies {} ahead ({})",
+                r.name,
+                r.camera.pose.pitch.to_degrees(),
+                r.camera.pose.yaw.to_degrees(),
+                r.camera.pose.height,
+                r.camera.intrinsics.fx,
+                r.near_row_m.map_or("beyond the horizon".into(), |m| format!("{m:.1} m")),
+                ctx.adapter_info()
+            );
+        }
+        Ok(())
+    }
+}
+
+fn outcome_line(o: &FrameOutcome<'_>) {
+    let f = &o.set.frames[o.index];
+    println!(
+        "{} {}: detector acc {:.2} false {:.2} missed {:.2} ({} lines) | baseline acc {:.2} false {:.2} missed {:.2}",
+        if o.set.is_report(o.index) { "report" } else { "design" },
+        f.image.display(),
+        o.scores[0].accuracy,
+        o.scores[0].false_rate,
+        o.scores[0].miss_rate,
+        o.lanes.lines.len(),
+        o.scores[1].accuracy,
+        o.scores[1].false_rate,
+        o.scores[1].miss_rate,
+    );
+}
+
+fn save_overlay(o: &FrameOutcome<'_>, dir: &std::path::Path) -> Result<()> {
+    let f = &o.set.frames[o.index];
+    let mut out = o.rgb.clone();
+    let dot = |out: &mut Image<[u8; 3]>, x: i32, y: u32, c: [u8; 3]| {
+        for dy in -1i32..=1 {
+            for dx in -1i32..=1 {
+                let (px, py) = (x + dx, y as i32 + dy);
+                if px >= 0 && py >= 0 {
+                    out.set(px as u32, py as u32, c);
+                }
+            }
+        }
+    };
+    for (m, colour) in [(1, [60, 120, 255]), (0, [255, 0, 255])] {
+        for (li, lane) in o.rows[m].iter().enumerate() {
+            let ego = m == 0 && o.lanes.ego.is_some_and(|(a, b)| a == li || b == li);
+            for (&x, &y) in lane.iter().zip(&f.rows) {
+                if x >= 0 {
+                    dot(&mut out, x, y, if ego { [255, 0, 0] } else { colour });
+                }
+            }
+        }
+    }
+    for lane in &f.lanes {
+        for (&x, &y) in lane.iter().zip(&f.rows) {
+            if x >= 0 {
+                out.set(x as u32, y, [0, 255, 0]);
+            }
+        }
+    }
+    out.save(dir.join(format!("{}_{:03}.png", o.set.name, o.index)))
+}
+
+fn report_json(r: &eval::SetReport) -> serde_json::Value {
+    let mut v = serde_json::json!({
+        "set": r.name,
+        "camera": {"pitch_deg": r.camera.pose.pitch.to_degrees(), "yaw_deg": r.camera.pose.yaw.to_degrees(),
+                   "height_m": r.camera.pose.height, "focal_px": r.camera.intrinsics.fx},
+        "near_row_m": r.near_row_m,
+    });
+    for (h, half) in ["design", "report"].iter().enumerate() {
+        for (m, method) in ["detector", "baseline"].iter().enumerate() {
+            for (k, rows) in ["near", "all"].iter().enumerate() {
+                let t = &r.tallies[h][m][k];
+                let (a, f, x) = t.means();
+                v[half][method][rows] = serde_json::json!({
+                    "frames": t.frames, "lanes": t.lanes,
+                    "accuracy": a, "false_lanes": f, "missed_lanes": x,
+                });
+            }
+        }
+    }
+    v
+}

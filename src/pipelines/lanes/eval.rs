@@ -1,0 +1,533 @@
+//! Evaluation of the lanes pipeline on TuSimple-format frames, beside the baseline.
+//!
+//! # Data
+//! - A TuSimple folder: `label_data.json`, one JSON object a line (`raw_file`, `lanes`: x
+//!   per row of `h_samples`, -2 where the lane is absent), frames under the folder
+//!   (`lane_tusimple_sample`, 512x288).
+//! - A LaneNet folder: `image/NNNN.png` with `gt_instance_image/NNNN.png` (each lane a grey
+//!   level); its lanes are read at TuSimple's rows for 720-row frames (160, 170, ..., 710):
+//!   a lane's x on a row is the mean column of its pixels there (`lane_tusimple_lanenet`).
+//!
+//! Each set is split in order: the first half of its frames (rounded up) is the *design* half
+//! (the camera is auto-calibrated on it, thresholds are fitted on it), the rest the *report*
+//! half.
+//!
+//! # Metric (TuSimple's)
+//! A predicted point is right when it lies within `20 px x width / 1280` of the labelled x,
+//! the threshold divided by the cosine of the lane's angle (its least-squares slope). A
+//! lane's accuracy is the fraction of its labelled points predicted right by the best
+//! predicted lane; a lane is matched at accuracy >= 0.85. Per frame: the mean accuracy over
+//! at most 4 lanes (with 5 labelled lanes the worst is dropped, and one miss forgiven), false
+//! lanes = unmatched predictions over predictions, missed lanes = unmatched labelled lanes
+//! over min(4, labelled). Unlike TuSimple's script, rows where neither side has a point do
+//! not count as right: accuracy is over the labelled points only. Labelled lanes with fewer
+//! than 2 points on the rows scored are left out.
+//!
+//! *Near rows* are the rows in the bottom 55 % of the frame (row >= 0.45 x height): about
+//! 20 m and nearer on TuSimple's camera as auto-calibrated (18-20 m; the distance of that
+//! row is printed beside the table), where the paper's straight-line model applies. *All
+//! rows* are every labelled row.
+
+use super::baseline::{self, BaselineParams};
+use super::{auto_calibrate, default_focal, LaneDetector, LaneParams, Lanes};
+use crate::camera::Camera;
+use crate::{Context, Error, Image, Result};
+use std::path::{Path, PathBuf};
+
+/// The first row of the near field, a fraction of the frame's height.
+pub const NEAR_ROW: f64 = 0.45;
+
+/// A labelled frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LaneFrame {
+    /// The frame's file.
+    pub image: PathBuf,
+    /// The labelled rows, px.
+    pub rows: Vec<u32>,
+    /// Each lane's x on every row, px (negative: absent).
+    pub lanes: Vec<Vec<i32>>,
+}
+
+/// A set of labelled frames of one camera.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LaneSet {
+    /// The set's name (its folder).
+    pub name: String,
+    /// The frames, in the set's order.
+    pub frames: Vec<LaneFrame>,
+}
+
+impl LaneSet {
+    /// Whether frame `i` is in the report half.
+    pub fn is_report(&self, i: usize) -> bool {
+        i >= self.frames.len().div_ceil(2)
+    }
+}
+
+fn io(p: &Path, e: impl std::fmt::Display) -> Error {
+    Error::Io(format!("{}: {e}", p.display()))
+}
+
+/// Loads a TuSimple folder (`label_data.json`) or a LaneNet folder (`gt_instance_image/`).
+pub fn load_set(dir: &Path) -> Result<LaneSet> {
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let frames = if dir.join("label_data.json").is_file() {
+        load_tusimple(dir)?
+    } else if dir.join("gt_instance_image").is_dir() {
+        load_lanenet(dir)?
+    } else {
+        return Err(Error::invalid(
+            "dir",
+            format!(
+                "{}: neither label_data.json nor gt_instance_image/ is there",
+                dir.display()
+            ),
+        ));
+    };
+    if frames.is_empty() {
+        return Err(Error::invalid(
+            "dir",
+            format!("{}: no labelled frame", dir.display()),
+        ));
+    }
+    Ok(LaneSet { name, frames })
+}
+
+/// The frames of a TuSimple `label_data.json`, sorted by file name.
+#[cfg(feature = "eval")]
+pub fn load_tusimple(dir: &Path) -> Result<Vec<LaneFrame>> {
+    let p = dir.join("label_data.json");
+    let text = std::fs::read_to_string(&p).map_err(|e| io(&p, e))?;
+    let mut out = Vec::new();
+    for (n, line) in text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+    {
+        let at = |what: &str| Error::invalid("label_data.json", format!("line {}: {what}", n + 1));
+        let v: serde_json::Value =
+            serde_json::from_str(line).map_err(|e| at(&format!("not JSON ({e})")))?;
+        let raw = v["raw_file"].as_str().ok_or_else(|| at("no raw_file"))?;
+        let rows: Vec<u32> = v["h_samples"]
+            .as_array()
+            .ok_or_else(|| at("no h_samples"))?
+            .iter()
+            .map(|r| {
+                r.as_u64()
+                    .map(|r| r as u32)
+                    .ok_or_else(|| at("a row is not a number"))
+            })
+            .collect::<Result<_>>()?;
+        let lanes: Vec<Vec<i32>> = v["lanes"]
+            .as_array()
+            .ok_or_else(|| at("no lanes"))?
+            .iter()
+            .map(|l| {
+                let xs = l.as_array().ok_or_else(|| at("a lane is not a list"))?;
+                if xs.len() != rows.len() {
+                    return Err(at("a lane's length is not h_samples'"));
+                }
+                xs.iter()
+                    .map(|x| {
+                        x.as_i64()
+                            .map(|x| x as i32)
+                            .ok_or_else(|| at("an x is not a number"))
+                    })
+                    .collect()
+            })
+            .collect::<Result<_>>()?;
+        out.push(LaneFrame {
+            image: dir.join(raw),
+            rows,
+            lanes,
+        });
+    }
+    out.sort_by(|a, b| a.image.cmp(&b.image));
+    Ok(out)
+}
+
+/// Without the `eval` feature there is no JSON reader: TuSimple folders are refused.
+#[cfg(not(feature = "eval"))]
+pub fn load_tusimple(dir: &Path) -> Result<Vec<LaneFrame>> {
+    Err(Error::invalid(
+        "dir",
+        format!("{}: TuSimple JSON needs the `eval` feature", dir.display()),
+    ))
+}
+
+/// The frames of a LaneNet folder, read at TuSimple's 720p rows scaled to the frame.
+pub fn load_lanenet(dir: &Path) -> Result<Vec<LaneFrame>> {
+    let gt_dir = dir.join("gt_instance_image");
+    let mut names: Vec<PathBuf> = std::fs::read_dir(&gt_dir)
+        .map_err(|e| io(&gt_dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "png"))
+        .collect();
+    names.sort();
+    let mut out = Vec::new();
+    for gt_path in names {
+        let image = dir.join("image").join(gt_path.file_name().unwrap());
+        if !image.is_file() {
+            return Err(io(&image, "the frame of this label is missing"));
+        }
+        let gt = Image::<u8>::open(&gt_path)?;
+        let (w, h) = gt.dimensions();
+        let rows: Vec<u32> = (160..=710)
+            .step_by(10)
+            .map(|r| (r as f64 * h as f64 / 720.0).round() as u32)
+            .filter(|&r| r < h)
+            .collect();
+        let mut levels: Vec<u8> = gt.as_slice().iter().copied().filter(|&v| v != 0).collect();
+        levels.sort_unstable();
+        levels.dedup();
+        let lanes = levels
+            .iter()
+            .map(|&lv| {
+                rows.iter()
+                    .map(|&r| {
+                        let xs: Vec<u32> = (0..w).filter(|&x| gt.get(x, r) == Some(lv)).collect();
+                        if xs.is_empty() {
+                            -2
+                        } else {
+                            (xs.iter().sum::<u32>() as f64 / xs.len() as f64).round() as i32
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        out.push(LaneFrame { image, rows, lanes });
+    }
+    Ok(out)
+}
+
+/// The scores of one frame (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FrameScore {
+    /// Mean accuracy over the labelled lanes (at most 4).
+    pub accuracy: f64,
+    /// Unmatched predicted lanes over predicted lanes (0 without predictions).
+    pub false_rate: f64,
+    /// Unmatched labelled lanes over min(4, labelled).
+    pub miss_rate: f64,
+    /// Labelled lanes scored.
+    pub lanes: usize,
+}
+
+/// Scores predicted lanes (x per row of `rows`, negative = absent) against the labelled ones
+/// over the rows where `keep` holds, for a frame `width` px wide.
+pub fn score(
+    pred: &[Vec<i32>],
+    gt: &[Vec<i32>],
+    rows: &[u32],
+    width: u32,
+    keep: impl Fn(u32) -> bool,
+) -> FrameScore {
+    let kept: Vec<usize> = (0..rows.len()).filter(|&i| keep(rows[i])).collect();
+    let valid = |l: &Vec<i32>| kept.iter().filter(|&&i| l[i] >= 0).count();
+    let gt: Vec<&Vec<i32>> = gt.iter().filter(|l| valid(l) >= 2).collect();
+    let pred: Vec<&Vec<i32>> = pred.iter().filter(|l| valid(l) >= 1).collect();
+    if gt.is_empty() {
+        let false_rate = if pred.is_empty() { 0.0 } else { 1.0 };
+        return FrameScore {
+            accuracy: 1.0,
+            false_rate,
+            miss_rate: 0.0,
+            lanes: 0,
+        };
+    }
+    let base = 20.0 * width as f64 / 1280.0;
+    let mut accs = Vec::new();
+    let mut matched = 0usize;
+    let mut missed = 0usize;
+    for g in &gt {
+        // The lane's angle from the least-squares slope of x over y.
+        let pts: Vec<(f64, f64)> = kept
+            .iter()
+            .filter(|&&i| g[i] >= 0)
+            .map(|&i| (rows[i] as f64, g[i] as f64))
+            .collect();
+        let n = pts.len() as f64;
+        let (my, mx) = (
+            pts.iter().map(|p| p.0).sum::<f64>() / n,
+            pts.iter().map(|p| p.1).sum::<f64>() / n,
+        );
+        let (sxy, syy) = pts.iter().fold((0.0, 0.0), |(a, b), p| {
+            (a + (p.0 - my) * (p.1 - mx), b + (p.0 - my).powi(2))
+        });
+        let slope = if syy > 0.0 { sxy / syy } else { 0.0 };
+        let thresh = base / slope.atan().cos();
+        let best = pred
+            .iter()
+            .map(|p| {
+                let right = kept
+                    .iter()
+                    .filter(|&&i| g[i] >= 0 && p[i] >= 0 && ((p[i] - g[i]) as f64).abs() < thresh)
+                    .count();
+                right as f64 / n
+            })
+            .fold(0.0, f64::max);
+        if best < 0.85 {
+            missed += 1;
+        } else {
+            matched += 1;
+        }
+        accs.push(best);
+    }
+    if gt.len() > 4 && missed > 0 {
+        missed -= 1;
+    }
+    let mut sum: f64 = accs.iter().sum();
+    if gt.len() > 4 {
+        sum -= accs.iter().copied().fold(f64::INFINITY, f64::min);
+    }
+    let denom = gt.len().clamp(1, 4) as f64;
+    FrameScore {
+        accuracy: sum / denom,
+        false_rate: if pred.is_empty() {
+            0.0
+        } else {
+            pred.len().saturating_sub(matched) as f64 / pred.len() as f64
+        },
+        miss_rate: missed as f64 / denom,
+        lanes: gt.len(),
+    }
+}
+
+/// Sums of [`FrameScore`]s.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Tally {
+    /// Frames scored.
+    pub frames: usize,
+    /// Labelled lanes scored.
+    pub lanes: usize,
+    /// Sum of the frames' accuracies.
+    pub accuracy: f64,
+    /// Sum of the frames' false-lane rates.
+    pub false_rate: f64,
+    /// Sum of the frames' missed-lane rates.
+    pub miss_rate: f64,
+}
+
+impl Tally {
+    /// Adds a frame.
+    pub fn add(&mut self, s: &FrameScore) {
+        self.frames += 1;
+        self.lanes += s.lanes;
+        self.accuracy += s.accuracy;
+        self.false_rate += s.false_rate;
+        self.miss_rate += s.miss_rate;
+    }
+
+    /// The means over the frames: (accuracy, false lanes, missed lanes).
+    pub fn means(&self) -> (f64, f64, f64) {
+        let n = self.frames.max(1) as f64;
+        (self.accuracy / n, self.false_rate / n, self.miss_rate / n)
+    }
+}
+
+/// The detector's lanes as x per labelled row: every line, from the bottom of the frame up
+/// to 2 % of the height below the horizon, inside the frame.
+pub fn detector_rows(lanes: &Lanes, camera: &Camera, rows: &[u32]) -> Vec<Vec<i32>> {
+    let horizon = camera.horizon_row(camera.intrinsics.cx).unwrap_or(0.0);
+    let top = horizon + 0.02 * camera.height as f64;
+    lanes
+        .lines
+        .iter()
+        .map(|l| {
+            rows.iter()
+                .map(|&r| match l.x_at(r as f64) {
+                    Some(x) if (r as f64) > top && x >= 0.0 && x < camera.width as f64 => {
+                        x.round() as i32
+                    }
+                    _ => -2,
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// The baseline's lanes as x per labelled row.
+pub fn baseline_rows(lines: &[baseline::ImageLine], width: u32, rows: &[u32]) -> Vec<Vec<i32>> {
+    lines
+        .iter()
+        .map(|l| {
+            rows.iter()
+                .map(|&r| {
+                    let x = l.x_at(r as f64);
+                    if (r as f64) >= l.y_top && x >= 0.0 && x < width as f64 {
+                        x.round() as i32
+                    } else {
+                        -2
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// One set's evaluation: its calibrated camera and tallies `[design, report] x [detector,
+/// baseline] x [near rows, all rows]`.
+#[derive(Debug, Clone)]
+pub struct SetReport {
+    /// The set's name.
+    pub name: String,
+    /// The camera auto-calibrated on the design half.
+    pub camera: Camera,
+    /// The ground distance of the first near row under that camera, metres.
+    pub near_row_m: Option<f64>,
+    /// The tallies.
+    pub tallies: [[[Tally; 2]; 2]; 2],
+}
+
+/// A frame's outcome, for drawing and listing.
+pub struct FrameOutcome<'a> {
+    /// The set.
+    pub set: &'a LaneSet,
+    /// The frame's index in the set.
+    pub index: usize,
+    /// The grey frame.
+    pub gray: &'a Image<u8>,
+    /// The colour frame.
+    pub rgb: &'a Image<[u8; 3]>,
+    /// The detector's lanes.
+    pub lanes: &'a Lanes,
+    /// The detector's rows and the baseline's.
+    pub rows: [&'a [Vec<i32>]; 2],
+    /// Scores over all rows: detector, baseline.
+    pub scores: [FrameScore; 2],
+}
+
+/// Evaluates `set` on `ctx`: the camera is auto-calibrated on the design half with focal
+/// length `fx` (default: a 60° field of view), then every frame is scored, the detector's
+/// lanes beside the baseline's. `each` sees every frame's outcome.
+pub fn evaluate(
+    ctx: &Context,
+    set: &LaneSet,
+    params: &LaneParams,
+    fx: Option<f64>,
+    mut each: impl FnMut(&FrameOutcome<'_>) -> Result<()>,
+) -> Result<SetReport> {
+    let mut frames = Vec::new();
+    for f in &set.frames {
+        let rgb = Image::<[u8; 3]>::open_rgb(&f.image)?;
+        let gray = crate::cpu::color::to_gray(&rgb)?;
+        frames.push((rgb, gray));
+    }
+    let design: Vec<&Image<u8>> = frames
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| !set.is_report(*i))
+        .map(|(_, f)| &f.1)
+        .collect();
+    let w = frames[0].1.width();
+    let camera = auto_calibrate(ctx, &design, fx.unwrap_or_else(|| default_focal(w)), params)?;
+    let det = LaneDetector::new(ctx, &camera, *params)?;
+    let bp = BaselineParams::default();
+    let mut tallies = [[[Tally::default(); 2]; 2]; 2];
+    for (i, (f, (rgb, gray))) in set.frames.iter().zip(&frames).enumerate() {
+        let h = gray.height();
+        let lanes = det.detect(gray)?;
+        let pred = detector_rows(&lanes, &camera, &f.rows);
+        let base = baseline_rows(&baseline::detect(gray, &bp)?, gray.width(), &f.rows);
+        let half = set.is_report(i) as usize;
+        let near = |r: u32| r as f64 >= NEAR_ROW * h as f64;
+        let mut scores = [FrameScore::default(); 2];
+        for (m, p) in [&pred, &base].into_iter().enumerate() {
+            tallies[half][m][0].add(&score(p, &f.lanes, &f.rows, gray.width(), near));
+            scores[m] = score(p, &f.lanes, &f.rows, gray.width(), |_| true);
+            tallies[half][m][1].add(&scores[m]);
+        }
+        each(&FrameOutcome {
+            set,
+            index: i,
+            gray,
+            rgb,
+            lanes: &lanes,
+            rows: [&pred, &base],
+            scores,
+        })?;
+    }
+    let near_v = NEAR_ROW * camera.height as f64;
+    let near_row_m = camera
+        .pixel_to_ground(glam::DVec2::new(camera.intrinsics.cx, near_v))
+        .map(|g| g.y);
+    Ok(SetReport {
+        name: set.name.clone(),
+        camera,
+        near_row_m,
+        tallies,
+    })
+}
+
+/// The markdown table of reports: a row per set, half, method and row range.
+pub fn table(reports: &[SetReport]) -> String {
+    let mut s = String::from(
+        "| set | half | method | rows | frames | lanes | accuracy | false lanes | missed lanes |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in reports {
+        for (h, half) in ["design", "report"].iter().enumerate() {
+            for (m, method) in ["detector", "baseline"].iter().enumerate() {
+                for (k, rows) in ["near", "all"].iter().enumerate() {
+                    let t = &r.tallies[h][m][k];
+                    if t.frames == 0 {
+                        continue;
+                    }
+                    let (a, f, x) = t.means();
+                    s += &format!(
+                        "| {} | {half} | {method} | {rows} | {} | {} | {:.1} % | {:.1} % | {:.1} % |\n",
+                        r.name,
+                        t.frames,
+                        t.lanes,
+                        100.0 * a,
+                        100.0 * f,
+                        100.0 * x
+                    );
+                }
+            }
+        }
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tusimple_score_counts_points_within_the_threshold() {
+        let rows: Vec<u32> = (0..10).map(|r| 100 + 10 * r).collect();
+        let gt = vec![vec![100; 10], vec![300; 10]];
+        // Exact on lane 0, 30 px off on lane 1 (threshold 20 px at 1280), one spurious.
+        let pred = vec![vec![100; 10], vec![330; 10], vec![600; 10]];
+        let s = score(&pred, &gt, &rows, 1280, |_| true);
+        assert_eq!(s.lanes, 2);
+        assert!((s.accuracy - 0.5).abs() < 1e-12, "{s:?}");
+        assert!((s.false_rate - 2.0 / 3.0).abs() < 1e-12);
+        assert!((s.miss_rate - 0.5).abs() < 1e-12);
+        // Half the rows kept; 19 px off still counts; at 640 px the threshold halves.
+        let near = score(&[vec![119; 10]], &gt[..1], &rows, 1280, |r| r >= 150);
+        assert_eq!(near.accuracy, 1.0);
+        let small = score(&[vec![115; 10]], &gt[..1], &rows, 640, |_| true);
+        assert_eq!(small.accuracy, 0.0);
+        // Missing points are wrong; an empty label scores nothing.
+        let mut gaps = vec![100; 10];
+        gaps[..5].fill(-2);
+        let s = score(&[gaps], &gt[..1], &rows, 1280, |_| true);
+        assert!((s.accuracy - 0.5).abs() < 1e-12);
+        let s = score(&[], &[vec![-2; 10]], &rows, 1280, |_| true);
+        assert_eq!(s.lanes, 0);
+    }
+
+    #[test]
+    fn five_lanes_drop_the_worst() {
+        let rows: Vec<u32> = (0..4).map(|r| 10 * r).collect();
+        let gt: Vec<Vec<i32>> = (0..5).map(|k| vec![100 * k + 50; 4]).collect();
+        let pred: Vec<Vec<i32>> = gt[..4].to_vec();
+        let s = score(&pred, &gt, &rows, 1280, |_| true);
+        assert_eq!(s.accuracy, 1.0);
+        assert_eq!(s.miss_rate, 0.0);
+    }
+}

@@ -1,0 +1,421 @@
+//! IVVI lanes (seed 002, section 3.1): lane lines found in a bird's-eye view of the road.
+//!
+//! One submission a frame: the grey frame is remapped to a bird's-eye view of the near field
+//! (the remap family), smoothed (5x5 Gaussian), differentiated along x (3x3 Sobel), and the
+//! `lane_marks` family keeps the dark–bright–dark bands 8-35 cm wide; a Hough transform of
+//! the mark image restricted to near-vertical lines (the paper's straight-line model of the
+//! near field) gives the peaks. On the host, peaks closer than `merge_m` to a stronger one at
+//! both ends of the view are dropped, and the ego lane is the pair of lines nearest the
+//! camera on each side whose spacing is a plausible lane width.
+//!
+//! Parameters the paper leaves open, chosen here (and measured in `vv lanes eval`): the view
+//! spans 8 m either side, 6 to 36 m ahead at 5 cm a pixel; a border is a Sobel response of
+//! at least 40 (a 10-grey-level step); a line needs `min_votes` mark pixels; lines lean at
+//! most 12° from the driving direction.
+//!
+//! Without a calibrated camera, [`auto_calibrate`] estimates pitch and yaw from the vanishing
+//! point of the ego lane's lines in a few frames of straight road, and the height from a lane
+//! width prior (3.66 m, US highways), as the paper's auto-calibration refines the extrinsics.
+//!
+//! Not built yet (see issue 21): line types from the power spectrum, road type, departure
+//! warning, tracking, the synthetic rig.
+
+pub mod baseline;
+pub mod eval;
+
+use crate::camera::{Camera, Intrinsics, Pose};
+use crate::hough::{HoughParams, Line};
+use crate::lane_marks::MarkParams;
+use crate::remap::{BirdseyeRegion, DeviceMap};
+use crate::{Border, Context, Error, Image, Result};
+use glam::{DVec2, DVec3};
+
+/// Parameters of [`LaneDetector`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LaneParams {
+    /// Half-width of the bird's-eye view, metres either side of the camera.
+    pub half_width_m: f64,
+    /// Near edge of the view, metres ahead.
+    pub near_m: f64,
+    /// Far edge of the view, metres ahead.
+    pub far_m: f64,
+    /// Ground size of a bird's-eye pixel, metres.
+    pub m_per_px: f64,
+    /// Least Sobel response of a mark's border.
+    pub mark_threshold: i32,
+    /// Fewest mark pixels on a line (Hough votes).
+    pub min_votes: u32,
+    /// Largest angle of a line from the driving direction, degrees.
+    pub max_angle_deg: f64,
+    /// Lines closer than this to a stronger one at both ends of the view are dropped, m.
+    pub merge_m: f64,
+    /// Plausible lane widths, metres.
+    pub lane_width_m: (f64, f64),
+    /// Most lines reported.
+    pub max_lines: usize,
+}
+
+impl Default for LaneParams {
+    fn default() -> Self {
+        LaneParams {
+            half_width_m: 8.0,
+            near_m: 6.0,
+            far_m: 36.0,
+            m_per_px: 0.05,
+            mark_threshold: 40,
+            min_votes: 80,
+            max_angle_deg: 4.0,
+            merge_m: 0.6,
+            lane_width_m: (2.5, 4.5),
+            max_lines: 5,
+        }
+    }
+}
+
+/// A lane line: a straight ground line over the near field.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LaneLine {
+    /// The ground point at the view's near edge `(X, Y)`, metres (X right, Y ahead).
+    pub near: DVec2,
+    /// The ground point at the view's far edge, metres.
+    pub far: DVec2,
+    /// Mark pixels on the line (Hough votes).
+    pub votes: u32,
+    /// The line in the frame, `a u + b v + c = 0` (normalised), px.
+    pub image: DVec3,
+}
+
+impl LaneLine {
+    /// The frame column of the line at row `v`, px (`None` for a horizontal image line).
+    pub fn x_at(&self, v: f64) -> Option<f64> {
+        let l = self.image;
+        (l.x.abs() > 1e-12).then(|| -(l.y * v + l.z) / l.x)
+    }
+}
+
+/// What [`LaneDetector::detect`] finds in a frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Lanes {
+    /// The lines, left to right by their near end.
+    pub lines: Vec<LaneLine>,
+    /// The ego lane: indices of its left and right line in `lines`.
+    pub ego: Option<(usize, usize)>,
+    /// The ego lane's width at the near edge, metres.
+    pub width_m: Option<f64>,
+    /// The camera's lateral offset from the ego lane's centre, metres (positive: right of it).
+    pub offset_m: Option<f64>,
+    /// Where the ego lane's lines meet in the frame, px.
+    pub vanishing_point: Option<DVec2>,
+    /// The camera pitch that puts the horizon through the vanishing point, degrees.
+    pub pitch_deg: Option<f64>,
+}
+
+/// The lane detector of one camera: the bird's-eye map is built and uploaded once.
+pub struct LaneDetector<'c> {
+    ctx: &'c Context,
+    camera: Camera,
+    params: LaneParams,
+    region: BirdseyeRegion,
+    map: DeviceMap,
+    marks: MarkParams,
+    hough: HoughParams,
+}
+
+impl<'c> LaneDetector<'c> {
+    /// A detector for frames of `camera` on `ctx`. Errors: parameters out of range (named),
+    /// or a camera that does not see the view's ground.
+    pub fn new(ctx: &'c Context, camera: &Camera, params: LaneParams) -> Result<Self> {
+        let p = params;
+        for (arg, v) in [
+            ("half_width_m", p.half_width_m),
+            ("near_m", p.near_m),
+            ("far_m", p.far_m),
+            ("m_per_px", p.m_per_px),
+            ("max_angle_deg", p.max_angle_deg),
+            ("merge_m", p.merge_m),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::invalid(arg, format!("{v} must be finite and > 0")));
+            }
+        }
+        if p.far_m <= p.near_m {
+            return Err(Error::invalid("far_m", "must be beyond near_m"));
+        }
+        let (lo, hi) = p.lane_width_m;
+        if !(lo.is_finite() && hi.is_finite() && 0.0 < lo && lo < hi) {
+            return Err(Error::invalid("lane_width_m", "needs 0 < min < max"));
+        }
+        if p.max_lines == 0 {
+            return Err(Error::invalid("max_lines", "must be >= 1"));
+        }
+        camera.validate()?;
+        let region = BirdseyeRegion {
+            x_min: -p.half_width_m,
+            x_max: p.half_width_m,
+            y_min: p.near_m,
+            y_max: p.far_m,
+            m_per_px: p.m_per_px,
+        };
+        let map = crate::remap::birdseye_map(camera, &region)?;
+        let mut rec = ctx.recorder();
+        let dmap = rec.upload_map(&map)?;
+        rec.submit()?;
+        let marks = MarkParams::for_scale(p.m_per_px, p.mark_threshold)?;
+        let a = p.max_angle_deg.to_radians();
+        let hough = HoughParams {
+            rho_step: 1.0,
+            theta_step: 0.5f64.to_radians(),
+            theta_min: -a,
+            theta_max: a,
+            threshold: p.min_votes.max(1),
+            max_lines: 4 * p.max_lines,
+            nms_radius: 2,
+        };
+        Ok(LaneDetector {
+            ctx,
+            camera: *camera,
+            params: p,
+            region,
+            map: dmap,
+            marks,
+            hough,
+        })
+    }
+
+    /// The camera.
+    pub fn camera(&self) -> &Camera {
+        &self.camera
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &LaneParams {
+        &self.params
+    }
+
+    /// The bird's-eye view and its mark image of a grey frame (for drawing and tests), in one
+    /// submission.
+    pub fn views(&self, frame: &Image<u8>) -> Result<(Image<u8>, Image<u8>)> {
+        self.check(frame)?;
+        let mut rec = self.ctx.recorder();
+        let i = rec.upload(frame)?;
+        let bird = rec.birdseye(&i, &self.map)?;
+        let marks = self.record_marks(&mut rec, &bird)?;
+        let (rb, rm) = (rec.readback::<u8>(&bird)?, rec.readback::<u8>(&marks)?);
+        rec.submit()?;
+        Ok((rb.wait()?, rm.wait()?))
+    }
+
+    fn check(&self, frame: &Image<u8>) -> Result<()> {
+        crate::image::ensure_same_size(
+            "frame",
+            frame.dimensions(),
+            "the camera",
+            (self.camera.width, self.camera.height),
+        )
+    }
+
+    fn record_marks(
+        &self,
+        rec: &mut crate::Recorder<'_>,
+        bird: &crate::DeviceImage,
+    ) -> Result<crate::DeviceImage> {
+        let smooth = rec.gaussian_blur(bird, 5, 0.0)?;
+        let gx = rec.sobel(&smooth, 1, 0, 3, Border::Replicate)?;
+        rec.lane_marks(&gx, &self.marks)
+    }
+
+    /// The lane lines of a grey frame of the camera's size.
+    pub fn detect(&self, frame: &Image<u8>) -> Result<Lanes> {
+        self.check(frame)?;
+        let mut rec = self.ctx.recorder();
+        let i = rec.upload(frame)?;
+        let bird = rec.birdseye(&i, &self.map)?;
+        let marks = self.record_marks(&mut rec, &bird)?;
+        let pending = rec.hough_lines(&marks, &self.hough, None)?;
+        rec.submit()?;
+        let peaks = pending.wait()?;
+        Ok(self.lanes_of(&peaks))
+    }
+
+    /// The ground points of a bird's-eye Hough line at the view's near and far edges.
+    fn ground_ends(&self, l: &Line) -> (DVec2, DVec2) {
+        let r = &self.region;
+        let (c, s) = (l.theta.cos(), l.theta.sin());
+        let end = |y_m: f64| {
+            // The bird's-eye row of ground Y, then x on the line (rows are pixel centres).
+            let y = (r.y_max - y_m) / r.m_per_px - 0.5;
+            let x = (l.rho - y * s) / c;
+            DVec2::new(r.x_min + (x + 0.5) * r.m_per_px, y_m)
+        };
+        (end(r.y_min), end(r.y_max))
+    }
+
+    fn lanes_of(&self, peaks: &[Line]) -> Lanes {
+        let p = &self.params;
+        let mut kept: Vec<LaneLine> = Vec::new();
+        for l in peaks {
+            let (near, far) = self.ground_ends(l);
+            if kept.iter().any(|k| {
+                (k.near.x - near.x).abs() < p.merge_m && (k.far.x - far.x).abs() < p.merge_m
+            }) {
+                continue;
+            }
+            let (Some(a), Some(b)) = (
+                self.camera.ground_to_pixel(near),
+                self.camera.ground_to_pixel(far),
+            ) else {
+                continue;
+            };
+            let line = DVec3::new(a.x, a.y, 1.0).cross(DVec3::new(b.x, b.y, 1.0));
+            let n = (line.x * line.x + line.y * line.y).sqrt();
+            if n < 1e-12 {
+                continue;
+            }
+            kept.push(LaneLine {
+                near,
+                far,
+                votes: l.votes,
+                image: line / n,
+            });
+            if kept.len() == p.max_lines {
+                break;
+            }
+        }
+        kept.sort_by(|a, b| a.near.x.total_cmp(&b.near.x));
+        let left = kept.iter().rposition(|l| l.near.x < 0.0);
+        let right = kept.iter().position(|l| l.near.x >= 0.0);
+        let ego = match (left, right) {
+            (Some(a), Some(b)) => {
+                let w = kept[b].near.x - kept[a].near.x;
+                (p.lane_width_m.0..=p.lane_width_m.1)
+                    .contains(&w)
+                    .then_some((a, b))
+            }
+            _ => None,
+        };
+        let width_m = ego.map(|(a, b)| kept[b].near.x - kept[a].near.x);
+        let offset_m = ego.map(|(a, b)| -(kept[a].near.x + kept[b].near.x) / 2.0);
+        let vanishing_point = ego.and_then(|(a, b)| {
+            let v = kept[a].image.cross(kept[b].image);
+            (v.z.abs() > 1e-12).then(|| DVec2::new(v.x / v.z, v.y / v.z))
+        });
+        let pitch_deg = vanishing_point
+            .map(|vp| Camera::pitch_from_vanishing_row(&self.camera.intrinsics, vp.y).to_degrees());
+        Lanes {
+            lines: kept,
+            ego,
+            width_m,
+            offset_m,
+            vanishing_point,
+            pitch_deg,
+        }
+    }
+}
+
+/// The focal length (px) of a `width`-px frame with a 60° horizontal field of view, the
+/// default when a camera's is unknown.
+pub fn default_focal(width: u32) -> f64 {
+    width as f64 / 2.0 / 30f64.to_radians().tan()
+}
+
+/// The lane width prior of [`auto_calibrate`], metres (12 ft, US highways).
+pub const LANE_WIDTH_PRIOR_M: f64 = 3.66;
+
+/// Estimates a camera for `frames` (grey, all one size, straight road) with focal length
+/// `fx` px and the principal point at the centre: pitch and yaw from the median vanishing
+/// point of the baseline's two lines, then the height that makes the median ego-lane width
+/// [`LANE_WIDTH_PRIOR_M`] (starting from 1.5 m). Deterministic. Errors: no frame, frames of
+/// several sizes, or no frame with two lane lines (an error, not a wrong camera).
+pub fn auto_calibrate(
+    ctx: &Context,
+    frames: &[&Image<u8>],
+    fx: f64,
+    params: &LaneParams,
+) -> Result<Camera> {
+    let first = frames
+        .first()
+        .ok_or_else(|| Error::invalid("frames", "no frame to calibrate on"))?;
+    if !(fx.is_finite() && fx > 0.0) {
+        return Err(Error::invalid("fx", "must be finite and > 0"));
+    }
+    let (w, h) = first.dimensions();
+    let mut us = Vec::new();
+    let mut vs = Vec::new();
+    for f in frames {
+        crate::image::ensure_same_size("frames", f.dimensions(), "the first frame", (w, h))?;
+        let lines = baseline::detect(f, &baseline::BaselineParams::default())?;
+        if let [l, r] = lines[..] {
+            // x = m y + b on both: the rows where they meet.
+            if (l.m - r.m).abs() > 1e-6 {
+                let v = (r.b - l.b) / (l.m - r.m);
+                let u = l.x_at(v);
+                if v.is_finite() && u.is_finite() && (0.0..h as f64).contains(&v) {
+                    us.push(u);
+                    vs.push(v);
+                }
+            }
+        }
+    }
+    if us.is_empty() {
+        return Err(Error::invalid(
+            "frames",
+            "no frame shows the two lines of a straight lane: cannot calibrate",
+        ));
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (u, v) = (median(&mut us), median(&mut vs));
+    let intrinsics = Intrinsics {
+        fx,
+        fy: fx,
+        cx: w as f64 / 2.0 - 0.5,
+        cy: h as f64 / 2.0 - 0.5,
+        distortion: Default::default(),
+    };
+    let mut camera = Camera {
+        width: w,
+        height: h,
+        intrinsics,
+        pose: Pose {
+            height: 1.5,
+            pitch: Camera::pitch_from_vanishing_row(&intrinsics, v),
+            ..Default::default()
+        },
+    };
+    // The yaw that puts the vanishing point of the driving direction at column u
+    // (bisection; the column is monotonic in the yaw, its direction read off first).
+    let col = |cam: &mut Camera, yaw: f64| {
+        cam.pose.yaw = yaw;
+        cam.vanishing_point(DVec2::new(0.0, 1.0))
+            .map_or(f64::NAN, |p| p.x)
+    };
+    let rising = col(&mut camera, 0.1) > col(&mut camera, -0.1);
+    let (mut lo, mut hi) = (-0.5f64, 0.5f64);
+    for _ in 0..60 {
+        let mid = (lo + hi) / 2.0;
+        if (col(&mut camera, mid) < u) == rising {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    camera.pose.yaw = (lo + hi) / 2.0;
+    // The height: ground distances scale with it, so the median width gives it directly.
+    let det = LaneDetector::new(ctx, &camera, *params)?;
+    let mut widths = Vec::new();
+    for f in frames {
+        // The nearest line on each side, whatever their spacing (the height is not known).
+        let lines = det.detect(f)?.lines;
+        let left = lines.iter().rev().find(|l| l.near.x < 0.0);
+        let right = lines.iter().find(|l| l.near.x >= 0.0);
+        if let (Some(a), Some(b)) = (left, right) {
+            widths.push(b.near.x - a.near.x);
+        }
+    }
+    if !widths.is_empty() {
+        camera.pose.height *= LANE_WIDTH_PRIOR_M / median(&mut widths);
+    }
+    Ok(camera)
+}

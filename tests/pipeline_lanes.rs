@@ -1,0 +1,189 @@
+//! Lanes pipeline: TuSimple accuracy on the report halves of the shared sets beside the
+//! baseline (floors just under what is reached), the same lines on every backend, bad input.
+
+mod common;
+
+use common::*;
+use vehicle_vision::camera::{Camera, Intrinsics, Pose};
+use vehicle_vision::pipelines::lanes::eval::{evaluate, load_set};
+use vehicle_vision::pipelines::lanes::{auto_calibrate, default_focal, LaneDetector, LaneParams};
+use vehicle_vision::{Context, Error, Image};
+
+/// Report-half near-row accuracy of the detector and the baseline on one set.
+fn report_accuracy(set_dir: &str) -> Option<((f64, f64), (f64, f64))> {
+    let dir = require_data("pipeline_lanes::tusimple")?.join(set_dir);
+    let set = load_set(&dir).unwrap();
+    let r = evaluate(&Context::cpu(), &set, &LaneParams::default(), None, |_| {
+        Ok(())
+    })
+    .unwrap();
+    let det = r.tallies[1][0][0].means();
+    let base = r.tallies[1][1][0].means();
+    eprintln!("{set_dir}: report near detector {det:?}, baseline {base:?}");
+    Some(((det.0, det.1), (base.0, base.1)))
+}
+
+#[test]
+fn tusimple_report_halves_beat_the_baseline() {
+    // Measured: sample 65.7 % (baseline 30.6 %), LaneNet 68.9 % (baseline 47.2 %).
+    for (set, floor) in [
+        ("lane_tusimple_sample", 0.60),
+        ("lane_tusimple_lanenet", 0.62),
+    ] {
+        let Some(((acc, false_rate), (base_acc, _))) = report_accuracy(set) else {
+            return;
+        };
+        assert!(acc >= floor, "{set}: accuracy {acc:.3} < {floor}");
+        assert!(
+            acc > base_acc,
+            "{set}: {acc:.3} not above the baseline's {base_acc:.3}"
+        );
+        assert!(false_rate <= 0.6, "{set}: false lanes {false_rate:.3}");
+    }
+}
+
+fn calibrated(dir: &std::path::Path) -> (Camera, Vec<Image<u8>>) {
+    let set = load_set(dir).unwrap();
+    let grays: Vec<Image<u8>> = set
+        .frames
+        .iter()
+        .map(|f| vehicle_vision::cpu::color::to_gray(&Image::open_rgb(&f.image).unwrap()).unwrap())
+        .collect();
+    let design: Vec<&Image<u8>> = (0..grays.len())
+        .filter(|&i| !set.is_report(i))
+        .map(|i| &grays[i])
+        .collect();
+    let cam = auto_calibrate(
+        &Context::cpu(),
+        &design,
+        default_focal(grays[0].width()),
+        &LaneParams::default(),
+    )
+    .unwrap();
+    (cam, grays)
+}
+
+#[test]
+fn the_same_lines_on_every_backend() {
+    let Some(data) = require_data("pipeline_lanes::backends") else {
+        return;
+    };
+    let (cam, grays) = calibrated(&data.join("lane_tusimple_sample"));
+    // A plausible calibration: looking a few degrees down, a car's camera height.
+    assert!(
+        (2.0..12.0).contains(&cam.pose.pitch.to_degrees()),
+        "{cam:?}"
+    );
+    assert!((1.0..2.5).contains(&cam.pose.height), "{cam:?}");
+    let p = LaneParams::default();
+    let cpu_ctx = Context::cpu();
+    let want: Vec<_> = {
+        let det = LaneDetector::new(&cpu_ctx, &cam, p).unwrap();
+        grays
+            .iter()
+            .step_by(3)
+            .map(|g| det.detect(g).unwrap())
+            .collect()
+    };
+    assert!(want.iter().any(|l| l.ego.is_some()));
+    for ctx in gpu_contexts() {
+        let det = LaneDetector::new(ctx, &cam, p).unwrap();
+        for (g, w) in grays.iter().step_by(3).zip(&want) {
+            assert_eq!(&det.detect(g).unwrap(), w, "{}", ctx.adapter_info());
+        }
+    }
+}
+
+fn level_camera(w: u32, h: u32, pitch_deg: f64) -> Camera {
+    Camera {
+        width: w,
+        height: h,
+        intrinsics: Intrinsics {
+            fx: default_focal(w),
+            fy: default_focal(w),
+            cx: w as f64 / 2.0,
+            cy: h as f64 / 2.0,
+            distortion: Default::default(),
+        },
+        pose: Pose {
+            height: 1.5,
+            pitch: pitch_deg.to_radians(),
+            ..Default::default()
+        },
+    }
+}
+
+#[test]
+fn bad_input_is_named() {
+    let ctx = Context::cpu();
+    let cam = level_camera(320, 180, 6.0);
+    let ok = LaneParams::default();
+    for (bad, arg) in [
+        (
+            LaneParams {
+                m_per_px: 0.0,
+                ..ok
+            },
+            "m_per_px",
+        ),
+        (LaneParams { far_m: 3.0, ..ok }, "far_m"),
+        (
+            LaneParams {
+                near_m: f64::NAN,
+                ..ok
+            },
+            "near_m",
+        ),
+        (
+            LaneParams {
+                lane_width_m: (4.0, 3.0),
+                ..ok
+            },
+            "lane_width_m",
+        ),
+        (LaneParams { max_lines: 0, ..ok }, "max_lines"),
+    ] {
+        assert!(
+            matches!(LaneDetector::new(&ctx, &cam, bad), Err(Error::InvalidInput { arg: a, .. }) if a == arg),
+            "{arg}"
+        );
+    }
+    // A frame of another size than the camera's.
+    let det = LaneDetector::new(&ctx, &cam, ok).unwrap();
+    assert!(matches!(
+        det.detect(&Image::filled(100, 50, 0).unwrap()),
+        Err(Error::InvalidInput { arg: "frame", .. })
+    ));
+    // A flat grey road: no line, no lane, no error.
+    let flat = det.detect(&Image::filled(320, 180, 120).unwrap()).unwrap();
+    assert!(flat.lines.is_empty() && flat.ego.is_none());
+    // A camera looking above the horizon sees no ground: refused.
+    assert!(LaneDetector::new(&ctx, &level_camera(320, 180, -30.0), ok).is_err());
+    // Auto-calibration: no frames, frames of two sizes, frames without lines.
+    let a = Image::filled(320, 180, 120).unwrap();
+    let b = Image::filled(160, 90, 120).unwrap();
+    assert!(matches!(
+        auto_calibrate(&ctx, &[], 300.0, &ok),
+        Err(Error::InvalidInput { arg: "frames", .. })
+    ));
+    assert!(auto_calibrate(&ctx, &[&a, &b], 300.0, &ok).is_err());
+    assert!(matches!(
+        auto_calibrate(&ctx, &[&a], 300.0, &ok),
+        Err(Error::InvalidInput { arg: "frames", .. })
+    ));
+    assert!(matches!(
+        auto_calibrate(&ctx, &[&a], f64::NAN, &ok),
+        Err(Error::InvalidInput { arg: "fx", .. })
+    ));
+    // Label folders: neither format, and a malformed JSON line named by its number.
+    let dir = std::env::temp_dir().join(format!("vv-lanes-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    assert!(load_set(&dir).is_err());
+    std::fs::write(
+        dir.join("label_data.json"),
+        "{\"raw_file\": \"a.jpg\", \"h_samples\": [1, 2], \"lanes\": [[1, 2]]}\n{\"lanes\": 3}\n",
+    )
+    .unwrap();
+    let e = load_set(&dir).unwrap_err().to_string();
+    assert!(e.contains("line 2"), "{e}");
+}
