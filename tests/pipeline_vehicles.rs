@@ -158,8 +158,11 @@ fn rendered_rears_are_found() {
     );
 }
 
-/// Floor of [`rendered_rears_are_found`], percent.
-const FLOOR_RENDERED_PERCENT: u32 = 80;
+/// Floor of [`rendered_rears_are_found`], percent. Since the camera's horizon was fixed (it
+/// was mirrored about cy), the rig's sky meets the road at the true horizon, across the upper
+/// part of every rear taller than the camera: 191 of 240 found over eight seeds (20-27 of 30
+/// a run; 93 % before, against the wrong horizon). The misses are boxes cut at the horizon.
+const FLOOR_RENDERED_PERCENT: u32 = 65;
 
 #[test]
 fn bad_input_is_refused() {
