@@ -6,10 +6,8 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use std::time::Duration;
-use vehicle_vision::pipelines::lanes::eval::load_set;
-use vehicle_vision::pipelines::lanes::{
-    auto_calibrate, baseline, default_focal, LaneDetector, LaneParams,
-};
+use vehicle_vision::pipelines::lanes::eval::{design_camera, grey_frames, load_set};
+use vehicle_vision::pipelines::lanes::{baseline, LaneDetector, LaneParams};
 use vehicle_vision::{Context, Image};
 
 mod common;
@@ -22,23 +20,10 @@ fn lanes(c: &mut Criterion) {
         eprintln!("pipeline_lanes: no LaneNet frames under {}", data.display());
         return;
     };
-    let grays: Vec<Image<u8>> = set
-        .frames
-        .iter()
-        .map(|f| vehicle_vision::cpu::color::to_gray(&Image::open_rgb(&f.image).unwrap()).unwrap())
-        .collect();
-    let design: Vec<&Image<u8>> = (0..grays.len())
-        .filter(|&i| !set.is_report(i))
-        .map(|i| &grays[i])
-        .collect();
+    let grays = grey_frames(&set).unwrap();
+    let refs: Vec<&Image<u8>> = grays.iter().collect();
     let p = LaneParams::default();
-    let cam = auto_calibrate(
-        &Context::cpu(),
-        &design,
-        default_focal(grays[0].width()),
-        &p,
-    )
-    .unwrap();
+    let cam = design_camera(&Context::cpu(), &set, &refs, None, &p).unwrap();
     let frame = &grays[grays.len() - 1];
     let mut g = c.benchmark_group(format!(
         "lanes/TuSimple frame {}x{}",

@@ -2,8 +2,8 @@
 //! folder, with the camera auto-calibrated on its design half (as `vv lanes eval` does):
 //! `cargo run --release --example lanes_views -- DIR OUT`.
 
-use vehicle_vision::pipelines::lanes::eval::load_set;
-use vehicle_vision::pipelines::lanes::{auto_calibrate, default_focal, LaneDetector, LaneParams};
+use vehicle_vision::pipelines::lanes::eval::{design_camera, grey_frames, load_set};
+use vehicle_vision::pipelines::lanes::{LaneDetector, LaneParams};
 use vehicle_vision::{Context, Image};
 
 fn main() -> vehicle_vision::Result<()> {
@@ -18,17 +18,10 @@ fn main() -> vehicle_vision::Result<()> {
     std::fs::create_dir_all(&out).map_err(|e| vehicle_vision::Error::Io(e.to_string()))?;
     let ctx = Context::cpu();
     let set = load_set(&dir)?;
-    let grays = set
-        .frames
-        .iter()
-        .map(|f| vehicle_vision::cpu::color::to_gray(&Image::open_rgb(&f.image)?))
-        .collect::<vehicle_vision::Result<Vec<_>>>()?;
-    let design: Vec<&Image<u8>> = (0..grays.len())
-        .filter(|&i| !set.is_report(i))
-        .map(|i| &grays[i])
-        .collect();
+    let grays = grey_frames(&set)?;
+    let refs: Vec<&Image<u8>> = grays.iter().collect();
     let p = LaneParams::default();
-    let cam = auto_calibrate(&ctx, &design, default_focal(grays[0].width()), &p)?;
+    let cam = design_camera(&ctx, &set, &refs, None, &p)?;
     println!("{:?}", cam.pose);
     let det = LaneDetector::new(&ctx, &cam, p)?;
     for (i, g) in grays.iter().enumerate() {

@@ -5,7 +5,7 @@ mod common;
 
 use common::*;
 use vehicle_vision::camera::{Camera, Intrinsics, Pose};
-use vehicle_vision::pipelines::lanes::eval::{evaluate, load_set};
+use vehicle_vision::pipelines::lanes::eval::{design_camera, evaluate, grey_frames, load_set};
 use vehicle_vision::pipelines::lanes::{auto_calibrate, default_focal, LaneDetector, LaneParams};
 use vehicle_vision::{Context, Error, Image};
 
@@ -44,22 +44,9 @@ fn tusimple_report_halves_beat_the_baseline() {
 
 fn calibrated(dir: &std::path::Path) -> (Camera, Vec<Image<u8>>) {
     let set = load_set(dir).unwrap();
-    let grays: Vec<Image<u8>> = set
-        .frames
-        .iter()
-        .map(|f| vehicle_vision::cpu::color::to_gray(&Image::open_rgb(&f.image).unwrap()).unwrap())
-        .collect();
-    let design: Vec<&Image<u8>> = (0..grays.len())
-        .filter(|&i| !set.is_report(i))
-        .map(|i| &grays[i])
-        .collect();
-    let cam = auto_calibrate(
-        &Context::cpu(),
-        &design,
-        default_focal(grays[0].width()),
-        &LaneParams::default(),
-    )
-    .unwrap();
+    let grays = grey_frames(&set).unwrap();
+    let refs: Vec<&Image<u8>> = grays.iter().collect();
+    let cam = design_camera(&Context::cpu(), &set, &refs, None, &LaneParams::default()).unwrap();
     (cam, grays)
 }
 

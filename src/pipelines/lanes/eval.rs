@@ -400,6 +400,36 @@ pub struct FrameOutcome<'a> {
     pub scores: [FrameScore; 2],
 }
 
+/// The frames of `set` in grey (colour converted as cv2 BGR2GRAY).
+pub fn grey_frames(set: &LaneSet) -> Result<Vec<Image<u8>>> {
+    set.frames
+        .iter()
+        .map(|f| crate::cpu::color::to_gray(&Image::<[u8; 3]>::open_rgb(&f.image)?))
+        .collect()
+}
+
+/// The camera of `set` auto-calibrated on the design half of its grey frames `grays` (in
+/// the set's order) with focal length `fx` (default: a 60° field of view).
+pub fn design_camera(
+    ctx: &Context,
+    set: &LaneSet,
+    grays: &[&Image<u8>],
+    fx: Option<f64>,
+    params: &LaneParams,
+) -> Result<Camera> {
+    let design: Vec<&Image<u8>> = grays
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| !set.is_report(*i))
+        .map(|(_, g)| *g)
+        .collect();
+    let w = grays
+        .first()
+        .ok_or_else(|| Error::invalid("grays", "no frame"))?
+        .width();
+    auto_calibrate(ctx, &design, fx.unwrap_or_else(|| default_focal(w)), params)
+}
+
 /// Evaluates `set` on `ctx`: the camera is auto-calibrated on the design half with focal
 /// length `fx` (default: a 60° field of view), then every frame is scored, the detector's
 /// lanes beside the baseline's. `each` sees every frame's outcome.
@@ -416,14 +446,8 @@ pub fn evaluate(
         let gray = crate::cpu::color::to_gray(&rgb)?;
         frames.push((rgb, gray));
     }
-    let design: Vec<&Image<u8>> = frames
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| !set.is_report(*i))
-        .map(|(_, f)| &f.1)
-        .collect();
-    let w = frames[0].1.width();
-    let camera = auto_calibrate(ctx, &design, fx.unwrap_or_else(|| default_focal(w)), params)?;
+    let grays: Vec<&Image<u8>> = frames.iter().map(|f| &f.1).collect();
+    let camera = design_camera(ctx, set, &grays, fx, params)?;
     let det = LaneDetector::new(ctx, &camera, *params)?;
     let bp = BaselineParams::default();
     let mut tallies = [[[Tally::default(); 2]; 2]; 2];
