@@ -84,12 +84,14 @@ impl DetectArgs {
         if let Some(d) = &self.draw {
             std::fs::create_dir_all(d).map_err(|e| Error::Io(format!("{}: {e}", d.display())))?;
         }
+        let bar = progress(frames.len() as u64, "frames");
         for (path, (rgb, gray)) in self.inputs.iter().zip(&frames) {
+            bar.inc(1);
             let lanes = det.detect(gray)?;
-            if self.json {
-                println!("{}", lanes_json(path, &lanes, h));
+            let line = if self.json {
+                lanes_json(path, &lanes, h).to_string()
             } else {
-                println!(
+                format!(
                     "{}: {} lines, ego lane {}",
                     path.display(),
                     lanes.lines.len(),
@@ -97,8 +99,9 @@ impl DetectArgs {
                         (Some(wm), Some(o)) => format!("{wm:.2} m wide, offset {o:+.2} m"),
                         _ => "not found".into(),
                     }
-                );
-            }
+                )
+            };
+            bar.suspend(|| println!("{line}"));
             if let Some(d) = &self.draw {
                 let name = path
                     .file_stem()
@@ -109,6 +112,7 @@ impl DetectArgs {
                 out.save(d.join(format!("{name}.png")))?;
             }
         }
+        bar.finish_and_clear();
         Ok(())
     }
 }

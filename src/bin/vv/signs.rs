@@ -1,7 +1,7 @@
 //! `vv signs detect` and `vv signs db` (and the flags `vv signs eval` shares): the signs
 //! pipeline on frames, and a database from labelled scenes.
 
-use crate::args::{context, BackendArg};
+use crate::args::{context, progress, BackendArg};
 use clap::{Args, Subcommand, ValueEnum};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -192,14 +192,20 @@ impl DbArgs {
             detector: &det,
             per_frame: negatives,
         });
+        // The bar advances as each frame is considered (crops, and mining when asked).
+        let bar = progress(frames.len() as u64, "frames");
         let n = write_database(
             &from_gtsdb,
             &frames,
-            |f| half.admits(f),
+            |f| {
+                bar.inc(1);
+                half.admits(f)
+            },
             miner.as_ref(),
             with.as_deref(),
             &out,
         )?;
+        bar.finish_and_clear();
         println!("{n} entries written to {}", out.display());
         if negatives > 0 {
             let t = Instant::now();
