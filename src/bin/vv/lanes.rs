@@ -193,6 +193,9 @@ pub struct EvalArgs {
     /// Largest angle of a line from the driving direction, degrees (default: the detector's).
     #[arg(long)]
     max_angle: Option<f64>,
+    /// Lane-grid tolerance, metres (0: off; default: the detector's).
+    #[arg(long)]
+    grid: Option<f64>,
     #[command(flatten)]
     backend: BackendArg,
 }
@@ -204,6 +207,7 @@ impl EvalArgs {
             min_votes: self.min_votes.unwrap_or(d.min_votes),
             mark_threshold: self.mark_threshold.unwrap_or(d.mark_threshold),
             max_angle_deg: self.max_angle.unwrap_or(d.max_angle_deg),
+            grid_m: self.grid.unwrap_or(d.grid_m),
             ..d
         }
     }

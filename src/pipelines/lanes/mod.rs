@@ -53,6 +53,13 @@ pub struct LaneParams {
     pub lane_width_m: (f64, f64),
     /// Most lines reported.
     pub max_lines: usize,
+    /// With an ego lane, other lines are kept only within this of a whole number of lane
+    /// widths from its lines, metres (0, the default: every line is kept). Measured on the
+    /// design halves at 0.6 m: accuracy unchanged or 0.7 points lower, false lanes fewer
+    /// (LaneNet 46.7 % to 37.8 %); off, as it did not raise accuracy.
+    pub grid_m: f64,
+    /// ... and only when they lean at most this from the ego lane's lines, degrees.
+    pub grid_deg: f64,
 }
 
 impl Default for LaneParams {
@@ -68,6 +75,8 @@ impl Default for LaneParams {
             merge_m: 0.6,
             lane_width_m: (2.5, 4.5),
             max_lines: 5,
+            grid_m: 0.0,
+            grid_deg: 2.0,
         }
     }
 }
@@ -292,6 +301,41 @@ impl<'c> LaneDetector<'c> {
                     .then_some((a, b))
             }
             _ => None,
+        };
+        // With an ego lane, the other lines must sit on its grid: whole lane widths out
+        // from its lines (within `grid_m`) and parallel to them (within `grid_deg`).
+        let (kept, ego) = match ego {
+            Some((a, b)) if p.grid_m > 0.0 => {
+                let (l, r) = (kept[a], kept[b]);
+                let w = r.near.x - l.near.x;
+                let dir = |x: &LaneLine| (x.far.x - x.near.x).atan2(x.far.y - x.near.y);
+                let ego_dir = (dir(&l) + dir(&r)) / 2.0;
+                let on_grid = |x: &LaneLine| {
+                    let from = if x.near.x < l.near.x {
+                        l.near.x
+                    } else {
+                        r.near.x
+                    };
+                    let k = ((x.near.x - from) / w).round();
+                    k != 0.0
+                        && (x.near.x - from - k * w).abs() <= p.grid_m
+                        && (dir(x) - ego_dir).abs() <= p.grid_deg.to_radians()
+                };
+                let mut out = Vec::new();
+                let mut ego = (0, 0);
+                for (i, x) in kept.iter().enumerate() {
+                    if i == a {
+                        ego.0 = out.len();
+                    } else if i == b {
+                        ego.1 = out.len();
+                    } else if !on_grid(x) {
+                        continue;
+                    }
+                    out.push(*x);
+                }
+                (out, Some(ego))
+            }
+            _ => (kept, ego),
         };
         let width_m = ego.map(|(a, b)| kept[b].near.x - kept[a].near.x);
         let offset_m = ego.map(|(a, b)| -(kept[a].near.x + kept[b].near.x) / 2.0);
