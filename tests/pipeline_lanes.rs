@@ -5,7 +5,10 @@ mod common;
 
 use common::*;
 use vehicle_vision::camera::{Camera, Intrinsics, Pose};
-use vehicle_vision::pipelines::lanes::eval::{design_camera, evaluate, grey_frames, load_set};
+use vehicle_vision::pipelines::lanes::eval::{
+    design_camera, evaluate, evaluate_rig, grey_frames, load_set, RigReport,
+};
+use vehicle_vision::pipelines::lanes::rig;
 use vehicle_vision::pipelines::lanes::{auto_calibrate, default_focal, LaneDetector, LaneParams};
 use vehicle_vision::{Context, Error, Image};
 
@@ -38,7 +41,55 @@ fn tusimple_report_halves_beat_the_baseline() {
             acc > base_acc,
             "{set}: {acc:.3} not above the baseline's {base_acc:.3}"
         );
-        assert!(false_rate <= 0.6, "{set}: false lanes {false_rate:.3}");
+        assert!(false_rate <= 0.45, "{set}: false lanes {false_rate:.3}");
+    }
+}
+
+/// The rig: 30 random scenes (camera pitched ±2° off the detector's nominal pitch). Measured
+/// over 200 scenes of two seeds: 95.2-96.5 % of the lines found, 98.8-99.1 % typed right,
+/// 6-7 false lines, pitch error median 0.006°, offset error median 6 mm.
+#[test]
+fn rig_lines_types_offset_and_pitch() {
+    use rand::Rng;
+    let seed = rng("pipeline_lanes::rig").random();
+    let r = evaluate_rig(&Context::cpu(), 30, seed, &LaneParams::default(), |_, _| ()).unwrap();
+    eprint!("{}", r.text());
+    let found = r.matched as f64 / r.lines as f64;
+    assert!(found >= 0.88, "found {found:.3}");
+    assert!(r.type_accuracy() >= 0.92, "types {:.3}", r.type_accuracy());
+    assert!(r.false_lines <= 6, "{} false lines", r.false_lines);
+    let pitch = RigReport::median(&r.pitch_errors).unwrap();
+    let offset = RigReport::median(&r.offset_errors).unwrap();
+    assert!(pitch <= 0.2, "pitch error {pitch:.3}°");
+    assert!(offset <= 0.1, "offset error {offset:.3} m");
+    assert!(
+        r.pitch_errors.len() >= 24,
+        "{} scenes with a pitch",
+        r.pitch_errors.len()
+    );
+}
+
+#[test]
+fn rig_scenes_give_the_same_lines_and_types_on_every_backend() {
+    use rand::SeedableRng;
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+    for _ in 0..3 {
+        let scene = rig::render(&mut rng, 640, 360).unwrap();
+        let cpu_ctx = Context::cpu();
+        let want = LaneDetector::new(&cpu_ctx, &scene.camera, LaneParams::default())
+            .unwrap()
+            .detect(&scene.image)
+            .unwrap();
+        assert!(!want.lines.is_empty());
+        for ctx in gpu_contexts() {
+            let det = LaneDetector::new(ctx, &scene.camera, LaneParams::default()).unwrap();
+            assert_eq!(
+                det.detect(&scene.image).unwrap(),
+                want,
+                "{}",
+                ctx.adapter_info()
+            );
+        }
     }
 }
 

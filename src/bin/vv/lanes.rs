@@ -133,7 +133,7 @@ fn lanes_json(path: &std::path::Path, lanes: &Lanes, h: u32) -> serde_json::Valu
                 .filter_map(|&v| l.x_at(v).map(|x| [x, v]))
                 .collect();
             serde_json::json!({
-                "points": pts, "side": side, "votes": l.votes,
+                "points": pts, "side": side, "votes": l.votes, "type": l.kind.name(),
                 "ground_near_m": [l.near.x, l.near.y], "ground_far_m": [l.far.x, l.far.y],
             })
         })
@@ -169,8 +169,15 @@ fn draw_lanes(out: &mut Image<[u8; 3]>, lanes: &Lanes, camera: &vehicle_vision::
 #[derive(Args)]
 pub struct EvalArgs {
     /// TuSimple-format folders (label_data.json, or image/ + gt_instance_image/).
-    #[arg(required = true)]
+    #[arg(required_unless_present = "synthetic")]
     dirs: Vec<PathBuf>,
+    /// Instead, render this many rig scenes (1280x720, true camera) and print the line-type
+    /// confusion, the ego-lane offset error and the pitch error.
+    #[arg(long)]
+    synthetic: Option<usize>,
+    /// Seed of the rig.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
     /// Focal length of every folder's camera, px (default: a 60° horizontal field of view).
     #[arg(long = "focal")]
     focal: Option<f64>,
@@ -196,6 +203,13 @@ pub struct EvalArgs {
     /// Lane-grid tolerance, metres (0: off; default: the detector's).
     #[arg(long)]
     grid: Option<f64>,
+    /// Line types: the duty from which a line is solid (default: the detector's).
+    #[arg(long)]
+    solid_duty: Option<f64>,
+    /// Line types: the spectrum peak's least share for a broken line (default: the
+    /// detector's).
+    #[arg(long)]
+    peak_share: Option<f64>,
     #[command(flatten)]
     backend: BackendArg,
 }
@@ -208,12 +222,17 @@ impl EvalArgs {
             mark_threshold: self.mark_threshold.unwrap_or(d.mark_threshold),
             max_angle_deg: self.max_angle.unwrap_or(d.max_angle_deg),
             grid_m: self.grid.unwrap_or(d.grid_m),
+            solid_duty: self.solid_duty.unwrap_or(d.solid_duty),
+            peak_share: self.peak_share.unwrap_or(d.peak_share),
             ..d
         }
     }
 
     pub fn run(self) -> Result<()> {
         let ctx = context(&self.backend)?;
+        if let Some(n) = self.synthetic {
+            return self.run_rig(&ctx, n);
+        }
         let sets = self
             .dirs
             .iter()
@@ -258,6 +277,53 @@ impl EvalArgs {
                 r.near_row_m.map_or("beyond the horizon".into(), |m| format!("{m:.1} m")),
                 ctx.adapter_info()
             );
+        }
+        Ok(())
+    }
+}
+
+impl EvalArgs {
+    fn run_rig(&self, ctx: &vehicle_vision::Context, n: usize) -> Result<()> {
+        if let Some(d) = &self.draw {
+            std::fs::create_dir_all(d).map_err(|e| Error::Io(format!("{}: {e}", d.display())))?;
+        }
+        let bar = progress(n as u64, "scenes");
+        let mut k = 0;
+        let mut err = None;
+        let r = eval::evaluate_rig(ctx, n, self.seed, &self.params(), |scene, lanes| {
+            bar.inc(1);
+            if let Some(d) = &self.draw {
+                let rgb = Image::from_fn(scene.image.width(), scene.image.height(), |x, y| {
+                    let v = scene.image.get(x, y).unwrap();
+                    [v, v, v]
+                });
+                if let Ok(mut out) = rgb {
+                    draw_lanes(&mut out, lanes, &scene.camera);
+                    if let Err(e) = out.save(d.join(format!("rig_{k:03}.png"))) {
+                        err = Some(e);
+                    }
+                }
+            }
+            k += 1;
+        })?;
+        bar.finish_and_clear();
+        if let Some(e) = err {
+            return Err(e);
+        }
+        if self.json {
+            println!(
+                "{}",
+                serde_json::json!({
+                    "scenes": r.scenes, "lines": r.lines, "matched": r.matched,
+                    "false_lines": r.false_lines, "type_accuracy": r.type_accuracy(),
+                    "confusion": r.confusion,
+                    "offset_error_median_m": eval::RigReport::median(&r.offset_errors),
+                    "pitch_error_median_deg": eval::RigReport::median(&r.pitch_errors),
+                })
+            );
+        } else {
+            print!("{}", r.text());
+            println!("rig seed {}, on {}", self.seed, ctx.adapter_info());
         }
         Ok(())
     }

@@ -29,10 +29,14 @@
 //! rows* are every labelled row.
 
 use super::baseline::{self, BaselineParams};
-use super::{auto_calibrate, default_focal, LaneDetector, LaneParams, Lanes};
+use super::{auto_calibrate, default_focal, LaneDetector, LaneParams, Lanes, LineType};
 use crate::camera::Camera;
 use crate::{Context, Error, Image, Result};
 use std::path::{Path, PathBuf};
+
+/// Both evaluations re-run a frame at its vanishing point's pitch when that is this far from
+/// the camera's, degrees.
+pub const REPITCH_DEG: f64 = 0.3;
 
 /// The first row of the near field, a fraction of the frame's height.
 pub const NEAR_ROW: f64 = 0.45;
@@ -453,8 +457,9 @@ pub fn evaluate(
     let mut tallies = [[[Tally::default(); 2]; 2]; 2];
     for (i, (f, (rgb, gray))) in set.frames.iter().zip(&frames).enumerate() {
         let h = gray.height();
-        let lanes = det.detect(gray)?;
-        let pred = detector_rows(&lanes, &camera, &f.rows);
+        // The pitch of each frame from its own vanishing point (as IVVI does).
+        let (lanes, cam) = det.detect_repitched(gray, REPITCH_DEG)?;
+        let pred = detector_rows(&lanes, &cam, &f.rows);
         let base = baseline_rows(&baseline::detect(gray, &bp)?, gray.width(), &f.rows);
         let half = set.is_report(i) as usize;
         let near = |r: u32| r as f64 >= NEAR_ROW * h as f64;
@@ -514,6 +519,138 @@ pub fn table(reports: &[SetReport]) -> String {
         }
     }
     s
+}
+
+/// The rig's evaluation (see [`super::rig`]): line-type confusion of the matched lines, the
+/// ego lane's offset error and the pitch error of the vanishing point.
+#[derive(Debug, Clone, Default)]
+pub struct RigReport {
+    /// Scenes rendered.
+    pub scenes: usize,
+    /// Visible rig lines (inside the view, 0.5 m from its sides).
+    pub lines: usize,
+    /// Visible lines matched by a detected line (near ends within 0.5 m).
+    pub matched: usize,
+    /// `confusion[true][found]` over the matched lines, in [`LineType::ALL`] order.
+    pub confusion: [[usize; 4]; 4],
+    /// |found - true| lateral offsets of the ego lane, metres, where both have one.
+    pub offset_errors: Vec<f64>,
+    /// |found - true| pitch from the ego lane's vanishing point, degrees.
+    pub pitch_errors: Vec<f64>,
+    /// Detected lines matching no visible rig line.
+    pub false_lines: usize,
+}
+
+impl RigReport {
+    /// The fraction of matched lines typed right.
+    pub fn type_accuracy(&self) -> f64 {
+        let right: usize = (0..4).map(|k| self.confusion[k][k]).sum();
+        right as f64 / self.matched.max(1) as f64
+    }
+
+    /// The median of a list of errors (`None` when empty).
+    pub fn median(v: &[f64]) -> Option<f64> {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        (!v.is_empty()).then(|| v[v.len() / 2])
+    }
+
+    /// The report as markdown.
+    pub fn text(&self) -> String {
+        let mut s = format!(
+            "{} scenes, {} visible lines, {} found ({:.1} %), {} false lines; line type right: {:.1} %\n\n| true \\ found | continuous | dashed | merge | double |\n|---|---|---|---|---|\n",
+            self.scenes,
+            self.lines,
+            self.matched,
+            100.0 * self.matched as f64 / self.lines.max(1) as f64,
+            self.false_lines,
+            100.0 * self.type_accuracy()
+        );
+        for (k, t) in LineType::ALL.iter().enumerate() {
+            let c = self.confusion[k];
+            s += &format!(
+                "| {} | {} | {} | {} | {} |\n",
+                t.name(),
+                c[0],
+                c[1],
+                c[2],
+                c[3]
+            );
+        }
+        let m = |v: &[f64], unit: &str| {
+            RigReport::median(v).map_or("n/a".to_string(), |x| {
+                format!("{x:.3} {unit} ({} scenes)", v.len())
+            })
+        };
+        s += &format!(
+            "\nego-lane offset error, median: {}; pitch error, median: {}\n",
+            m(&self.offset_errors, "m"),
+            m(&self.pitch_errors, "deg")
+        );
+        s
+    }
+}
+
+/// Renders `scenes` rig scenes (1280x720, seeded by `seed`) and runs the detector on `ctx`
+/// with each scene's camera at the rig's nominal pitch, 6° (the true one varies 4-8°, as a
+/// car pitches): the bird's-eye view is then skewed, and the pitch comes from the image
+/// vanishing point of the ego lane, as IVVI computes it.
+pub fn evaluate_rig(
+    ctx: &Context,
+    scenes: usize,
+    seed: u64,
+    params: &LaneParams,
+    mut each: impl FnMut(&super::rig::RigScene, &Lanes),
+) -> Result<RigReport> {
+    use rand::SeedableRng;
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    let mut r = RigReport::default();
+    for _ in 0..scenes {
+        let scene = super::rig::render(&mut rng, 1280, 720)?;
+        let mut nominal = scene.camera;
+        nominal.pose.pitch = super::rig::NOMINAL_PITCH_DEG.to_radians();
+        let det = LaneDetector::new(ctx, &nominal, *params)?;
+        let (lanes, _) = det.detect_repitched(&scene.image, REPITCH_DEG)?;
+        r.scenes += 1;
+        let visible: Vec<usize> = (0..scene.lines.len())
+            .filter(|&i| scene.lines[i].x.abs() < params.half_width_m - 0.5)
+            .collect();
+        r.lines += visible.len();
+        let mut used = vec![false; lanes.lines.len()];
+        for &i in &visible {
+            let t = &scene.lines[i];
+            let best = lanes
+                .lines
+                .iter()
+                .enumerate()
+                .filter(|(j, l)| !used[*j] && (l.near.x - t.x).abs() < 0.5)
+                .min_by(|a, b| {
+                    (a.1.near.x - t.x)
+                        .abs()
+                        .total_cmp(&(b.1.near.x - t.x).abs())
+                });
+            if let Some((j, l)) = best {
+                used[j] = true;
+                r.matched += 1;
+                let k = |x: LineType| LineType::ALL.iter().position(|&y| y == x).unwrap();
+                r.confusion[k(t.kind)][k(l.kind)] += 1;
+            }
+        }
+        r.false_lines += used.iter().filter(|u| !**u).count();
+        let (l, rt) = (
+            &scene.lines[scene.ego_left],
+            &scene.lines[scene.ego_left + 1],
+        );
+        if let Some(o) = lanes.offset_m {
+            r.offset_errors.push((o - -(l.x + rt.x) / 2.0).abs());
+        }
+        if let Some(p) = lanes.pitch_deg {
+            r.pitch_errors
+                .push((p - scene.camera.pose.pitch.to_degrees()).abs());
+        }
+        each(&scene, &lanes);
+    }
+    Ok(r)
 }
 
 #[cfg(test)]

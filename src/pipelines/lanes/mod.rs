@@ -17,11 +17,16 @@
 //! point of the ego lane's lines in a few frames of straight road, and the height from a lane
 //! width prior (3.66 m, US highways), as the paper's auto-calibration refines the extrinsics.
 //!
-//! Not built yet (see issue 21): line types from the power spectrum, road type, departure
-//! warning, tracking, the synthetic rig.
+//! Each line is refined by least squares over the centres of its marks (the Hough bins are
+//! coarse for the vanishing point) and typed from the power spectrum of its profile in the
+//! mark image ([`line_type`]: continuous, dashed, merge, double).
+//! [`LaneDetector::detect_repitched`] re-runs a frame at its own vanishing point's pitch.
+//!
+//! Not built yet (see issue 21): road type, departure warning, tracking.
 
 pub mod baseline;
 pub mod eval;
+pub mod rig;
 
 use crate::camera::{Camera, Intrinsics, Pose};
 use crate::hough::{HoughParams, Line};
@@ -29,6 +34,48 @@ use crate::lane_marks::MarkParams;
 use crate::remap::{BirdseyeRegion, DeviceMap};
 use crate::{Border, Context, Error, Image, Result};
 use glam::{DVec2, DVec3};
+
+/// The type of a lane line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum LineType {
+    /// A solid line.
+    Continuous,
+    /// Normal dashes (3 m dash, 9 m gap).
+    Dashed,
+    /// Short dense dashes (about 1 m dots, 3 m gap), as at lane drops and merges.
+    Merge,
+    /// Two parallel solid lines.
+    Double,
+}
+
+impl LineType {
+    /// All types, in table order.
+    pub const ALL: [LineType; 4] = [
+        LineType::Continuous,
+        LineType::Dashed,
+        LineType::Merge,
+        LineType::Double,
+    ];
+
+    /// The type's name in tables and JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            LineType::Continuous => "continuous",
+            LineType::Dashed => "dashed",
+            LineType::Merge => "merge",
+            LineType::Double => "double",
+        }
+    }
+
+    /// The rig's dash and gap lengths, metres (`None` for solid types; see [`rig`]).
+    pub fn pattern(self) -> Option<(f64, f64)> {
+        match self {
+            LineType::Dashed => Some((3.05, 9.15)),
+            LineType::Merge => Some((0.9, 2.7)),
+            _ => None,
+        }
+    }
+}
 
 /// Parameters of [`LaneDetector`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -60,6 +107,19 @@ pub struct LaneParams {
     pub grid_m: f64,
     /// ... and only when they lean at most this from the ego lane's lines, degrees.
     pub grid_deg: f64,
+    /// Line types: a row of a line's profile is marked when a mark pixel lies within this of
+    /// the line, metres.
+    pub type_radius_m: f64,
+    /// A line marked on at least this fraction of its rows is solid.
+    pub solid_duty: f64,
+    /// A broken line's spectrum peak (of the first 21 frequencies) holds at least this share
+    /// of their power; below it the gaps are wear and the line counts as solid.
+    pub peak_share: f64,
+    /// Dash periods shorter than this are merge lines, longer ones normal dashes, metres.
+    pub merge_period_m: f64,
+    /// A solid line is double when at least this fraction of its marked rows shows two
+    /// marks within `type_radius_m` + 0.15 m of it.
+    pub double_share: f64,
 }
 
 impl Default for LaneParams {
@@ -77,6 +137,11 @@ impl Default for LaneParams {
             max_lines: 5,
             grid_m: 0.0,
             grid_deg: 2.0,
+            type_radius_m: 0.25,
+            solid_duty: 0.6,
+            peak_share: 0.2,
+            merge_period_m: 6.0,
+            double_share: 0.4,
         }
     }
 }
@@ -92,6 +157,10 @@ pub struct LaneLine {
     pub votes: u32,
     /// The line in the frame, `a u + b v + c = 0` (normalised), px.
     pub image: DVec3,
+    /// Its type, from the profile of the mark image along it (see [`line_type`]).
+    pub kind: LineType,
+    /// The fraction of the view's rows where the line is marked.
+    pub duty: f64,
 }
 
 impl LaneLine {
@@ -241,31 +310,96 @@ impl<'c> LaneDetector<'c> {
         let bird = rec.birdseye(&i, &self.map)?;
         let marks = self.record_marks(&mut rec, &bird)?;
         let pending = rec.hough_lines(&marks, &self.hough, None)?;
+        let marks = rec.readback::<u8>(&marks)?;
         rec.submit()?;
         let peaks = pending.wait()?;
-        Ok(self.lanes_of(&peaks))
+        Ok(self.lanes_of(&peaks, &marks.wait()?))
     }
 
     /// The ground points of a bird's-eye Hough line at the view's near and far edges.
-    fn ground_ends(&self, l: &Line) -> (DVec2, DVec2) {
+    /// [`LaneDetector::detect`], then, when the ego lane's vanishing point puts the pitch
+    /// more than `repitch_deg` from the camera's, the frame again through a bird's-eye view
+    /// built for that pitch (IVVI's pitch from the vanishing point, applied to the same
+    /// frame). Returns the lanes and the camera they were found with. The second pass builds
+    /// a bird's-eye map on the host (a few ms at 1280x720).
+    pub fn detect_repitched(&self, frame: &Image<u8>, repitch_deg: f64) -> Result<(Lanes, Camera)> {
+        let first = self.detect(frame)?;
+        let Some(p) = first.pitch_deg else {
+            return Ok((first, self.camera));
+        };
+        if (p - self.camera.pose.pitch.to_degrees()).abs() <= repitch_deg {
+            return Ok((first, self.camera));
+        }
+        let mut cam = self.camera;
+        cam.pose.pitch = p.to_radians();
+        match LaneDetector::new(self.ctx, &cam, self.params) {
+            Ok(det) => Ok((det.detect(frame)?, cam)),
+            // A pitch whose view leaves the image: keep the first pass.
+            Err(_) => Ok((first, self.camera)),
+        }
+    }
+
+    /// The ground points at the view's near and far edges of the bird's-eye line
+    /// `x = a + b y` (px).
+    fn ground_ends(&self, (a, b): (f64, f64)) -> (DVec2, DVec2) {
         let r = &self.region;
-        let (c, s) = (l.theta.cos(), l.theta.sin());
         let end = |y_m: f64| {
             // The bird's-eye row of ground Y, then x on the line (rows are pixel centres).
             let y = (r.y_max - y_m) / r.m_per_px - 0.5;
-            let x = (l.rho - y * s) / c;
-            DVec2::new(r.x_min + (x + 0.5) * r.m_per_px, y_m)
+            DVec2::new(r.x_min + (a + b * y + 0.5) * r.m_per_px, y_m)
         };
         (end(r.y_min), end(r.y_max))
     }
 
-    fn lanes_of(&self, peaks: &[Line]) -> Lanes {
+    /// A Hough line refined by least squares `x = a + b y` over the centres of the mark runs
+    /// nearest it on each row (within `type_radius_m`); the Hough line itself when fewer than
+    /// 20 rows have one. The Hough bins (1 px, 0.5°) are coarse for the vanishing point.
+    fn refine(&self, marks: &Image<u8>, l: &Line) -> (f64, f64) {
+        let (c, s) = (l.theta.cos(), l.theta.sin());
+        let hough = (l.rho / c, -s / c);
+        let w = marks.width() as i64;
+        let r = (self.params.type_radius_m / self.params.m_per_px).round() as i64;
+        let (mut n, mut sy, mut sx, mut syy, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for y in 0..marks.height() {
+            let xc = (hough.0 + hough.1 * y as f64).round() as i64;
+            let row = marks.row(y);
+            let at = |x: i64| x >= 0 && x < w && row[x as usize] != 0;
+            // The nearest marked pixel, then the centre of its run.
+            let Some(hit) = (0..=r).flat_map(|d| [xc - d, xc + d]).find(|&x| at(x)) else {
+                continue;
+            };
+            let (mut lo, mut hi) = (hit, hit);
+            while at(lo - 1) {
+                lo -= 1;
+            }
+            while at(hi + 1) {
+                hi += 1;
+            }
+            let (x, yf) = ((lo + hi) as f64 / 2.0, y as f64);
+            n += 1.0;
+            sy += yf;
+            sx += x;
+            syy += yf * yf;
+            sxy += x * yf;
+        }
+        let den = n * syy - sy * sy;
+        if n < 20.0 || den.abs() < 1e-9 {
+            return hough;
+        }
+        let b = (n * sxy - sy * sx) / den;
+        ((sx - b * sy) / n, b)
+    }
+
+    fn lanes_of(&self, peaks: &[Line], marks: &Image<u8>) -> Lanes {
         let p = &self.params;
         let mut kept: Vec<LaneLine> = Vec::new();
         for l in peaks {
-            let (near, far) = self.ground_ends(l);
+            let (near, far) = self.ground_ends(self.refine(marks, l));
+            // A weaker line that comes within merge_m of a kept one, or crosses it, inside
+            // the view is the same paint seen at another angle.
             if kept.iter().any(|k| {
-                (k.near.x - near.x).abs() < p.merge_m && (k.far.x - far.x).abs() < p.merge_m
+                let (dn, df) = (near.x - k.near.x, far.x - k.far.x);
+                dn.signum() != df.signum() || dn.abs().min(df.abs()) < p.merge_m
             }) {
                 continue;
             }
@@ -280,11 +414,14 @@ impl<'c> LaneDetector<'c> {
             if n < 1e-12 {
                 continue;
             }
+            let (kind, duty) = line_type(marks, l, p);
             kept.push(LaneLine {
                 near,
                 far,
                 votes: l.votes,
                 image: line / n,
+                kind,
+                duty,
             });
             if kept.len() == p.max_lines {
                 break;
@@ -354,6 +491,78 @@ impl<'c> LaneDetector<'c> {
             pitch_deg,
         }
     }
+}
+
+/// The type of bird's-eye line `l` from the mark image `marks`, and its duty (marked rows
+/// over rows), after IVVI section 3.2: the line's profile (1 on rows where a mark pixel lies
+/// within `type_radius_m` of it) is solid when its duty reaches `solid_duty`; else the power
+/// spectrum of the mean-free profile over the first 21 frequencies decides. A peak holding
+/// `peak_share` of their power means a broken line, whose period (the view's length over
+/// the peak's frequency) tells merge (< `merge_period_m`) from normal dashes; without such a
+/// peak the gaps are wear and the line is solid. A solid line with two marks beside it on
+/// `double_share` of its marked rows is double. The mark image is the kernels' exact output,
+/// so the type is the same on every backend.
+pub fn line_type(marks: &Image<u8>, l: &Line, p: &LaneParams) -> (LineType, f64) {
+    let (w, h) = marks.dimensions();
+    let (c, s) = (l.theta.cos(), l.theta.sin());
+    let r = (p.type_radius_m / p.m_per_px).round() as i64;
+    let rd = ((p.type_radius_m + 0.15) / p.m_per_px).round() as i64;
+    let mut profile = Vec::with_capacity(h as usize);
+    let (mut marked, mut doubled) = (0usize, 0usize);
+    for y in 0..h {
+        let xc = ((l.rho - y as f64 * s) / c).round() as i64;
+        let row = marks.row(y);
+        let at = |x: i64| x >= 0 && x < w as i64 && row[x as usize] != 0;
+        let hit = (xc - r..=xc + r).any(at);
+        profile.push(hit as u8 as f64);
+        if hit {
+            marked += 1;
+            // Runs of mark pixels in the wider window.
+            let mut runs = 0;
+            let mut prev = false;
+            for x in xc - rd..=xc + rd {
+                let m = at(x);
+                runs += (m && !prev) as usize;
+                prev = m;
+            }
+            doubled += (runs >= 2) as usize;
+        }
+    }
+    let n = profile.len().max(1);
+    let duty = marked as f64 / n as f64;
+    let double = marked > 0 && doubled as f64 >= p.double_share * marked as f64;
+    let solid = if double {
+        LineType::Double
+    } else {
+        LineType::Continuous
+    };
+    if duty >= p.solid_duty || marked == 0 {
+        return (solid, duty);
+    }
+    let mut buf: Vec<rustfft::num_complex::Complex<f64>> = profile
+        .iter()
+        .map(|&v| rustfft::num_complex::Complex::new(v - duty, 0.0))
+        .collect();
+    rustfft::FftPlanner::new()
+        .plan_fft_forward(n)
+        .process(&mut buf);
+    let power: Vec<f64> = (1..=21.min(n - 1)).map(|k| buf[k].norm_sqr()).collect();
+    let total: f64 = power.iter().sum();
+    let (k, peak) =
+        power.iter().enumerate().fold(
+            (0, 0.0),
+            |best, (i, &v)| if v > best.1 { (i + 1, v) } else { best },
+        );
+    if total <= 0.0 || peak < p.peak_share * total {
+        return (solid, duty);
+    }
+    let period_m = n as f64 * p.m_per_px / k as f64;
+    let kind = if period_m < p.merge_period_m {
+        LineType::Merge
+    } else {
+        LineType::Dashed
+    };
+    (kind, duty)
 }
 
 /// The focal length (px) of a `width`-px frame with a 60° horizontal field of view, the
