@@ -87,7 +87,8 @@ impl DetectArgs {
         let bar = progress(frames.len() as u64, "frames");
         for (path, (rgb, gray)) in self.inputs.iter().zip(&frames) {
             bar.inc(1);
-            let lanes = det.detect(gray)?;
+            // Each frame at its own vanishing point's pitch, as the evaluation runs.
+            let (lanes, cam) = det.detect_repitched(gray, eval::REPITCH_DEG)?;
             let line = if self.json {
                 lanes_json(path, &lanes, h).to_string()
             } else {
@@ -108,7 +109,7 @@ impl DetectArgs {
                     .map(|s| s.to_string_lossy().to_string())
                     .unwrap_or_default();
                 let mut out = rgb.clone();
-                draw_lanes(&mut out, &lanes, &camera);
+                draw_lanes(&mut out, &lanes, &cam);
                 out.save(d.join(format!("{name}.png")))?;
             }
         }

@@ -5,8 +5,8 @@
 //! `lane_marks` family keeps the dark–bright–dark bands 8-35 cm wide; a Hough transform of
 //! the mark image restricted to near-vertical lines (the paper's straight-line model of the
 //! near field) gives the peaks. On the host, peaks closer than `merge_m` to a stronger one at
-//! both ends of the view are dropped, and the ego lane is the pair of lines nearest the
-//! camera on each side whose spacing is a plausible lane width.
+//! both ends of the view are dropped, and the ego lane is the pair of lines either side of
+//! the camera, at a plausible lane width, whose centre is nearest the camera.
 //!
 //! Parameters the paper leaves open, chosen here (and measured in `vv lanes eval`): the view
 //! spans 8 m either side, 6 to 36 m ahead at 5 cm a pixel; a border is a Sobel response of
@@ -428,17 +428,21 @@ impl<'c> LaneDetector<'c> {
             }
         }
         kept.sort_by(|a, b| a.near.x.total_cmp(&b.near.x));
-        let left = kept.iter().rposition(|l| l.near.x < 0.0);
-        let right = kept.iter().position(|l| l.near.x >= 0.0);
-        let ego = match (left, right) {
-            (Some(a), Some(b)) => {
+        // The ego lane: of the pairs with the camera between them and a plausible width,
+        // the one whose centre is nearest the camera (a stray line inside the lane, a crack
+        // or a car's edge, cannot break the pair).
+        let mut ego: Option<(usize, usize)> = None;
+        let mut best = f64::INFINITY;
+        for a in (0..kept.len()).filter(|&a| kept[a].near.x < 0.0) {
+            for b in (0..kept.len()).filter(|&b| kept[b].near.x >= 0.0) {
                 let w = kept[b].near.x - kept[a].near.x;
-                (p.lane_width_m.0..=p.lane_width_m.1)
-                    .contains(&w)
-                    .then_some((a, b))
+                let off = (kept[a].near.x + kept[b].near.x).abs() / 2.0;
+                if (p.lane_width_m.0..=p.lane_width_m.1).contains(&w) && off < best {
+                    best = off;
+                    ego = Some((a, b));
+                }
             }
-            _ => None,
-        };
+        }
         // With an ego lane, the other lines must sit on its grid: whole lane widths out
         // from its lines (within `grid_m`) and parallel to them (within `grid_deg`).
         let (kept, ego) = match ego {
