@@ -46,8 +46,9 @@ fn tusimple_report_halves_beat_the_baseline() {
 }
 
 /// The rig: 30 random scenes (camera pitched ±2° off the detector's nominal pitch). Measured
-/// over 200 scenes of two seeds: 95.2-96.5 % of the lines found, 98.8-99.1 % typed right,
-/// 6-7 false lines, pitch error median 0.006°, offset error median 6 mm.
+/// over 200 scenes of two seeds: 97.2-98.7 % of the lines found, 98.8-99.1 % typed right,
+/// 6 false lines, pitch error median 0.007-0.008°, offset error median 6-7 mm; 30-scene runs
+/// found 92.8-100 %.
 #[test]
 fn rig_lines_types_offset_and_pitch() {
     use rand::Rng;

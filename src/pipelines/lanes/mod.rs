@@ -317,15 +317,24 @@ impl<'c> LaneDetector<'c> {
     }
 
     /// The ground points of a bird's-eye Hough line at the view's near and far edges.
-    /// [`LaneDetector::detect`], then, when the ego lane's vanishing point puts the pitch
-    /// more than `repitch_deg` from the camera's, the frame again through a bird's-eye view
+    /// [`LaneDetector::detect`], then, when the ego lane's vanishing point (or, without an
+    /// ego lane, the frame's [`image_vanishing_point`]) puts the pitch more than
+    /// `repitch_deg` from the camera's, the frame again through a bird's-eye view
     /// built for that pitch (IVVI's pitch from the vanishing point, applied to the same
     /// frame). Returns the lanes and the camera they were found with. The second pass builds
     /// a bird's-eye map on the host (a few ms at 1280x720).
     pub fn detect_repitched(&self, frame: &Image<u8>, repitch_deg: f64) -> Result<(Lanes, Camera)> {
         let first = self.detect(frame)?;
-        let Some(p) = first.pitch_deg else {
-            return Ok((first, self.camera));
+        // Without an ego lane in the first pass (a pitch far off skews the view), the
+        // perspective frame's own vanishing point gives the pitch.
+        let p = match first.pitch_deg {
+            Some(p) => p,
+            None => match image_vanishing_point(frame)? {
+                Some(vp) => {
+                    Camera::pitch_from_vanishing_row(&self.camera.intrinsics, vp.y).to_degrees()
+                }
+                None => return Ok((first, self.camera)),
+            },
         };
         if (p - self.camera.pose.pitch.to_degrees()).abs() <= repitch_deg {
             return Ok((first, self.camera));
@@ -575,6 +584,26 @@ pub fn default_focal(width: u32) -> f64 {
     width as f64 / 2.0 / 30f64.to_radians().tan()
 }
 
+/// The vanishing point of the ego lane in the perspective frame, independent of any camera:
+/// where the baseline's two lines meet (`None` unless it finds both and they meet inside the
+/// frame's rows).
+pub fn image_vanishing_point(frame: &Image<u8>) -> Result<Option<DVec2>> {
+    let lines = baseline::detect(frame, &baseline::BaselineParams::default())?;
+    let [l, r] = lines[..] else {
+        return Ok(None);
+    };
+    // x = m y + b on both: the row where they meet.
+    if (l.m - r.m).abs() <= 1e-6 {
+        return Ok(None);
+    }
+    let v = (r.b - l.b) / (l.m - r.m);
+    let u = l.x_at(v);
+    Ok(
+        (v.is_finite() && u.is_finite() && (0.0..frame.height() as f64).contains(&v))
+            .then_some(DVec2::new(u, v)),
+    )
+}
+
 /// The lane width prior of [`auto_calibrate`], metres (12 ft, US highways).
 pub const LANE_WIDTH_PRIOR_M: f64 = 3.66;
 
@@ -600,17 +629,9 @@ pub fn auto_calibrate(
     let mut vs = Vec::new();
     for f in frames {
         crate::image::ensure_same_size("frames", f.dimensions(), "the first frame", (w, h))?;
-        let lines = baseline::detect(f, &baseline::BaselineParams::default())?;
-        if let [l, r] = lines[..] {
-            // x = m y + b on both: the rows where they meet.
-            if (l.m - r.m).abs() > 1e-6 {
-                let v = (r.b - l.b) / (l.m - r.m);
-                let u = l.x_at(v);
-                if v.is_finite() && u.is_finite() && (0.0..h as f64).contains(&v) {
-                    us.push(u);
-                    vs.push(v);
-                }
-            }
+        if let Some(vp) = image_vanishing_point(f)? {
+            us.push(vp.x);
+            vs.push(vp.y);
         }
     }
     if us.is_empty() {
