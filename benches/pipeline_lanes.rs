@@ -1,6 +1,7 @@
 //! The lanes pipeline per frame on every backend in one run (see `benches/common`): a LaneNet
 //! TuSimple frame (1280x720; bird's-eye view 320x600, marks, Hough) with the camera
-//! auto-calibrated on the set's design half, beside the Canny + Hough baseline.
+//! auto-calibrated on the set's design half, beside the Canny + Hough baseline; and on the
+//! CPU reference with the per-frame pitch (`detect_repitched`).
 //!
 //! Needs `VV_DATA_DIR` (default `../shared/data`); without the data it measures nothing.
 
@@ -39,6 +40,13 @@ fn lanes(c: &mut Criterion) {
             b.iter(|| det.detect(frame).unwrap())
         });
     }
+    // With the per-frame pitch of the evaluation: a second pass through a new bird's-eye map
+    // when the frame's vanishing point is more than 0.3° off (CPU reference).
+    let cpu = Context::cpu();
+    let det = LaneDetector::new(&cpu, &cam, p).unwrap();
+    g.bench_function(BenchmarkId::new("cpu-ref detect_repitched", "1 frame"), |b| {
+        b.iter(|| det.detect_repitched(frame, 0.3).unwrap())
+    });
     let bp = baseline::BaselineParams::default();
     g.bench_function(
         BenchmarkId::new("baseline (Canny + Hough)", "1 frame"),

@@ -197,6 +197,9 @@ pub struct LaneDetector<'c> {
     map: DeviceMap,
     marks: MarkParams,
     hough: HoughParams,
+    /// The detector of the last re-pitched pass, by pitch in 0.1° steps (a stream's pitch
+    /// changes slowly: most frames reuse its bird's-eye map).
+    repitched: std::sync::Mutex<Option<(i32, Box<LaneDetector<'c>>)>>,
 }
 
 impl<'c> LaneDetector<'c> {
@@ -257,6 +260,7 @@ impl<'c> LaneDetector<'c> {
             map: dmap,
             marks,
             hough,
+            repitched: std::sync::Mutex::new(None),
         })
     }
 
@@ -321,8 +325,9 @@ impl<'c> LaneDetector<'c> {
     /// ego lane, the frame's [`image_vanishing_point`]) puts the pitch more than
     /// `repitch_deg` from the camera's, the frame again through a bird's-eye view
     /// built for that pitch (IVVI's pitch from the vanishing point, applied to the same
-    /// frame). Returns the lanes and the camera they were found with. The second pass builds
-    /// a bird's-eye map on the host (a few ms at 1280x720).
+    /// frame). Returns the lanes and the camera they were found with. The second pass's pitch
+    /// is rounded to 0.1°, and its bird's-eye map (13 ms to build at 1280x720) is kept for
+    /// the next frame at the same pitch.
     pub fn detect_repitched(&self, frame: &Image<u8>, repitch_deg: f64) -> Result<(Lanes, Camera)> {
         let first = self.detect(frame)?;
         // Without an ego lane in the first pass (a pitch far off skews the view), the
@@ -339,13 +344,21 @@ impl<'c> LaneDetector<'c> {
         if (p - self.camera.pose.pitch.to_degrees()).abs() <= repitch_deg {
             return Ok((first, self.camera));
         }
-        let mut cam = self.camera;
-        cam.pose.pitch = p.to_radians();
-        match LaneDetector::new(self.ctx, &cam, self.params) {
-            Ok(det) => Ok((det.detect(frame)?, cam)),
-            // A pitch whose view leaves the image: keep the first pass.
-            Err(_) => Ok((first, self.camera)),
+        // The pitch in 0.1° steps, so that a cached view serves nearby frames and the result
+        // does not depend on what was cached.
+        let key = (p * 10.0).round() as i32;
+        let mut cache = self.repitched.lock().unwrap_or_else(|e| e.into_inner());
+        if cache.as_ref().is_none_or(|(k, _)| *k != key) {
+            let mut cam = self.camera;
+            cam.pose.pitch = (key as f64 / 10.0).to_radians();
+            *cache = match LaneDetector::new(self.ctx, &cam, self.params) {
+                Ok(det) => Some((key, Box::new(det))),
+                // A pitch whose view leaves the image: keep the first pass.
+                Err(_) => return Ok((first, self.camera)),
+            };
         }
+        let det = &cache.as_ref().expect("just filled").1;
+        Ok((det.detect(frame)?, det.camera))
     }
 
     /// The ground points at the view's near and far edges of the bird's-eye line
