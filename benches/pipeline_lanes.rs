@@ -44,9 +44,10 @@ fn lanes(c: &mut Criterion) {
     // when the frame's vanishing point is more than 0.3° off (CPU reference).
     let cpu = Context::cpu();
     let det = LaneDetector::new(&cpu, &cam, p).unwrap();
-    g.bench_function(BenchmarkId::new("cpu-ref detect_repitched", "1 frame"), |b| {
-        b.iter(|| det.detect_repitched(frame, 0.3).unwrap())
-    });
+    g.bench_function(
+        BenchmarkId::new("cpu-ref detect_repitched", "1 frame"),
+        |b| b.iter(|| det.detect_repitched(frame, 0.3).unwrap()),
+    );
     let bp = baseline::BaselineParams::default();
     g.bench_function(
         BenchmarkId::new("baseline (Canny + Hough)", "1 frame"),
