@@ -10,6 +10,7 @@ mod distance;
 mod filter;
 mod hough;
 mod lanes;
+mod lanes_eval;
 mod matching;
 mod morph;
 mod pisala;
