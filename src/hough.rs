@@ -179,17 +179,13 @@ impl<'c> Recorder<'c> {
         let (w, h) = edges.dimensions();
         let table = HoughTable::new(&sp.hough, w, h)?;
         if let Some(e) = edges.cpu::<u8>() {
-            let acc = cpu::hough_accumulate(e, &table, subset)?;
-            let lines = cpu::peaks(&acc, &table);
-            let segs = cpu::segments_of(e, &table, &lines, sp);
             return Ok(PendingSegments {
                 ctx: self.context(),
                 table,
                 sp: *sp,
                 edges: edges.clone(),
-                acc: DeviceImage::from_cpu(acc),
                 gpu: None,
-                ready: Some(segs),
+                ready: Some(cpu::hough_segments(e, sp, subset)?),
             });
         }
         let acc = self.hough_accumulate(edges, &table, subset)?;
@@ -210,8 +206,8 @@ impl<'c> Recorder<'c> {
             table,
             sp: *sp,
             edges: edges.clone(),
-            acc,
             gpu: Some(FusedSegments {
+                acc,
                 peaks,
                 segs: segs_rb,
                 counters: counters_rb,
@@ -409,6 +405,7 @@ impl PendingLines<'_> {
 }
 
 struct FusedSegments {
+    acc: DeviceImage,
     peaks: Peaks,
     segs: SliceReadback<u32>,
     counters: SliceReadback<u32>,
@@ -422,7 +419,6 @@ pub struct PendingSegments<'c> {
     table: HoughTable,
     sp: SegmentParams,
     edges: DeviceImage,
-    acc: DeviceImage,
     gpu: Option<FusedSegments>,
     ready: Option<Vec<Segment>>,
 }
@@ -438,7 +434,7 @@ impl PendingSegments<'_> {
         let room = f.peaks.capacity as usize;
         let first = f.peaks.wait(&self.table)?;
         let complete = first.is_ok();
-        let mut lines: Vec<(usize, Line)> = all_peaks(self.ctx, &self.acc, &self.table, first)?
+        let mut lines: Vec<(usize, Line)> = all_peaks(self.ctx, &f.acc, &self.table, first)?
             .into_iter()
             .enumerate()
             .collect();
