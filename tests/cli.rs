@@ -207,3 +207,114 @@ fn bad_values_are_named() {
     let out = vv(&["vehicles", "eval", "/no/such/kitti", "--backend", "cpu"]);
     assert!(!out.status.success());
 }
+
+#[test]
+fn lanes_detect_warns_of_a_rendered_departure() {
+    use rand::SeedableRng;
+    use vehicle_vision::pipelines::lanes::rig::{Drive, Manoeuvre};
+    use vehicle_vision::pipelines::lanes::Indicator;
+    // The first rig drive with a lane change over a broken line, and its frames from 3 s
+    // before the crossing to 0.5 s after.
+    let (drive, event) = (0..50u64)
+        .find_map(|seed| {
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+            let d = Drive::random(&mut rng, 30.0, 15.0, 640, 360, 0.9).unwrap();
+            let e = d
+                .events
+                .iter()
+                .find(|e| e.kind == Manoeuvre::LaneChange && e.crossing_s > 3.0)
+                .copied();
+            e.map(|e| (d, e))
+        })
+        .expect("a drive with a lane change");
+    let dir = scratch("lanes-drive");
+    let first = ((event.crossing_s - 3.0) * 15.0) as usize;
+    let last = ((event.crossing_s + 0.5) * 15.0) as usize;
+    let files: Vec<String> = (first..=last)
+        .map(|i| save(&drive.frame(i).unwrap(), &dir, &format!("f{i:04}.png")))
+        .collect();
+    let c = drive.camera;
+    let (fx, h, yaw) = (
+        c.intrinsics.fx.to_string(),
+        c.pose.height.to_string(),
+        c.pose.yaw.to_degrees().to_string(),
+    );
+    let side = event.side.name();
+    let run = |indicator: &str| -> Vec<serde_json::Value> {
+        let mut args = vec![
+            "lanes",
+            "detect",
+            "--backend",
+            "cpu",
+            "--json",
+            "--fps",
+            "15",
+            "--fx",
+            &fx,
+            "--height",
+            &h,
+            "--pitch-deg",
+            "6",
+            "--yaw-deg",
+            &yaw,
+            "--indicator",
+            indicator,
+        ];
+        args.extend(files.iter().map(|s| s.as_str()));
+        ok(&args)
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect()
+    };
+    let off = run("off");
+    assert_eq!(off.len(), files.len());
+    let warned: Vec<usize> = (0..off.len())
+        .filter(|&i| off[i]["departure"]["side"] == side)
+        .collect();
+    // Warned on the crossing's side at least 0.5 s (7 frames) before it.
+    let crossing = (event.crossing_s * 15.0) as usize - first;
+    assert!(
+        warned.first().is_some_and(|&i| i + 7 <= crossing),
+        "warned frames {warned:?}, crossing at frame {crossing}"
+    );
+    assert!(off.iter().all(|f| f["road_type"].is_string()));
+    assert!(off.iter().all(|f| f["status"] == "ok"), "{off:?}");
+    assert!(off.iter().any(|f| f["lane_change"] == side));
+    // With the indicator on that side, silent.
+    let ind = if side == "left" { "left" } else { "right" };
+    assert!(ind.parse::<Indicator>().is_ok());
+    let on = run(ind);
+    assert!(on.iter().all(|f| f["departure"].is_null()), "{on:?}");
+    // A flat frame: no marks, said so; a frame of another size in the stream: named.
+    let flat = save(&Image::filled(640, 360, 110).unwrap(), &dir, "flat.png");
+    let small = save(&Image::filled(320, 180, 110).unwrap(), &dir, "small.png");
+    let flags = [
+        "lanes",
+        "detect",
+        "--backend",
+        "cpu",
+        "--json",
+        "--fx",
+        &fx,
+        "--height",
+        &h,
+        "--pitch-deg",
+        "6",
+    ];
+    let mut args = flags.to_vec();
+    args.push(&flat);
+    let v: serde_json::Value = serde_json::from_str(ok(&args).trim()).unwrap();
+    assert_eq!(v["status"], "no lane marks");
+    assert!(v["departure"].is_null() && v["lines"].as_array().unwrap().is_empty());
+    args.push(&small);
+    let out = vv(&args);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("inputs") && err.contains("small.png"), "{err}");
+    // Not an indicator value: named.
+    let out = vv(&["lanes", "detect", "--indicator", "up", &files[0]]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--indicator"), "{err}");
+    std::fs::remove_dir_all(dir).ok();
+}

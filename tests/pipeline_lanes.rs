@@ -6,10 +6,12 @@ mod common;
 use common::*;
 use vehicle_vision::camera::{Camera, Intrinsics, Pose};
 use vehicle_vision::pipelines::lanes::eval::{
-    design_camera, evaluate, evaluate_rig, grey_frames, load_set, RigReport,
+    design_camera, evaluate, evaluate_drives, evaluate_rig, grey_frames, load_set, RigReport,
 };
 use vehicle_vision::pipelines::lanes::rig;
-use vehicle_vision::pipelines::lanes::{auto_calibrate, default_focal, LaneDetector, LaneParams};
+use vehicle_vision::pipelines::lanes::{
+    auto_calibrate, default_focal, LaneDetector, LaneParams, TrackParams,
+};
 use vehicle_vision::{Context, Error, Image};
 
 /// Report-half near-row accuracy of the detector and the baseline on one set.
@@ -67,6 +69,45 @@ fn rig_lines_types_offset_and_pitch() {
         r.pitch_errors.len() >= 24,
         "{} scenes with a pitch",
         r.pitch_errors.len()
+    );
+}
+
+#[test]
+fn rig_drives_warn_departures_in_time() {
+    use rand::Rng;
+    // Three drives of 40 s (1800 frames at 15 a second): about ten manoeuvres.
+    let seed = rng("pipeline_lanes::drives").random();
+    let r = evaluate_drives(
+        &Context::cpu(),
+        3,
+        40.0,
+        seed,
+        &LaneParams::default(),
+        &TrackParams::default(),
+        |_, _| (),
+    )
+    .unwrap();
+    eprint!("{}", r.text());
+    assert!(r.due >= 3, "{} manoeuvres due a warning", r.due);
+    // The design drives warned all 28 at least 0.5 s early; a floor of 80 % here.
+    assert!(
+        r.in_time as f64 >= 0.8 * r.due as f64,
+        "{} of {} warned in time",
+        r.in_time,
+        r.due
+    );
+    assert_eq!(
+        r.intended_warned, 0,
+        "lane changes with the indicator warned"
+    );
+    assert!(r.false_alarms <= 3, "{} false alarms", r.false_alarms);
+    let off = RigReport::median(&r.offset_errors).unwrap();
+    assert!(off <= 0.05, "tracked offset error {off:.3} m");
+    let right: usize = (0..4).map(|k| r.roads[k][k]).sum();
+    assert!(
+        right as f64 >= 0.85 * r.frames as f64,
+        "road types {:?}",
+        r.roads
     );
 }
 

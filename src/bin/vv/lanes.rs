@@ -6,7 +6,8 @@ use clap::{Args, Subcommand};
 use std::path::PathBuf;
 use vehicle_vision::pipelines::lanes::eval;
 use vehicle_vision::pipelines::lanes::{
-    auto_calibrate, default_focal, LaneDetector, LaneParams, Lanes,
+    auto_calibrate, default_focal, road_type, Indicator, LaneDetector, LaneParams, LaneTracker,
+    Lanes, TrackParams, TrackUpdate,
 };
 use vehicle_vision::{Error, Image, Result};
 
@@ -45,6 +46,14 @@ pub struct DetectArgs {
     /// Focal length for --auto-calibrate, px (default: a 60° horizontal field of view).
     #[arg(long = "focal")]
     focal: Option<f64>,
+    /// The turn indicator during the frames (the departure warning ignores a broken line
+    /// on the side it shows).
+    #[arg(long, value_enum, default_value_t = Indicator::Off)]
+    indicator: Indicator,
+    /// Frames a second of the sequence (the frames, in the order given, are one stream for
+    /// the lane tracker and the departure warning).
+    #[arg(long, default_value_t = 20.0)]
+    fps: f64,
     /// Print one JSON object a frame.
     #[arg(long)]
     json: bool,
@@ -81,25 +90,48 @@ impl DetectArgs {
             self.camera.camera(w, h)?
         };
         let det = LaneDetector::new(&ctx, &camera, params)?;
+        if !(self.fps.is_finite() && self.fps > 0.0) {
+            return Err(Error::invalid("--fps", format!("{} must be > 0", self.fps)));
+        }
+        let mut tracker = LaneTracker::new(TrackParams::default(), params)?;
         if let Some(d) = &self.draw {
             std::fs::create_dir_all(d).map_err(|e| Error::Io(format!("{}: {e}", d.display())))?;
         }
         let bar = progress(frames.len() as u64, "frames");
         for (path, (rgb, gray)) in self.inputs.iter().zip(&frames) {
             bar.inc(1);
+            if gray.dimensions() != (w, h) {
+                return Err(Error::invalid(
+                    "inputs",
+                    format!(
+                        "{} is {}x{}, the first frame {w}x{h}: one stream, one size",
+                        path.display(),
+                        gray.width(),
+                        gray.height()
+                    ),
+                ));
+            }
             // Each frame at its own vanishing point's pitch, as the evaluation runs.
             let (lanes, cam) = det.detect_repitched(gray, eval::REPITCH_DEG)?;
+            let track = tracker.update(&lanes, 1.0 / self.fps, self.indicator)?;
             let line = if self.json {
-                lanes_json(path, &lanes, h).to_string()
+                lanes_json(path, &lanes, &track, &params, h).to_string()
             } else {
                 format!(
-                    "{}: {} lines, ego lane {}",
+                    "{}: {}, {} lines, ego lane {}, road {}{}",
                     path.display(),
+                    status(&lanes),
                     lanes.lines.len(),
                     match (lanes.width_m, lanes.offset_m) {
                         (Some(wm), Some(o)) => format!("{wm:.2} m wide, offset {o:+.2} m"),
                         _ => "not found".into(),
-                    }
+                    },
+                    track.road_type.name(),
+                    track.departure.map_or(String::new(), |d| format!(
+                        ", DEPARTURE {} (TLC {:.2} s)",
+                        d.side.name(),
+                        d.tlc_s
+                    ))
                 )
             };
             bar.suspend(|| println!("{line}"));
@@ -118,7 +150,25 @@ impl DetectArgs {
     }
 }
 
-fn lanes_json(path: &std::path::Path, lanes: &Lanes, h: u32) -> serde_json::Value {
+/// A frame's status: `ok`, `no ego lane` (lines, but no pair around the camera at a lane's
+/// width) or `no lane marks`.
+fn status(lanes: &Lanes) -> &'static str {
+    match (lanes.lines.is_empty(), lanes.ego.is_some()) {
+        (true, _) => "no lane marks",
+        (false, false) => "no ego lane",
+        (false, true) => "ok",
+    }
+}
+
+/// A frame's JSON object: the fields (`lines`, `lane`, `departure`, `road_type`,
+/// `vanishing_point`, `pitch_deg`) plus the frame's own road type and the tracked lane.
+fn lanes_json(
+    path: &std::path::Path,
+    lanes: &Lanes,
+    track: &TrackUpdate,
+    params: &LaneParams,
+    h: u32,
+) -> serde_json::Value {
     let lines: Vec<serde_json::Value> = lanes
         .lines
         .iter()
@@ -139,10 +189,24 @@ fn lanes_json(path: &std::path::Path, lanes: &Lanes, h: u32) -> serde_json::Valu
             })
         })
         .collect();
+    let ego = |k: usize| lanes.ego.map(|e| if k == 0 { e.0 } else { e.1 });
     serde_json::json!({
         "file": path.display().to_string(),
+        "status": status(lanes),
         "lines": lines,
-        "lane": {"width_m": lanes.width_m, "offset_m": lanes.offset_m},
+        "lane": {"left": ego(0), "right": ego(1), "width_m": lanes.width_m, "offset_m": lanes.offset_m},
+        "tracked": track.lane.map(|t| serde_json::json!({
+            "offset_m": t.offset_m, "rate_m_s": t.rate_m_s, "width_m": t.width_m,
+            "left": t.left.map(|k| k.name()), "right": t.right.map(|k| k.name()),
+            "measured": t.measured,
+        })),
+        "departure": track.departure.map(|d| serde_json::json!({
+            "side": d.side.name(), "tlc_s": d.tlc_s, "margin_m": d.margin_m,
+            "line": d.line.map(|k| k.name()),
+        })),
+        "lane_change": track.lane_change.map(|s| s.name()),
+        "road_type": track.road_type.name(),
+        "road_type_frame": road_type(lanes, params).name(),
         "vanishing_point": lanes.vanishing_point.map(|p| [p.x, p.y]),
         "pitch_deg": lanes.pitch_deg,
     })

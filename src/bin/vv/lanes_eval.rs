@@ -6,18 +6,37 @@ use crate::lanes::draw_lanes;
 use clap::Args;
 use std::path::PathBuf;
 use vehicle_vision::pipelines::lanes::eval::{self, load_set, FrameOutcome};
-use vehicle_vision::pipelines::lanes::LaneParams;
+use vehicle_vision::pipelines::lanes::{LaneDetector, LaneParams, Side, TrackParams};
 use vehicle_vision::{Error, Image, Result};
 
 #[derive(Args)]
 pub struct EvalArgs {
     /// TuSimple-format folders (label_data.json, or image/ + gt_instance_image/).
-    #[arg(required_unless_present = "synthetic")]
+    #[arg(required_unless_present_any = ["synthetic", "drives"])]
     dirs: Vec<PathBuf>,
     /// Instead, render this many rig scenes (1280x720, true camera) and print the line-type
     /// confusion, the ego-lane offset error and the pitch error.
     #[arg(long)]
     synthetic: Option<usize>,
+    /// Instead, render this many rig drives (640x360, 15 frames a second, lane changes with
+    /// the indicator on and off, drifts over the road edge) and print the departure
+    /// warnings' hits, misses and false alarms, and the tracked road type.
+    #[arg(long, conflicts_with = "synthetic")]
+    drives: Option<usize>,
+    /// Length of each drive, seconds.
+    #[arg(long, default_value_t = 60.0)]
+    seconds: f64,
+    /// Departure warning: the time to line crossing that warns, seconds (default: the
+    /// tracker's).
+    #[arg(long)]
+    warn_tlc: Option<f64>,
+    /// Departure warning: the largest margin from the car's side to the line that warns,
+    /// metres (default: the tracker's).
+    #[arg(long)]
+    warn_margin: Option<f64>,
+    /// Lane tracker: the alpha-beta filter's gains (default: the tracker's).
+    #[arg(long, num_args = 2, value_names = ["ALPHA", "BETA"])]
+    gains: Option<Vec<f64>>,
     /// Seed of the rig.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -76,6 +95,9 @@ impl EvalArgs {
         if let Some(n) = self.synthetic {
             return self.run_rig(&ctx, n);
         }
+        if let Some(n) = self.drives {
+            return self.run_drives(&ctx, n);
+        }
         let sets = self
             .dirs
             .iter()
@@ -126,6 +148,71 @@ impl EvalArgs {
 }
 
 impl EvalArgs {
+    fn run_drives(&self, ctx: &vehicle_vision::Context, n: usize) -> Result<()> {
+        if let Some(d) = &self.draw {
+            std::fs::create_dir_all(d).map_err(|e| Error::Io(format!("{}: {e}", d.display())))?;
+        }
+        let d = TrackParams::default();
+        let track = TrackParams {
+            warn_tlc_s: self.warn_tlc.unwrap_or(d.warn_tlc_s),
+            max_margin_m: self.warn_margin.unwrap_or(d.max_margin_m),
+            alpha: self.gains.as_ref().map_or(d.alpha, |g| g[0]),
+            beta: self.gains.as_ref().map_or(d.beta, |g| g[1]),
+            ..d
+        };
+        let params = self.params();
+        let bar = progress(n as u64, "drives");
+        let mut k = 0;
+        let mut err: Option<Error> = None;
+        let r = eval::evaluate_drives(
+            ctx,
+            n,
+            self.seconds,
+            self.seed,
+            &params,
+            &track,
+            |drive, warned| {
+                bar.inc(1);
+                // The first drive's frames, one a second and every warned one, drawn.
+                if let (Some(dir), 0) = (&self.draw, k) {
+                    if let Err(e) = draw_drive(ctx, drive, warned, &params, dir) {
+                        err = Some(e);
+                    }
+                }
+                k += 1;
+            },
+        )?;
+        bar.finish_and_clear();
+        if let Some(e) = err {
+            return Err(e);
+        }
+        if self.json {
+            println!(
+                "{}",
+                serde_json::json!({
+                    "drives": r.drives, "frames": r.frames, "due": r.due, "in_time": r.in_time,
+                    "late": r.late, "lead_median_s": eval::RigReport::median(&r.lead_s),
+                    "intended": r.intended, "intended_warned": r.intended_warned,
+                    "false_alarms": r.false_alarms, "false_per_1000": r.false_per_1000(),
+                    "offset_error_median_m": eval::RigReport::median(&r.offset_errors),
+                    "roads": r.roads,
+                })
+            );
+        } else {
+            print!("{}", r.text());
+            println!(
+                "rig drives seed {}, {} s each, warn at TLC <= {} s within {} m of the line, car half-width {} m, on {}",
+                self.seed,
+                self.seconds,
+                track.warn_tlc_s,
+                track.max_margin_m,
+                track.vehicle_half_width_m,
+                ctx.adapter_info()
+            );
+        }
+        Ok(())
+    }
+
     fn run_rig(&self, ctx: &vehicle_vision::Context, n: usize) -> Result<()> {
         if let Some(d) = &self.draw {
             std::fs::create_dir_all(d).map_err(|e| Error::Io(format!("{}: {e}", d.display())))?;
@@ -159,9 +246,10 @@ impl EvalArgs {
                 serde_json::json!({
                     "scenes": r.scenes, "lines": r.lines, "matched": r.matched,
                     "false_lines": r.false_lines, "type_accuracy": r.type_accuracy(),
-                    "confusion": r.confusion,
+                    "confusion": r.confusion, "confusion_short": r.confusion_short,
                     "offset_error_median_m": eval::RigReport::median(&r.offset_errors),
                     "pitch_error_median_deg": eval::RigReport::median(&r.pitch_errors),
+                    "roads": r.roads,
                 })
             );
         } else {
@@ -170,6 +258,46 @@ impl EvalArgs {
         }
         Ok(())
     }
+}
+
+/// A drive's frames (one a second, and every warned one) with the lines and a red bar on
+/// the warned side.
+fn draw_drive(
+    ctx: &vehicle_vision::Context,
+    drive: &vehicle_vision::pipelines::lanes::rig::Drive,
+    warned: &[Option<Side>],
+    params: &LaneParams,
+    dir: &std::path::Path,
+) -> Result<()> {
+    let mut nominal = drive.camera;
+    nominal.pose.pitch = vehicle_vision::pipelines::lanes::rig::NOMINAL_PITCH_DEG.to_radians();
+    let det = LaneDetector::new(ctx, &nominal, *params)?;
+    for (i, w) in warned.iter().enumerate() {
+        if w.is_none() && i % drive.fps as usize != 0 {
+            continue;
+        }
+        let g = drive.frame(i)?;
+        let (lanes, cam) = det.detect_repitched(&g, eval::REPITCH_DEG)?;
+        let mut out = Image::from_fn(g.width(), g.height(), |x, y| {
+            let v = g.get(x, y).unwrap_or(0);
+            [v, v, v]
+        })?;
+        draw_lanes(&mut out, &lanes, &cam);
+        if let Some(side) = w {
+            let x0 = if *side == Side::Left {
+                0
+            } else {
+                g.width() - 12
+            };
+            for y in 0..g.height() {
+                for x in x0..x0 + 12 {
+                    out.set(x, y, [255, 0, 0]);
+                }
+            }
+        }
+        out.save(dir.join(format!("drive_{i:04}.png")))?;
+    }
+    Ok(())
 }
 
 fn outcome_line(o: &FrameOutcome<'_>) {

@@ -23,13 +23,24 @@
 //! not count as right: accuracy is over the labelled points only. Labelled lanes with fewer
 //! than 2 points on the rows scored are left out.
 //!
+//! # Rig
+//! [`evaluate_rig`] scores single rendered scenes (line types of the lines seen over at
+//! least 20 m, offset, pitch, road type of the frame); [`evaluate_drives`] scores the
+//! departure warnings of [`LaneTracker`] on rendered drives (lane changes with the
+//! indicator on and off, drifts over the road's edges) against the true crossing times.
+//! Design drives are seed 1, report drives seed 2 (`vv lanes eval --drives 10 --seed S`).
+//!
 //! *Near rows* are the rows in the bottom 55 % of the frame (row >= 0.45 x height): about
 //! 20 m and nearer on TuSimple's camera as auto-calibrated (18-20 m; the distance of that
 //! row is printed beside the table), where the paper's straight-line model applies. *All
 //! rows* are every labelled row.
 
 use super::baseline::{self, BaselineParams};
-use super::{auto_calibrate, default_focal, LaneDetector, LaneParams, Lanes, LineType};
+use super::rig::{Drive, Manoeuvre};
+use super::{
+    auto_calibrate, default_focal, road_type, LaneDetector, LaneParams, LaneTracker, Lanes,
+    LineType, RoadType, Side, TrackParams,
+};
 use crate::camera::Camera;
 use crate::{Context, Error, Image, Result};
 use std::path::{Path, PathBuf};
@@ -531,21 +542,36 @@ pub struct RigReport {
     pub lines: usize,
     /// Visible lines matched by a detected line (near ends within 0.5 m).
     pub matched: usize,
-    /// `confusion[true][found]` over the matched lines, in [`LineType::ALL`] order.
+    /// `confusion[true][found]` over the matched lines seen over at least 20 m of the view
+    /// (the population: not hidden by other vehicles or outside the frame), in
+    /// [`LineType::ALL`] order.
     pub confusion: [[usize; 4]; 4],
+    /// The same over the matched lines seen over less than 20 m.
+    pub confusion_short: [[usize; 4]; 4],
     /// |found - true| lateral offsets of the ego lane, metres, where both have one.
     pub offset_errors: Vec<f64>,
     /// |found - true| pitch from the ego lane's vanishing point, degrees.
     pub pitch_errors: Vec<f64>,
     /// Detected lines matching no visible rig line.
     pub false_lines: usize,
+    /// `roads[true][found]` road types of the scenes ([`road_type`] of each frame), in
+    /// [`RoadType::ALL`] order.
+    pub roads: [[usize; 4]; 4],
 }
 
 impl RigReport {
-    /// The fraction of matched lines typed right.
+    /// The fraction of matched lines seen over at least 20 m typed right.
     pub fn type_accuracy(&self) -> f64 {
         let right: usize = (0..4).map(|k| self.confusion[k][k]).sum();
-        right as f64 / self.matched.max(1) as f64
+        let all: usize = self.confusion.iter().flatten().sum();
+        right as f64 / all.max(1) as f64
+    }
+
+    /// The same over the matched lines seen over less than 20 m, and their count.
+    pub fn short_type_accuracy(&self) -> (f64, usize) {
+        let right: usize = (0..4).map(|k| self.confusion_short[k][k]).sum();
+        let all: usize = self.confusion_short.iter().flatten().sum();
+        (right as f64 / all.max(1) as f64, all)
     }
 
     /// The median of a list of errors (`None` when empty).
@@ -558,13 +584,16 @@ impl RigReport {
     /// The report as markdown.
     pub fn text(&self) -> String {
         let mut s = format!(
-            "{} scenes, {} visible lines, {} found ({:.1} %), {} false lines; line type right: {:.1} %\n\n| true \\ found | continuous | dashed | merge | double |\n|---|---|---|---|---|\n",
+            "{} scenes, {} visible lines, {} found ({:.1} %), {} false lines; line type right: {:.1} % of the {} found lines seen over >= 20 m (below), {:.1} % of the {} seen over less (behind other vehicles)\n\n| true \\ found | continuous | dashed | merge | double |\n|---|---|---|---|---|\n",
             self.scenes,
             self.lines,
             self.matched,
             100.0 * self.matched as f64 / self.lines.max(1) as f64,
             self.false_lines,
-            100.0 * self.type_accuracy()
+            100.0 * self.type_accuracy(),
+            self.confusion.iter().flatten().sum::<usize>(),
+            100.0 * self.short_type_accuracy().0,
+            self.short_type_accuracy().1,
         );
         for (k, t) in LineType::ALL.iter().enumerate() {
             let c = self.confusion[k];
@@ -587,8 +616,35 @@ impl RigReport {
             m(&self.offset_errors, "m"),
             m(&self.pitch_errors, "deg")
         );
+        s += &road_table(&self.roads, "scenes");
         s
     }
+}
+
+/// A road-type confusion table as markdown, with the share right.
+fn road_table(roads: &[[usize; 4]; 4], unit: &str) -> String {
+    let right: usize = (0..4).map(|k| roads[k][k]).sum();
+    let all: usize = roads.iter().flatten().sum();
+    let mut s = format!(
+        "\nroad type right: {:.1} % of {all} {unit}\n\n| true \\ found | one-way | two-way | highway | unknown |\n|---|---|---|---|---|\n",
+        100.0 * right as f64 / all.max(1) as f64
+    );
+    for (k, t) in RoadType::ALL[..3].iter().enumerate() {
+        let c = roads[k];
+        s += &format!(
+            "| {} | {} | {} | {} | {} |\n",
+            t.name(),
+            c[0],
+            c[1],
+            c[2],
+            c[3]
+        );
+    }
+    s
+}
+
+fn road_index(t: RoadType) -> usize {
+    RoadType::ALL.iter().position(|&x| x == t).unwrap_or(3)
 }
 
 /// Renders `scenes` rig scenes (1280x720, seeded by `seed`) and runs the detector on `ctx`
@@ -633,7 +689,12 @@ pub fn evaluate_rig(
                 used[j] = true;
                 r.matched += 1;
                 let k = |x: LineType| LineType::ALL.iter().position(|&y| y == x).unwrap();
-                r.confusion[k(t.kind)][k(l.kind)] += 1;
+                let table = if scene.seen_m[i] >= 20.0 {
+                    &mut r.confusion
+                } else {
+                    &mut r.confusion_short
+                };
+                table[k(t.kind)][k(l.kind)] += 1;
             }
         }
         r.false_lines += used.iter().filter(|u| !**u).count();
@@ -648,7 +709,159 @@ pub fn evaluate_rig(
             r.pitch_errors
                 .push((p - scene.camera.pose.pitch.to_degrees()).abs());
         }
+        r.roads[road_index(scene.road_type)][road_index(road_type(&lanes, params))] += 1;
         each(&scene, &lanes);
+    }
+    Ok(r)
+}
+
+/// The departure warnings on the rig's drives ([`evaluate_drives`]).
+#[derive(Debug, Clone, Default)]
+pub struct DriveReport {
+    /// Drives rendered.
+    pub drives: usize,
+    /// Frames.
+    pub frames: usize,
+    /// Manoeuvres due a warning (lane changes with the indicator off, drifts over an edge).
+    pub due: usize,
+    /// ... warned at least 0.5 s before the crossing.
+    pub in_time: usize,
+    /// ... warned later (up to 0.5 s after the crossing).
+    pub late: usize,
+    /// How long before the crossing the first warning came, seconds, of the warned ones.
+    pub lead_s: Vec<f64>,
+    /// Lane changes with the indicator on (no warning due).
+    pub intended: usize,
+    /// ... warned all the same.
+    pub intended_warned: usize,
+    /// Warnings (runs of warned frames on one side) that belong to no manoeuvre.
+    pub false_alarms: usize,
+    /// |tracked - true| offset of the camera from its lane's centre at the car, metres, on
+    /// every frame with a track.
+    pub offset_errors: Vec<f64>,
+    /// `roads[true][found]`: the tracked road type of every frame.
+    pub roads: [[usize; 4]; 4],
+}
+
+impl DriveReport {
+    /// False alarms per 1000 frames.
+    pub fn false_per_1000(&self) -> f64 {
+        1000.0 * self.false_alarms as f64 / self.frames.max(1) as f64
+    }
+
+    /// The report as markdown.
+    pub fn text(&self) -> String {
+        let lead = RigReport::median(&self.lead_s).map_or("n/a".into(), |x| format!("{x:.2} s"));
+        let off = RigReport::median(&self.offset_errors)
+            .map_or("n/a".into(), |x| format!("{:.0} mm", 1000.0 * x));
+        let mut s = format!(
+            "{} drives, {} frames\n\n| warnings due | warned >= 0.5 s before | late | missed | median lead | lane changes, indicator on | warned | false alarms | per 1000 frames |\n|---|---|---|---|---|---|---|---|---|\n| {} | {} | {} | {} | {lead} | {} | {} | {} | {:.2} |\n\ntracked offset error, median: {off}\n",
+            self.drives,
+            self.frames,
+            self.due,
+            self.in_time,
+            self.late,
+            self.due - self.in_time - self.late,
+            self.intended,
+            self.intended_warned,
+            self.false_alarms,
+            self.false_per_1000()
+        );
+        s += &road_table(&self.roads, "frames");
+        s
+    }
+}
+
+/// Renders `drives` rig drives of `seconds` each (640x360 at 15 frames a second, seeded by
+/// `seed`; see [`Drive`]), runs the detector (the drive's camera at the rig's nominal pitch,
+/// each frame re-pitched) and a [`LaneTracker`] with the drive's indicator, and scores the
+/// warnings. A warning is a run of warned frames on one side (runs less than 1 s apart are
+/// one warning, as a warning sounds for about a second); a manoeuvre's warning is the first
+/// on its side that starts between 3 s before and 0.5 s after its crossing; warnings that
+/// start outside every manoeuvre's window (3 s before to 1.5 s after its crossing, on its
+/// side) are false alarms. `each` sees
+/// every drive with its warnings a frame.
+pub fn evaluate_drives(
+    ctx: &Context,
+    drives: usize,
+    seconds: f64,
+    seed: u64,
+    params: &LaneParams,
+    track: &TrackParams,
+    mut each: impl FnMut(&Drive, &[Option<Side>]),
+) -> Result<DriveReport> {
+    use rand::SeedableRng;
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    let mut r = DriveReport::default();
+    let fps = 15.0;
+    for _ in 0..drives {
+        let drive = Drive::random(&mut rng, seconds, fps, 640, 360, track.vehicle_half_width_m)?;
+        let mut nominal = drive.camera;
+        nominal.pose.pitch = super::rig::NOMINAL_PITCH_DEG.to_radians();
+        let det = LaneDetector::new(ctx, &nominal, *params)?;
+        let mut tracker = LaneTracker::new(*track, *params)?;
+        let mut warned = Vec::with_capacity(drive.frames);
+        for i in 0..drive.frames {
+            let (lanes, _) = det.detect_repitched(&drive.frame(i)?, REPITCH_DEG)?;
+            let u = tracker.update(&lanes, 1.0 / fps, drive.indicator[i])?;
+            warned.push(u.departure.map(|d| d.side));
+            if let Some(t) = u.lane {
+                let x = drive.x[i];
+                let lw = drive.road.lane_width;
+                // The true offset from the centre of the lane the camera is in.
+                let k = (x / lw - 0.5).round();
+                r.offset_errors
+                    .push((t.offset_m - (x - (k + 0.5) * lw)).abs());
+            }
+            r.roads[road_index(drive.road.road_type)][road_index(u.road_type)] += 1;
+        }
+        r.drives += 1;
+        r.frames += drive.frames;
+        // Warnings: runs of warned frames on one side, those less than a second apart
+        // taken as one (a warning sounds for a second): (side, first frame's time).
+        let mut runs: Vec<(Side, f64)> = Vec::new();
+        let mut last: Option<(Side, f64)> = None;
+        for (i, w) in warned.iter().enumerate() {
+            let t = i as f64 / fps;
+            if let Some(side) = *w {
+                if last.is_none_or(|(s, tl)| s != side || t - tl > 1.0) {
+                    runs.push((side, t));
+                }
+                last = Some((side, t));
+            }
+        }
+        let mut explained = vec![false; runs.len()];
+        for e in &drive.events {
+            let c = e.crossing_s;
+            let first = runs
+                .iter()
+                .enumerate()
+                .find(|(_, (side, t))| *side == e.side && (c - 3.0..=c + 0.5).contains(t));
+            for (j, (side, t)) in runs.iter().enumerate() {
+                if *side == e.side && (c - 3.0..=c + 1.5).contains(t) {
+                    explained[j] = true;
+                }
+            }
+            if e.should_warn {
+                r.due += 1;
+                if let Some((_, (_, t))) = first {
+                    let lead = c - t;
+                    r.lead_s.push(lead);
+                    if lead >= 0.5 {
+                        r.in_time += 1;
+                    } else {
+                        r.late += 1;
+                    }
+                }
+            } else if e.kind == Manoeuvre::LaneChange {
+                r.intended += 1;
+                if first.is_some() {
+                    r.intended_warned += 1;
+                }
+            }
+        }
+        r.false_alarms += explained.iter().filter(|x| !**x).count();
+        each(&drive, &warned);
     }
     Ok(r)
 }

@@ -22,11 +22,18 @@
 //! mark image ([`line_type`]: continuous, dashed, merge, double).
 //! [`LaneDetector::detect_repitched`] re-runs a frame at its own vanishing point's pitch.
 //!
-//! Not built yet (see issue 21): road type, departure warning, tracking.
+//! [`LaneTracker`] follows the ego lane over a stream, warns of lane departures (with the
+//! turn indicator as input) and reads the road type ([`track`] documents the rules).
 
 pub mod baseline;
 pub mod eval;
 pub mod rig;
+pub mod track;
+
+pub use track::{
+    road_type, Departure, Indicator, LaneTracker, RoadType, Side, TrackParams, TrackUpdate,
+    TrackedLane,
+};
 
 use crate::camera::{Camera, Intrinsics, Pose};
 use crate::hough::{HoughParams, Line};
@@ -168,6 +175,13 @@ impl LaneLine {
     pub fn x_at(&self, v: f64) -> Option<f64> {
         let l = self.image;
         (l.x.abs() > 1e-12).then(|| -(l.y * v + l.z) / l.x)
+    }
+
+    /// The line's ground X at ground Y = `y_m` ahead of the camera, metres (extrapolated
+    /// outside the view).
+    pub fn ground_x(&self, y_m: f64) -> f64 {
+        let d = self.far - self.near;
+        self.near.x + d.x * (y_m - self.near.y) / d.y
     }
 }
 
@@ -321,8 +335,9 @@ impl<'c> LaneDetector<'c> {
     }
 
     /// The ground points of a bird's-eye Hough line at the view's near and far edges.
-    /// [`LaneDetector::detect`], then, when the ego lane's vanishing point (or, without an
-    /// ego lane, the frame's [`image_vanishing_point`]) puts the pitch more than
+    /// [`LaneDetector::detect`], then, when the ego lane's vanishing point (without an ego
+    /// lane: that of the nearest lines either side of the camera at any width, else the
+    /// frame's [`image_vanishing_point`]) puts the pitch more than
     /// `repitch_deg` from the camera's, the frame again through a bird's-eye view
     /// built for that pitch (IVVI's pitch from the vanishing point, applied to the same
     /// frame). Returns the lanes and the camera they were found with. The second pass's pitch
@@ -330,9 +345,21 @@ impl<'c> LaneDetector<'c> {
     /// the next frame at the same pitch.
     pub fn detect_repitched(&self, frame: &Image<u8>, repitch_deg: f64) -> Result<(Lanes, Camera)> {
         let first = self.detect(frame)?;
-        // Without an ego lane in the first pass (a pitch far off skews the view), the
-        // perspective frame's own vanishing point gives the pitch.
-        let p = match first.pitch_deg {
+        // Without an ego lane in the first pass (a pitch far off skews the view, and the
+        // lines' widths with it), the nearest lines either side of the camera, at any
+        // width, or else the perspective frame's own vanishing point give the pitch.
+        let straddling = {
+            let left = first.lines.iter().rev().find(|l| l.near.x < 0.0);
+            let right = first.lines.iter().find(|l| l.near.x >= 0.0);
+            left.zip(right).and_then(|(a, b)| {
+                let v = a.image.cross(b.image);
+                (v.z.abs() > 1e-12).then(|| v.y / v.z)
+            })
+        };
+        let p = match first.pitch_deg.or_else(|| {
+            straddling
+                .map(|v| Camera::pitch_from_vanishing_row(&self.camera.intrinsics, v).to_degrees())
+        }) {
             Some(p) => p,
             None => match image_vanishing_point(frame)? {
                 Some(vp) => {
