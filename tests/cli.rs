@@ -214,7 +214,7 @@ fn lanes_detect_warns_of_a_rendered_departure() {
     use vehicle_vision::pipelines::lanes::rig::{Drive, Manoeuvre};
     use vehicle_vision::pipelines::lanes::Indicator;
     // The first rig drive with a lane change over a broken line, and its frames from 3 s
-    // before the crossing to 0.5 s after.
+    // before the crossing (of the car's side) to 2 s after (the camera's crossing).
     let (drive, event) = (0..50u64)
         .find_map(|seed| {
             let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
@@ -229,7 +229,7 @@ fn lanes_detect_warns_of_a_rendered_departure() {
         .expect("a drive with a lane change");
     let dir = scratch("lanes-drive");
     let first = ((event.crossing_s - 3.0) * 15.0) as usize;
-    let last = ((event.crossing_s + 0.5) * 15.0) as usize;
+    let last = (((event.crossing_s + 2.0) * 15.0) as usize).min(drive.frames - 1);
     let files: Vec<String> = (first..=last)
         .map(|i| save(&drive.frame(i).unwrap(), &dir, &format!("f{i:04}.png")))
         .collect();
