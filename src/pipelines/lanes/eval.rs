@@ -595,17 +595,8 @@ impl RigReport {
             100.0 * self.short_type_accuracy().0,
             self.short_type_accuracy().1,
         );
-        for (k, t) in LineType::ALL.iter().enumerate() {
-            let c = self.confusion[k];
-            s += &format!(
-                "| {} | {} | {} | {} | {} |\n",
-                t.name(),
-                c[0],
-                c[1],
-                c[2],
-                c[3]
-            );
-        }
+        let names = LineType::ALL.map(|t| t.name());
+        s += &matrix_rows(&names, &self.confusion);
         let m = |v: &[f64], unit: &str| {
             RigReport::median(v).map_or("n/a".to_string(), |x| {
                 format!("{x:.3} {unit} ({} scenes)", v.len())
@@ -629,18 +620,18 @@ fn road_table(roads: &[[usize; 4]; 4], unit: &str) -> String {
         "\nroad type right: {:.1} % of {all} {unit}\n\n| true \\ found | one-way | two-way | highway | unknown |\n|---|---|---|---|---|\n",
         100.0 * right as f64 / all.max(1) as f64
     );
-    for (k, t) in RoadType::ALL[..3].iter().enumerate() {
-        let c = roads[k];
-        s += &format!(
-            "| {} | {} | {} | {} | {} |\n",
-            t.name(),
-            c[0],
-            c[1],
-            c[2],
-            c[3]
-        );
-    }
+    let names = RoadType::ALL.map(|t| t.name());
+    s += &matrix_rows(&names[..3], &roads[..3]);
     s
+}
+
+/// Markdown rows of a confusion matrix, one a true class named by `names`.
+fn matrix_rows(names: &[&str], rows: &[[usize; 4]]) -> String {
+    names
+        .iter()
+        .zip(rows)
+        .map(|(n, c)| format!("| {n} | {} | {} | {} | {} |\n", c[0], c[1], c[2], c[3]))
+        .collect()
 }
 
 fn road_index(t: RoadType) -> usize {

@@ -168,6 +168,18 @@ pub fn rig_camera(width: u32, height: u32, height_m: f64, pitch_deg: f64, yaw_de
     }
 }
 
+/// A rig camera 1.2-1.6 m up, pitched within `pitch_spread` degrees of
+/// [`NOMINAL_PITCH_DEG`], yawed up to ±1.5°.
+fn random_camera(rng: &mut impl Rng, width: u32, height: u32, pitch_spread: f64) -> Camera {
+    rig_camera(
+        width,
+        height,
+        rng.random_range(1.2..1.6),
+        NOMINAL_PITCH_DEG + rng.random_range(-pitch_spread..pitch_spread),
+        rng.random_range(-1.5..1.5),
+    )
+}
+
 impl Road {
     /// A random road (see the module docs); shadows are scattered over the first `length`
     /// metres.
@@ -478,13 +490,7 @@ struct Rays {
 
 /// Renders a random scene (see the module docs) of `width` x `height` px.
 pub fn render(rng: &mut impl Rng, width: u32, height: u32) -> Result<RigScene> {
-    let camera = rig_camera(
-        width,
-        height,
-        rng.random_range(1.2..1.6),
-        NOMINAL_PITCH_DEG + rng.random_range(-2.0..2.0),
-        rng.random_range(-1.5..1.5),
-    );
+    let camera = random_camera(rng, width, height, 2.0);
     let mut road = Road::random(rng, 40.0);
     let ego = rng.random_range(0..road.lanes());
     let x = road.lane_centre(ego) + rng.random_range(-0.6..0.6);
@@ -596,13 +602,7 @@ impl Drive {
         let speed = rng.random_range(20.0..30.0);
         let length = seconds * speed + 100.0;
         let mut road = Road::random(rng, length);
-        let camera = rig_camera(
-            width,
-            height,
-            rng.random_range(1.2..1.6),
-            NOMINAL_PITCH_DEG + rng.random_range(-1.5..1.5),
-            rng.random_range(-1.5..1.5),
-        );
+        let camera = random_camera(rng, width, height, 1.5);
         let frames = (seconds * fps).round() as usize;
         let dt = 1.0 / fps;
         let mut lane = rng.random_range(0..road.lanes());
