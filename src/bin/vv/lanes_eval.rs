@@ -37,6 +37,9 @@ pub struct EvalArgs {
     /// Lane tracker: the alpha-beta filter's gains (default: the tracker's).
     #[arg(long, num_args = 2, value_names = ["ALPHA", "BETA"])]
     gains: Option<Vec<f64>>,
+    /// Lane tracker: where the offset is taken, metres ahead (default: the tracker's).
+    #[arg(long)]
+    track_ahead: Option<f64>,
     /// Seed of the rig.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -158,6 +161,7 @@ impl EvalArgs {
             max_margin_m: self.warn_margin.unwrap_or(d.max_margin_m),
             alpha: self.gains.as_ref().map_or(d.alpha, |g| g[0]),
             beta: self.gains.as_ref().map_or(d.beta, |g| g[1]),
+            ahead_m: self.track_ahead.unwrap_or(d.ahead_m),
             ..d
         };
         let params = self.params();

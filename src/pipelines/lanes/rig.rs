@@ -2,8 +2,9 @@
 //! data cannot give (line types, exact offsets, the true pitch, lane changes with the
 //! indicator). TuSimple is the real evidence ([`eval`](super::eval)).
 //!
-//! A [`Road`] is flat, of random brightness and texture noise, with 1-4 lanes 3.3-3.9 m
-//! wide whose lines are 12-18 cm wide and 40-120 grey levels above the road. Its type fixes
+//! A [`Road`] is flat, of random brightness and texture noise, straight or (half of them)
+//! gently curved (radius 600-2000 m, seen from the car as a parabola), with 1-4 lanes
+//! 3.3-3.9 m wide whose lines are 12-18 cm wide and 40-120 grey levels above the road. Its type fixes
 //! the lines (the rule [`road_type`](super::road_type) reads back):
 //! - one-way: one lane between two continuous edge lines;
 //! - two-way: two lanes, the centre line dashed or double;
@@ -95,6 +96,9 @@ pub struct Road {
     pub lines: Vec<RigLine>,
     /// The lane width, metres.
     pub lane_width: f64,
+    /// Its curvature, 1/m (positive: bending right): seen from a car along it, its lines
+    /// lie at `x + curvature y² / 2` at `y` metres ahead.
+    pub curvature: f64,
     /// Shadows.
     pub shadows: Vec<Shadow>,
     /// Other vehicles.
@@ -118,6 +122,8 @@ pub struct RigScene {
     pub ego_left: usize,
     /// The road's type.
     pub road_type: RoadType,
+    /// The road's curvature, 1/m (see [`Road::curvature`]).
+    pub curvature: f64,
     /// Metres of each line seen 6-36 m ahead (the detector's default view): inside the
     /// frame, not behind another vehicle.
     pub seen_m: Vec<f64>,
@@ -235,6 +241,17 @@ impl Road {
                 light: rng.random_range(0.35..0.5),
             });
         }
+        // Half the roads straight, half bending at a radius of 600-2000 m either way.
+        let curvature = if rng.random_bool(0.5) {
+            0.0
+        } else {
+            let k = rng.random_range(1.0 / 2000.0..1.0 / 600.0);
+            if rng.random_bool(0.5) {
+                k
+            } else {
+                -k
+            }
+        };
         let road = rng.random_range(70.0..130.0);
         let paint = lines
             .iter()
@@ -244,6 +261,7 @@ impl Road {
             road_type,
             lines,
             lane_width,
+            curvature,
             shadows,
             vehicles: Vec::new(),
             road,
@@ -284,7 +302,7 @@ impl Road {
             if !(6.0..80.0).contains(&ahead) {
                 continue;
             }
-            let gx = v.x - x;
+            let gx = v.x - x + self.curvature * ahead * ahead / 2.0;
             let corners = [
                 DVec3::new(gx - VEHICLE_WIDTH_M / 2.0, ahead, 0.0),
                 DVec3::new(gx + VEHICLE_WIDTH_M / 2.0, ahead, VEHICLE_HEIGHT_M),
@@ -317,7 +335,10 @@ impl Road {
             .filter(|&k| {
                 let y = near + (k as f64 + 0.5) * 0.25;
                 camera
-                    .ground_to_pixel(DVec2::new(self.lines[li].x - x, y))
+                    .ground_to_pixel(DVec2::new(
+                        self.lines[li].x - x + self.curvature * y * y / 2.0,
+                        y,
+                    ))
                     .is_some_and(|p| {
                         (0.0..w).contains(&p.x)
                             && (0.0..h).contains(&p.y)
@@ -471,7 +492,8 @@ impl Road {
             let ray = view.origin + view.du * (u + dx - 0.5) + view.dv * (v + dy - 0.5);
             sum += if ray.z < -1e-12 {
                 let t = view.height / -ray.z;
-                self.ground(shadows, x + t * ray.x, s + t * ray.y)
+                let (gx, gy) = (t * ray.x, t * ray.y);
+                self.ground(shadows, x + gx - self.curvature * gy * gy / 2.0, s + gy)
             } else {
                 self.road + 60.0
             };
@@ -522,6 +544,7 @@ pub fn render(rng: &mut impl Rng, width: u32, height: u32) -> Result<RigScene> {
         lines,
         ego_left: ego,
         road_type: road.road_type,
+        curvature: road.curvature,
         seen_m,
     })
 }

@@ -2,8 +2,8 @@
 //!
 //! [`LaneTracker`] follows the camera's lateral offset from the ego lane's centre with an
 //! alpha-beta filter (offset and its rate), and the lane width with a running mean. The
-//! offset is taken where the car is (ground Y = 0, the lines extrapolated from the view,
-//! which begins 6 m ahead). A frame whose ego lane is a neighbour of the tracked one (the
+//! offset is taken at a look-ahead point, 6 m ahead by default (`ahead_m`: the near edge of
+//! the view, where the straight lines are measured rather than extrapolated). A frame whose ego lane is a neighbour of the tracked one (the
 //! detector's pair flips while the car straddles a line) is read as that neighbour, one lane
 //! width over; when the camera itself crosses a line the tracked lane becomes the next one.
 //!
@@ -183,6 +183,13 @@ pub struct TrackParams {
     pub max_coast_s: f64,
     /// The road type is the most frequent of the last this many frames' known types.
     pub road_type_frames: usize,
+    /// The offset is taken this far ahead of the camera on the lines, metres: by default
+    /// 6 m, the near edge of the default view, where the lines are measured (at 0, the car,
+    /// the straight lines are extrapolated and a curve's bend biases the offset: on the
+    /// rig's design drives 16 false alarms and 2 late warnings at 0 m, 4 and none at 6 m).
+    /// It looks ahead: with a heading the offset there leads the car's by `ahead_m` times
+    /// the heading.
+    pub ahead_m: f64,
     /// A line's type is the most frequent of its last this many measured types.
     pub line_type_frames: usize,
 }
@@ -199,6 +206,7 @@ impl Default for TrackParams {
             gate_m: 0.6,
             max_coast_s: 0.5,
             road_type_frames: 15,
+            ahead_m: 6.0,
             line_type_frames: 9,
         }
     }
@@ -315,6 +323,7 @@ impl LaneTracker {
             ("beta", p.beta, 0.0, 1.0),
             ("gate_m", p.gate_m, 0.0, 10.0),
             ("max_coast_s", p.max_coast_s, 0.0, 60.0),
+            ("ahead_m", p.ahead_m, 0.0, 100.0),
         ] {
             if !(v.is_finite() && v >= lo && v <= hi) {
                 return Err(Error::invalid(arg, format!("{v} is not in [{lo}, {hi}]")));
@@ -366,7 +375,7 @@ impl LaneTracker {
         // The measurement at the car (ground Y = 0).
         let meas = lanes.ego.map(|(a, b)| {
             let (l, r) = (&lanes.lines[a], &lanes.lines[b]);
-            let (xl, xr) = (l.ground_x(0.0), r.ground_x(0.0));
+            let (xl, xr) = (l.ground_x(p.ahead_m), r.ground_x(p.ahead_m));
             (-(xl + xr) / 2.0, xr - xl, l.kind, r.kind)
         });
         let mut lane_change = None;
