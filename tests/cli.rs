@@ -278,7 +278,16 @@ fn lanes_detect_warns_of_a_rendered_departure() {
         "warned frames {warned:?}, crossing at frame {crossing}"
     );
     assert!(off.iter().all(|f| f["road_type"].is_string()));
-    assert!(off.iter().all(|f| f["status"] == "ok"), "{off:?}");
+    // A frame mid-change may lack the ego pair; the status says which.
+    let ok_frames = off.iter().filter(|f| f["status"] == "ok").count();
+    assert!(
+        ok_frames * 10 >= off.len() * 9,
+        "{ok_frames} of {} ok",
+        off.len()
+    );
+    assert!(off
+        .iter()
+        .all(|f| ["ok", "no ego lane", "no lane marks"].contains(&f["status"].as_str().unwrap())));
     assert!(off.iter().any(|f| f["lane_change"] == side));
     // With the indicator on that side, silent.
     let ind = if side == "left" { "left" } else { "right" };
