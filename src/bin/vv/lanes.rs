@@ -57,7 +57,8 @@ pub struct DetectArgs {
     /// Print one JSON object a frame.
     #[arg(long)]
     json: bool,
-    /// Write an overlay a frame into this folder (ego lane red, other lines magenta).
+    /// Write an overlay a frame into this folder, NNNNN_<name>.png by its place in the
+    /// stream (ego lane red, other lines magenta).
     #[arg(long)]
     draw: Option<PathBuf>,
     #[command(flatten)]
@@ -98,7 +99,7 @@ impl DetectArgs {
             std::fs::create_dir_all(d).map_err(|e| Error::Io(format!("{}: {e}", d.display())))?;
         }
         let bar = progress(frames.len() as u64, "frames");
-        for (path, (rgb, gray)) in self.inputs.iter().zip(&frames) {
+        for (k, (path, (rgb, gray))) in self.inputs.iter().zip(&frames).enumerate() {
             bar.inc(1);
             if gray.dimensions() != (w, h) {
                 return Err(Error::invalid(
@@ -142,7 +143,8 @@ impl DetectArgs {
                     .unwrap_or_default();
                 let mut out = rgb.clone();
                 draw_lanes(&mut out, &lanes, &cam);
-                out.save(d.join(format!("{name}.png")))?;
+                // Numbered: frames of TuSimple clips all share a name (20.jpg).
+                out.save(d.join(format!("{k:05}_{name}.png")))?;
             }
         }
         bar.finish_and_clear();
