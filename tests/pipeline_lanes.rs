@@ -84,7 +84,7 @@ fn rig_drives_warn_departures_in_time() {
         seed,
         &LaneParams::default(),
         &TrackParams::default(),
-        |_, _| (),
+        |_| (),
     )
     .unwrap();
     eprint!("{}", r.text());

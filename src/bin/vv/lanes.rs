@@ -6,8 +6,8 @@ use clap::{Args, Subcommand};
 use std::path::PathBuf;
 use vehicle_vision::pipelines::lanes::eval;
 use vehicle_vision::pipelines::lanes::{
-    auto_calibrate, default_focal, road_type, Indicator, LaneDetector, LaneParams, LaneTracker,
-    Lanes, TrackParams, TrackUpdate,
+    auto_calibrate, default_focal, Indicator, LaneDetector, LaneParams, LaneTracker, Lanes,
+    TrackParams, TrackUpdate,
 };
 use vehicle_vision::{Error, Image, Result};
 
@@ -116,7 +116,7 @@ impl DetectArgs {
             let (lanes, cam) = det.detect_repitched(gray, eval::REPITCH_DEG)?;
             let track = tracker.update(&lanes, 1.0 / self.fps, self.indicator)?;
             let line = if self.json {
-                lanes_json(path, &lanes, &track, &params, h).to_string()
+                lanes_json(path, &lanes, &track, h).to_string()
             } else {
                 format!(
                     "{}: {}, {} lines, ego lane {}, road {}{}",
@@ -168,7 +168,6 @@ fn lanes_json(
     path: &std::path::Path,
     lanes: &Lanes,
     track: &TrackUpdate,
-    params: &LaneParams,
     h: u32,
 ) -> serde_json::Value {
     let lines: Vec<serde_json::Value> = lanes
@@ -208,7 +207,7 @@ fn lanes_json(
         })),
         "lane_change": track.lane_change.map(|s| s.name()),
         "road_type": track.road_type.name(),
-        "road_type_frame": road_type(lanes, params).name(),
+        "road_type_frame": track.frame_road_type.name(),
         "vanishing_point": lanes.vanishing_point.map(|p| [p.x, p.y]),
         "pitch_deg": lanes.pitch_deg,
     })

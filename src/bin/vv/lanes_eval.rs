@@ -6,7 +6,7 @@ use crate::lanes::draw_lanes;
 use clap::Args;
 use std::path::PathBuf;
 use vehicle_vision::pipelines::lanes::eval::{self, load_set, FrameOutcome};
-use vehicle_vision::pipelines::lanes::{LaneDetector, LaneParams, Side, TrackParams};
+use vehicle_vision::pipelines::lanes::{LaneParams, Side, TrackParams};
 use vehicle_vision::{Error, Image, Result};
 
 #[derive(Args)]
@@ -166,26 +166,18 @@ impl EvalArgs {
         };
         let params = self.params();
         let bar = progress(n as u64, "drives");
-        let mut k = 0;
         let mut err: Option<Error> = None;
-        let r = eval::evaluate_drives(
-            ctx,
-            n,
-            self.seconds,
-            self.seed,
-            &params,
-            &track,
-            |drive, warned| {
+        let r = eval::evaluate_drives(ctx, n, self.seconds, self.seed, &params, &track, |f| {
+            if f.frame + 1 == f.drive.frames {
                 bar.inc(1);
-                // The first drive's frames, one a second and every warned one, drawn.
-                if let (Some(dir), 0) = (&self.draw, k) {
-                    if let Err(e) = draw_drive(ctx, drive, warned, &params, dir) {
-                        err = Some(e);
-                    }
+            }
+            // The first drive's frames, one a second and every warned one, drawn.
+            if let (Some(dir), 0, None) = (&self.draw, f.index, &err) {
+                if let Err(e) = draw_drive_frame(f, dir) {
+                    err = Some(e);
                 }
-                k += 1;
-            },
-        )?;
+            }
+        })?;
         bar.finish_and_clear();
         if let Some(e) = err {
             return Err(e);
@@ -264,44 +256,32 @@ impl EvalArgs {
     }
 }
 
-/// A drive's frames (one a second, and every warned one) with the lines and a red bar on
+/// A drive's frame, when it is warned or on a whole second, with the lines and a red bar on
 /// the warned side.
-fn draw_drive(
-    ctx: &vehicle_vision::Context,
-    drive: &vehicle_vision::pipelines::lanes::rig::Drive,
-    warned: &[Option<Side>],
-    params: &LaneParams,
-    dir: &std::path::Path,
-) -> Result<()> {
-    let mut nominal = drive.camera;
-    nominal.pose.pitch = vehicle_vision::pipelines::lanes::rig::NOMINAL_PITCH_DEG.to_radians();
-    let det = LaneDetector::new(ctx, &nominal, *params)?;
-    for (i, w) in warned.iter().enumerate() {
-        if w.is_none() && i % drive.fps as usize != 0 {
-            continue;
-        }
-        let g = drive.frame(i)?;
-        let (lanes, cam) = det.detect_repitched(&g, eval::REPITCH_DEG)?;
-        let mut out = Image::from_fn(g.width(), g.height(), |x, y| {
-            let v = g.get(x, y).unwrap_or(0);
-            [v, v, v]
-        })?;
-        draw_lanes(&mut out, &lanes, &cam);
-        if let Some(side) = w {
-            let x0 = if *side == Side::Left {
-                0
-            } else {
-                g.width() - 12
-            };
-            for y in 0..g.height() {
-                for x in x0..x0 + 12 {
-                    out.set(x, y, [255, 0, 0]);
-                }
+fn draw_drive_frame(f: &eval::DriveFrame<'_>, dir: &std::path::Path) -> Result<()> {
+    let side = f.update.departure.map(|d| d.side);
+    if side.is_none() && !f.frame.is_multiple_of(f.drive.fps as usize) {
+        return Ok(());
+    }
+    let g = f.image;
+    let mut out = Image::from_fn(g.width(), g.height(), |x, y| {
+        let v = g.get(x, y).unwrap_or(0);
+        [v, v, v]
+    })?;
+    draw_lanes(&mut out, f.lanes, f.camera);
+    if let Some(side) = side {
+        let x0 = if side == Side::Left {
+            0
+        } else {
+            g.width() - 12
+        };
+        for y in 0..g.height() {
+            for x in x0..x0 + 12 {
+                out.set(x, y, [255, 0, 0]);
             }
         }
-        out.save(dir.join(format!("drive_{i:04}.png")))?;
     }
-    Ok(())
+    out.save(dir.join(format!("drive_{:04}.png", f.frame)))
 }
 
 fn outcome_line(o: &FrameOutcome<'_>) {

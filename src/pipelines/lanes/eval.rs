@@ -763,6 +763,25 @@ impl DriveReport {
     }
 }
 
+/// A frame of a rig drive as [`evaluate_drives`] tracks it.
+#[derive(Debug, Clone, Copy)]
+pub struct DriveFrame<'a> {
+    /// The drive.
+    pub drive: &'a Drive,
+    /// The drive's index in the run.
+    pub index: usize,
+    /// The frame's index in the drive.
+    pub frame: usize,
+    /// The rendered frame.
+    pub image: &'a Image<u8>,
+    /// The detector's lanes.
+    pub lanes: &'a Lanes,
+    /// The camera they were found with (the re-pitched one).
+    pub camera: &'a Camera,
+    /// The tracker's update.
+    pub update: &'a super::TrackUpdate,
+}
+
 /// Renders `drives` rig drives of `seconds` each (640x360 at 15 frames a second, seeded by
 /// `seed`; see [`Drive`]), runs the detector (the drive's camera at the rig's nominal pitch,
 /// each frame re-pitched) and a [`LaneTracker`] with the drive's indicator, and scores the
@@ -770,8 +789,7 @@ impl DriveReport {
 /// one warning, as a warning sounds for about a second); a manoeuvre's warning is the first
 /// on its side that starts between 3 s before and 0.5 s after its crossing; warnings that
 /// start outside every manoeuvre's window (3 s before to 1.5 s after its crossing, on its
-/// side) are false alarms. `each` sees
-/// every drive with its warnings a frame.
+/// side) are false alarms. `each` sees every frame as it is tracked.
 pub fn evaluate_drives(
     ctx: &Context,
     drives: usize,
@@ -779,13 +797,13 @@ pub fn evaluate_drives(
     seed: u64,
     params: &LaneParams,
     track: &TrackParams,
-    mut each: impl FnMut(&Drive, &[Option<Side>]),
+    mut each: impl FnMut(&DriveFrame<'_>),
 ) -> Result<DriveReport> {
     use rand::SeedableRng;
     let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
     let mut r = DriveReport::default();
     let fps = 15.0;
-    for _ in 0..drives {
+    for index in 0..drives {
         let drive = Drive::random(&mut rng, seconds, fps, 640, 360, track.vehicle_half_width_m)?;
         let mut nominal = drive.camera;
         nominal.pose.pitch = super::rig::NOMINAL_PITCH_DEG.to_radians();
@@ -793,8 +811,18 @@ pub fn evaluate_drives(
         let mut tracker = LaneTracker::new(*track, *params)?;
         let mut warned = Vec::with_capacity(drive.frames);
         for i in 0..drive.frames {
-            let (lanes, _) = det.detect_repitched(&drive.frame(i)?, REPITCH_DEG)?;
+            let image = drive.frame(i)?;
+            let (lanes, camera) = det.detect_repitched(&image, REPITCH_DEG)?;
             let u = tracker.update(&lanes, 1.0 / fps, drive.indicator[i])?;
+            each(&DriveFrame {
+                drive: &drive,
+                index,
+                frame: i,
+                image: &image,
+                lanes: &lanes,
+                camera: &camera,
+                update: &u,
+            });
             warned.push(u.departure.map(|d| d.side));
             if let Some(t) = u.lane {
                 let x = drive.x[i];
@@ -852,7 +880,6 @@ pub fn evaluate_drives(
             }
         }
         r.false_alarms += explained.iter().filter(|x| !**x).count();
-        each(&drive, &warned);
     }
     Ok(r)
 }

@@ -255,6 +255,8 @@ pub struct TrackUpdate {
     pub lane_change: Option<Side>,
     /// The road type over the last frames.
     pub road_type: RoadType,
+    /// This frame's own road type ([`road_type`] of its lanes).
+    pub frame_road_type: RoadType,
 }
 
 #[derive(Debug, Clone)]
@@ -507,6 +509,7 @@ impl LaneTracker {
             departure,
             lane_change,
             road_type,
+            frame_road_type: rt,
         })
     }
 }
