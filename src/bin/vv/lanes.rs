@@ -57,7 +57,7 @@ pub struct DetectArgs {
     /// Print one JSON object a frame.
     #[arg(long)]
     json: bool,
-    /// Write an overlay a frame into this folder, NNNNN_<name>.png by its place in the
+    /// Write an overlay a frame into this folder, NNNNN_NAME.png by its place in the
     /// stream (ego lane red, other lines magenta).
     #[arg(long)]
     draw: Option<PathBuf>,
