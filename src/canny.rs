@@ -65,7 +65,9 @@ impl Recorder<'_> {
     ) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::I16, &[("dx", dx), ("dy", dy)])?;
         if let (Some(a), Some(b)) = (dx.cpu::<i16>(), dy.cpu::<i16>()) {
-            return Ok(DeviceImage::from_cpu(cpu::canny_classes(a, b, t)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::canny_classes(a, b, t))?,
+            ));
         }
         crate::image::ensure_same_size("dy", dy.dimensions(), "dx", dx.dimensions())?;
         let (w, h) = dx.dimensions();
@@ -117,7 +119,9 @@ impl Recorder<'_> {
     pub fn hysteresis(&mut self, classes: &DeviceImage) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U8, &[("classes", classes)])?;
         if let Some(c) = classes.cpu::<u8>() {
-            return Ok(DeviceImage::from_cpu(cpu::hysteresis(c)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::hysteresis(c))?,
+            ));
         }
         let (w, h) = classes.dimensions();
         let (lab, flag) = self.label_buffers(w, h)?;
@@ -190,7 +194,9 @@ impl Recorder<'_> {
         self.check_inputs(PixelFormat::U8, &[("img", img)])?;
         let t = CannyThresholds::new(low, high, l2)?;
         if let Some(c) = img.cpu::<u8>() {
-            return Ok(DeviceImage::from_cpu(cpu::canny(c, low, high, l2)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::canny(c, low, high, l2))?,
+            ));
         }
         // Fused: gradients and magnitudes in one pass, classes and labels in the next.
         let (w, h) = img.dimensions();

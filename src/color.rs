@@ -77,7 +77,7 @@ impl Recorder<'_> {
     pub fn to_gray(&mut self, img: &DeviceImage) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::Rgb8, &[("img", img)])?;
         if let Some(c) = img.cpu::<[u8; 3]>() {
-            return Ok(DeviceImage::from_cpu(cpu::to_gray(c)?));
+            return Ok(DeviceImage::from_cpu(self.ctx.install(|| cpu::to_gray(c))?));
         }
         self.rgb_to_u8(img, TO_GRAY, 0, 0)
     }
@@ -112,7 +112,7 @@ impl Recorder<'_> {
     pub fn to_hsv(&mut self, img: &DeviceImage) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::Rgb8, &[("img", img)])?;
         if let Some(c) = img.cpu::<[u8; 3]>() {
-            return Ok(DeviceImage::from_cpu(cpu::to_hsv(c)?));
+            return Ok(DeviceImage::from_cpu(self.ctx.install(|| cpu::to_hsv(c))?));
         }
         self.rgb_to_hsx(img, false)
     }
@@ -121,7 +121,7 @@ impl Recorder<'_> {
     pub fn to_hsi(&mut self, img: &DeviceImage) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::Rgb8, &[("img", img)])?;
         if let Some(c) = img.cpu::<[u8; 3]>() {
-            return Ok(DeviceImage::from_cpu(cpu::to_hsi(c)?));
+            return Ok(DeviceImage::from_cpu(self.ctx.install(|| cpu::to_hsi(c))?));
         }
         self.rgb_to_hsx(img, true)
     }
@@ -130,7 +130,9 @@ impl Recorder<'_> {
     pub fn in_range(&mut self, img: &DeviceImage, lo: [u8; 3], hi: [u8; 3]) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::Rgb8, &[("img", img)])?;
         if let Some(c) = img.cpu::<[u8; 3]>() {
-            return Ok(DeviceImage::from_cpu(cpu::in_range(c, lo, hi)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::in_range(c, lo, hi))?,
+            ));
         }
         self.rgb_to_u8(img, IN_RANGE, pack(lo), pack(hi))
     }
@@ -139,7 +141,9 @@ impl Recorder<'_> {
     pub fn in_range_gray(&mut self, img: &DeviceImage, lo: u8, hi: u8) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U8, &[("img", img)])?;
         if let Some(c) = img.cpu::<u8>() {
-            return Ok(DeviceImage::from_cpu(cpu::in_range_gray(c, lo, hi)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::in_range_gray(c, lo, hi))?,
+            ));
         }
         let (w, h) = img.dimensions();
         let out = self.alloc_image(w, h, PixelFormat::U8)?;
@@ -165,7 +169,9 @@ impl Recorder<'_> {
     pub fn red_enhance(&mut self, img: &DeviceImage, params: RedParams) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::Rgb8, &[("img", img)])?;
         if let Some(c) = img.cpu::<[u8; 3]>() {
-            return Ok(DeviceImage::from_cpu(cpu::red_enhance(c, params)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::red_enhance(c, params))?,
+            ));
         }
         if params.hue_window >= 90 {
             return Err(Error::invalid("hue_window", "must be < 90 (180°)"));
@@ -177,7 +183,9 @@ impl Recorder<'_> {
     pub fn achromatic_mask(&mut self, img: &DeviceImage, threshold: u32) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::Rgb8, &[("img", img)])?;
         if let Some(c) = img.cpu::<[u8; 3]>() {
-            return Ok(DeviceImage::from_cpu(cpu::achromatic_mask(c, threshold)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::achromatic_mask(c, threshold))?,
+            ));
         }
         if threshold > 442 {
             return Err(Error::invalid(
@@ -197,7 +205,9 @@ impl Recorder<'_> {
     ) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U8, &[("a", a), ("b", b)])?;
         if let (Some(x), Some(y)) = (a.cpu::<u8>(), b.cpu::<u8>()) {
-            return Ok(DeviceImage::from_cpu(cpu::mask_logic(op, x, y)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::mask_logic(op, x, y))?,
+            ));
         }
         crate::image::ensure_same_size("b", b.dimensions(), "a", a.dimensions())?;
         let (w, h) = a.dimensions();

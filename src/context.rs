@@ -243,6 +243,31 @@ pub(crate) enum Inner {
     Cpu,
 }
 
+/// The host threads of a context: rayon's global pool (one thread a core) or a pool of its
+/// own with a chosen count.
+#[derive(Clone)]
+pub(crate) enum Threads {
+    Global,
+    Own(Arc<rayon::ThreadPool>),
+}
+
+impl Threads {
+    fn new(threads: Option<usize>) -> Result<Threads> {
+        let Some(n) = threads else {
+            return Ok(Threads::Global);
+        };
+        if n == 0 {
+            return Err(Error::invalid("threads", "0 threads: give at least 1"));
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .thread_name(|i| format!("vehicle-vision-{i}"))
+            .build()
+            .map(|p| Threads::Own(Arc::new(p)))
+            .map_err(|e| Error::invalid("threads", format!("cannot start {n} threads: {e}")))
+    }
+}
+
 /// The entry point: an opened backend on which every kernel runs.
 ///
 /// A context is cheap to share (`&Context` across threads); pipelines are compiled once, on
@@ -250,6 +275,7 @@ pub(crate) enum Inner {
 pub struct Context {
     pub(crate) inner: Inner,
     info: AdapterInfo,
+    threads: Threads,
 }
 
 impl fmt::Debug for Context {
@@ -374,9 +400,37 @@ impl Context {
     /// `vehicle_vision`); software rasterisers only with `VV_ALLOW_SOFTWARE_GPU=1` (see
     /// [`auto_accepts`]). An explicit GPU backend takes its best adapter, software or not,
     /// and without a usable one is [`Error::NoAdapter`].
+    ///
+    /// Host work (the CPU reference's kernels, and the pipelines' host stages) runs on all
+    /// cores; [`Context::with_threads`] chooses the count.
     pub fn new(backend: Backend) -> Result<Context> {
+        Self::open_with(backend, Threads::Global)
+    }
+
+    /// [`Context::new`] with `threads` host threads for the CPU reference's kernels and the
+    /// pipelines' host stages, instead of one a core. Results do not depend on the count (see
+    /// `vehicle_vision_cpu::par`). Errors: `threads` is 0, or the threads cannot start.
+    ///
+    /// ```
+    /// use vehicle_vision::{filter, Backend, Context, Image};
+    /// let one = Context::with_threads(Backend::Cpu, 1)?;
+    /// let seven = Context::with_threads(Backend::Cpu, 7)?;
+    /// assert_eq!(seven.threads(), 7);
+    /// let img = Image::<u8>::from_fn(96, 64, |x, y| (x * 7 ^ y * 3) as u8)?;
+    /// assert_eq!(
+    ///     filter::gaussian_blur(&one, &img, 5, 0.0)?,
+    ///     filter::gaussian_blur(&seven, &img, 5, 0.0)?
+    /// );
+    /// assert!(Context::with_threads(Backend::Cpu, 0).is_err());
+    /// # Ok::<(), vehicle_vision::Error>(())
+    /// ```
+    pub fn with_threads(backend: Backend, threads: usize) -> Result<Context> {
+        Self::open_with(backend, Threads::new(Some(threads))?)
+    }
+
+    fn open_with(backend: Backend, threads: Threads) -> Result<Context> {
         if backend == Backend::Cpu {
-            return Ok(Context::cpu());
+            return Ok(Context::cpu_on(threads));
         }
         let mut reasons = Vec::new();
         let allow_software = software_gpu_allowed();
@@ -387,7 +441,7 @@ impl Context {
                 skipped.push(format!("{} ({})", info.name, info.backend));
                 continue;
             }
-            match Self::open(&adapter) {
+            match Self::open(&adapter, threads.clone()) {
                 Ok(ctx) => {
                     if backend == Backend::Auto {
                         CHOICE_LOGGED.call_once(|| {
@@ -424,7 +478,7 @@ impl Context {
                     );
                 }
             });
-            return Ok(Context::cpu());
+            return Ok(Context::cpu_on(threads));
         }
         Err(Error::NoAdapter {
             backend: backend.to_string(),
@@ -439,15 +493,38 @@ impl Context {
         })
     }
 
-    /// A context on the CPU reference.
+    /// A context on the CPU reference, on all cores.
     pub fn cpu() -> Context {
+        Context::cpu_on(Threads::Global)
+    }
+
+    fn cpu_on(threads: Threads) -> Context {
         Context {
             inner: Inner::Cpu,
             info: AdapterInfo::cpu_reference(),
+            threads,
         }
     }
 
-    fn open(adapter: &wgpu::Adapter) -> Result<Context> {
+    /// How many host threads run this context's host work (see [`Context::with_threads`]).
+    pub fn threads(&self) -> usize {
+        match &self.threads {
+            Threads::Global => rayon::current_num_threads(),
+            Threads::Own(p) => p.current_num_threads(),
+        }
+    }
+
+    /// Runs `f` on this context's host threads: CPU-reference calls made inside it (this
+    /// crate's and `vehicle_vision_cpu`'s) use the context's thread count. Blocks until `f`
+    /// returns.
+    pub fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+        match &self.threads {
+            Threads::Global => f(),
+            Threads::Own(p) => p.install(f),
+        }
+    }
+
+    fn open(adapter: &wgpu::Adapter, threads: Threads) -> Result<Context> {
         let info = AdapterInfo::from_wgpu(&adapter.get_info());
         let limits = adapter.limits();
         let desc = wgpu::DeviceDescriptor {
@@ -488,6 +565,7 @@ impl Context {
                 tables: Mutex::new(HashMap::new()),
             })),
             info,
+            threads,
         })
     }
 

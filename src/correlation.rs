@@ -67,7 +67,9 @@ impl Recorder<'_> {
             t.output_size_for(w, h)?;
         }
         if let Some(c) = img.cpu::<u8>() {
-            return Ok(cpu::match_templates(c, templates, method)?
+            return Ok(self
+                .ctx
+                .install(|| cpu::match_templates(c, templates, method))?
                 .into_iter()
                 .map(DeviceImage::from_cpu)
                 .collect());
@@ -169,7 +171,7 @@ pub fn match_templates(
 ) -> Result<Vec<Image<i32>>> {
     crate::image::ensure_not_empty("img", img)?;
     if !ctx.is_gpu() {
-        return cpu::match_templates(img, templates, method);
+        return ctx.install(|| cpu::match_templates(img, templates, method));
     }
     let mut rec = ctx.recorder();
     let i = rec.upload(img)?;

@@ -44,7 +44,9 @@ impl Recorder<'_> {
     pub fn distance_transform(&mut self, edges: &DeviceImage) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U8, &[("edges", edges)])?;
         if let Some(e) = edges.cpu::<u8>() {
-            return Ok(DeviceImage::from_cpu(cpu::distance_transform(e)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::distance_transform(e))?,
+            ));
         }
         let (w, h) = edges.dimensions();
         cpu::check_side(w, h)?;
@@ -77,7 +79,9 @@ impl Recorder<'_> {
     ) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U32, &[("dist_sq", dist_sq)])?;
         if let Some(d) = dist_sq.cpu::<u32>() {
-            return Ok(DeviceImage::from_cpu(cpu::apply_lut(d, lut)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::apply_lut(d, lut))?,
+            ));
         }
         let (w, h) = dist_sq.dimensions();
         let words = lut.to_words();
@@ -103,7 +107,9 @@ impl Recorder<'_> {
     pub fn chamfer_transform(&mut self, edges: &DeviceImage) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U8, &[("edges", edges)])?;
         if let Some(e) = edges.cpu::<u8>() {
-            return Ok(DeviceImage::from_cpu(cpu::chamfer_transform(e)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::chamfer_transform(e))?,
+            ));
         }
         let (w, h) = edges.dimensions();
         cpu::check_side(w, h)?;
@@ -133,7 +139,9 @@ impl Recorder<'_> {
     pub fn threshold_abs(&mut self, response: &DeviceImage, threshold: i32) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::I16, &[("response", response)])?;
         if let Some(r) = response.cpu::<i16>() {
-            return Ok(DeviceImage::from_cpu(cpu::threshold_abs(r, threshold)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::threshold_abs(r, threshold))?,
+            ));
         }
         if threshold < 0 {
             return Err(Error::invalid("threshold", "must be >= 0"));

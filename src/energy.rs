@@ -356,7 +356,7 @@ pub fn energies(
     }
     weights.to_q16()?;
     if !ctx.is_gpu() {
-        return cpu::energies(maps, pop, weights);
+        return ctx.install(|| cpu::energies(maps, pop, weights));
     }
     energy_tables(ctx, maps)?.energies(ctx, pop, weights)
 }

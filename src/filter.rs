@@ -192,7 +192,9 @@ impl Recorder<'_> {
     ) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U8, &[("img", img)])?;
         if let Some(c) = img.cpu::<u8>() {
-            return Ok(DeviceImage::from_cpu(cpu::gaussian_blur_with(c, kernel)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::gaussian_blur_with(c, kernel))?,
+            ));
         }
         let taps: Vec<i32> = kernel.taps().iter().map(|&t| t as i32).collect();
         self.separable(
@@ -212,7 +214,9 @@ impl Recorder<'_> {
     pub fn pyr_down(&mut self, img: &DeviceImage) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U8, &[("img", img)])?;
         if let Some(c) = img.cpu::<u8>() {
-            return Ok(DeviceImage::from_cpu(cpu::pyr_down(c)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::pyr_down(c))?,
+            ));
         }
         const TAPS: [i32; 5] = [1, 4, 6, 4, 1];
         self.separable(
@@ -254,7 +258,9 @@ impl Recorder<'_> {
         self.check_inputs(PixelFormat::U8, &[("img", img)])?;
         cpu::check_sobel(dx, dy, ksize)?;
         if let Some(c) = img.cpu::<u8>() {
-            return Ok(DeviceImage::from_cpu(cpu::sobel(c, dx, dy, ksize, border)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::sobel(c, dx, dy, ksize, border))?,
+            ));
         }
         self.separable(
             img,
@@ -277,8 +283,12 @@ impl Recorder<'_> {
         self.check_inputs(PixelFormat::I16, &[("gx", gx), ("gy", gy)])?;
         if let (Some(a), Some(b)) = (gx.cpu::<i16>(), gy.cpu::<i16>()) {
             return Ok(match norm {
-                Norm::L1 | Norm::L2 => DeviceImage::from_cpu(cpu::magnitude::<u16>(a, b, norm)?),
-                Norm::L2Squared => DeviceImage::from_cpu(cpu::magnitude::<u32>(a, b, norm)?),
+                Norm::L1 | Norm::L2 => {
+                    DeviceImage::from_cpu(self.ctx.install(|| cpu::magnitude::<u16>(a, b, norm))?)
+                }
+                Norm::L2Squared => {
+                    DeviceImage::from_cpu(self.ctx.install(|| cpu::magnitude::<u32>(a, b, norm))?)
+                }
             });
         }
         crate::image::ensure_same_size("gy", gy.dimensions(), "gx", gx.dimensions())?;

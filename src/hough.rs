@@ -84,9 +84,10 @@ impl<'c> Recorder<'c> {
     ) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U8, &[("edges", edges)])?;
         if let Some(e) = edges.cpu::<u8>() {
-            return Ok(DeviceImage::from_cpu(cpu::hough_accumulate(
-                e, table, subset,
-            )?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx
+                    .install(|| cpu::hough_accumulate(e, table, subset))?,
+            ));
         }
         let (w, h) = edges.dimensions();
         let sub = subset
@@ -144,7 +145,7 @@ impl<'c> Recorder<'c> {
         let table = HoughTable::new(params, edges.width(), edges.height())?;
         let acc = self.hough_accumulate(edges, &table, subset)?;
         if let Some(a) = acc.cpu::<u32>() {
-            let lines = cpu::peaks(a, &table);
+            let lines = self.ctx.install(|| cpu::peaks(a, &table));
             return Ok(PendingLines {
                 ctx: self.context(),
                 table,
@@ -185,7 +186,7 @@ impl<'c> Recorder<'c> {
                 sp: *sp,
                 edges: edges.clone(),
                 gpu: None,
-                ready: Some(cpu::hough_segments(e, sp, subset)?),
+                ready: Some(self.ctx.install(|| cpu::hough_segments(e, sp, subset))?),
             });
         }
         let acc = self.hough_accumulate(edges, &table, subset)?;

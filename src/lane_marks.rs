@@ -36,7 +36,9 @@ impl Recorder<'_> {
         self.check_inputs(PixelFormat::I16, &[("gx", gx)])?;
         p.check()?;
         if let Some(c) = gx.cpu::<i16>() {
-            return Ok(DeviceImage::from_cpu(cpu::lane_marks(c, p)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::lane_marks(c, p))?,
+            ));
         }
         let (w, h) = gx.dimensions();
         let out = self.alloc_image(w, h, PixelFormat::U8)?;

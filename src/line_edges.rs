@@ -92,9 +92,11 @@ impl Recorder<'_> {
         table.table.check(img.height())?;
         if let Some(c) = img.cpu::<u8>() {
             let out = if columns {
-                cpu::line_edges_columns(c, &table.table, floor)?
+                self.ctx
+                    .install(|| cpu::line_edges_columns(c, &table.table, floor))?
             } else {
-                cpu::line_edges(c, &table.table, floor)?
+                self.ctx
+                    .install(|| cpu::line_edges(c, &table.table, floor))?
             };
             return Ok(DeviceImage::from_cpu(out));
         }
@@ -144,9 +146,9 @@ fn pairs_on(
 ) -> Result<Vec<EdgePair>> {
     if !ctx.is_gpu() {
         return if columns {
-            cpu::column_edge_pairs(img, table, floor)
+            ctx.install(|| cpu::column_edge_pairs(img, table, floor))
         } else {
-            cpu::edge_pairs(img, table, floor)
+            ctx.install(|| cpu::edge_pairs(img, table, floor))
         };
     }
     let mut rec = ctx.recorder();

@@ -166,7 +166,9 @@ impl Recorder<'_> {
     ) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U8, &[("img", img)])?;
         if let Some(c) = img.cpu::<u8>() {
-            return Ok(DeviceImage::from_cpu(cpu::extremum(c, op, se, iterations)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::extremum(c, op, se, iterations))?,
+            ));
         }
         let plan = Plan::new(se, iterations, img.width(), img.height())?;
         if plan.passes == 0 {
@@ -203,7 +205,9 @@ impl Recorder<'_> {
     pub fn subtract_saturating(&mut self, a: &DeviceImage, b: &DeviceImage) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U8, &[("a", a), ("b", b)])?;
         if let (Some(x), Some(y)) = (a.cpu::<u8>(), b.cpu::<u8>()) {
-            return Ok(DeviceImage::from_cpu(cpu::subtract_saturating(x, y)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::subtract_saturating(x, y))?,
+            ));
         }
         crate::image::ensure_same_size("b", b.dimensions(), "a", a.dimensions())?;
         let out = self.alloc_image(a.width(), a.height(), PixelFormat::U8)?;
@@ -268,7 +272,9 @@ impl Recorder<'_> {
     ) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U8, &[("img", img)])?;
         if let Some(c) = img.cpu::<u8>() {
-            return Ok(DeviceImage::from_cpu(cpu::cross_extremum(c, op, n)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::cross_extremum(c, op, n))?,
+            ));
         }
         if n == 0 {
             return self.copy(img);
@@ -302,9 +308,10 @@ impl Recorder<'_> {
     ) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U8, &[("img", img)])?;
         if let Some(c) = img.cpu::<u8>() {
-            return Ok(DeviceImage::from_cpu(cpu::background_compensation(
-                c, params,
-            )?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx
+                    .install(|| cpu::background_compensation(c, params))?,
+            ));
         }
         let f = self.noise_filter(img, params)?;
         let b = self.repeat_cross(&f, params, [Extremum::Max, Extremum::Min])?;
@@ -320,9 +327,10 @@ impl Recorder<'_> {
     ) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U8, &[("img", img)])?;
         if let Some(c) = img.cpu::<u8>() {
-            return Ok(DeviceImage::from_cpu(cpu::bright_line_compensation(
-                c, params,
-            )?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx
+                    .install(|| cpu::bright_line_compensation(c, params))?,
+            ));
         }
         let f = self.noise_filter(img, params)?;
         let b = self.repeat_cross(&f, params, [Extremum::Min, Extremum::Max])?;

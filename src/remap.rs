@@ -87,9 +87,9 @@ impl Recorder<'_> {
     ) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U8, &[("img", img)])?;
         match (&map.storage, img.cpu::<u8>()) {
-            (MapStorage::Cpu(m), Some(c)) => {
-                Ok(DeviceImage::from_cpu(cpu::remap(c, m, interp, border)?))
-            }
+            (MapStorage::Cpu(m), Some(c)) => Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::remap(c, m, interp, border))?,
+            )),
             (MapStorage::Gpu(buf), None) => {
                 let out = self.alloc_image(map.width, map.height, PixelFormat::U8)?;
                 let (bcode, value) = match border {

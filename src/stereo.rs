@@ -176,7 +176,9 @@ impl Recorder<'_> {
         crate::image::ensure_same_size("right", right.dimensions(), "left", left.dimensions())?;
         let g = params.geometry(left.width(), left.height())?;
         if let (Some(l), Some(r)) = (left.cpu::<u8>(), right.cpu::<u8>()) {
-            return Ok(DeviceImage::from_cpu(cpu::stereo_bm(l, r, params)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::stereo_bm(l, r, params))?,
+            ));
         }
         let words = Words::new(params, &g);
         let (w, h) = left.dimensions();
@@ -265,7 +267,9 @@ impl Recorder<'_> {
     ) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::I16, &[("disp", disp)])?;
         if let Some(d) = disp.cpu::<i16>() {
-            return Ok(DeviceImage::from_cpu(cpu::disparity_band_mask(d, window)));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::disparity_band_mask(d, window)),
+            ));
         }
         let (w, h) = disp.dimensions();
         let out = self.alloc_image(w, h, PixelFormat::U8)?;
@@ -296,7 +300,7 @@ pub fn stereo_bm(
     check_pair(left, right)?;
     params.geometry(left.width(), left.height())?;
     if !ctx.is_gpu() {
-        return cpu::stereo_bm(left, right, params);
+        return ctx.install(|| cpu::stereo_bm(left, right, params));
     }
     let mut rec = ctx.recorder();
     let l = rec.upload(left)?;
@@ -316,7 +320,7 @@ pub fn disparity_band_mask(
 ) -> Result<Image<u8>> {
     if !ctx.is_gpu() {
         crate::image::ensure_not_empty("disp", disp)?;
-        return Ok(cpu::disparity_band_mask(disp, window));
+        return Ok(ctx.install(|| cpu::disparity_band_mask(disp, window)));
     }
     ctx.run(disp, |rec, d| rec.disparity_band_mask(d, window))
 }

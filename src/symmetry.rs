@@ -60,7 +60,9 @@ impl Recorder<'_> {
     ) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::I16, &[("gv", gv), ("gh", gh)])?;
         if let (Some(a), Some(b)) = (gv.cpu::<i16>(), gh.cpu::<i16>()) {
-            return Ok(DeviceImage::from_cpu(cpu::symmetry_accumulate(a, b, p)?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::symmetry_accumulate(a, b, p))?,
+            ));
         }
         crate::image::ensure_same_size("gh", gh.dimensions(), "gv", gv.dimensions())?;
         let (w, h) = gv.dimensions();
@@ -122,8 +124,11 @@ pub fn symmetry_axes(
             t.iter().map(|c| (c[1], c[2])).collect(),
         )
     } else {
-        cpu::histogram(&cpu::symmetry_accumulate(gv, gh, p)?, rows)?
+        ctx.install(|| cpu::histogram(&cpu::symmetry_accumulate(gv, gh, p)?, rows))?
     };
     let span: Vec<(u32, u32)> = span;
-    Ok((cpu::axes(&s, &span, threshold, nms_radius, max_axes), s))
+    Ok((
+        ctx.install(|| cpu::axes(&s, &span, threshold, nms_radius, max_axes)),
+        s,
+    ))
 }

@@ -90,13 +90,7 @@ pub fn canny_classes(dx: &Image<i16>, dy: &Image<i16>, t: CannyThresholds) -> Re
     let (w, h) = (dx.width() as usize, dx.height() as usize);
     let mw = w + 2;
     let mut mag = vec![0i32; mw * (h + 2)];
-    for y in 0..h {
-        let (rx, ry) = (dx.row(y as u32), dy.row(y as u32));
-        let m = &mut mag[(y + 1) * mw + 1..(y + 1) * mw + 1 + w];
-        for x in 0..w {
-            m[x] = magnitude(rx[x], ry[x], t.l2);
-        }
-    }
+    magnitudes(dx.as_slice(), dy.as_slice(), w, t.l2, &mut mag);
     let mut out = Image::<u8>::new(dx.width(), dx.height())?;
     classify_slices(
         dx.as_slice(),
@@ -120,39 +114,54 @@ fn classify_slices(
     t: CannyThresholds,
     out: &mut [u8],
 ) {
+    debug_assert_eq!(out.len(), w * h);
+    crate::par::row_bands(out, w, |y0, band| {
+        for (i, row) in band.chunks_exact_mut(w).enumerate() {
+            classify_row(dx, dy, mag, w, y0 + i, t, row);
+        }
+    });
+}
+
+/// One row `y` of [`classify_slices`].
+fn classify_row(
+    dx: &[i16],
+    dy: &[i16],
+    mag: &[i32],
+    w: usize,
+    y: usize,
+    t: CannyThresholds,
+    row: &mut [u8],
+) {
     let mw = w + 2;
-    for y in 0..h {
-        let (rx, ry) = (&dx[y * w..(y + 1) * w], &dy[y * w..(y + 1) * w]);
-        let (p, c, n) = (y * mw + 1, (y + 1) * mw + 1, (y + 2) * mw + 1);
-        let row = &mut out[y * w..(y + 1) * w];
-        for x in 0..w {
-            let m = mag[c + x];
-            if m <= t.low {
-                continue;
-            }
-            let (xs, ys) = (rx[x] as i32, ry[x] as i32);
-            let ax = xs.abs();
-            let ay = ys.abs() << 15;
-            let tg22x = ax * TG22_Q15;
-            let keep = if ay < tg22x {
-                m > mag[c + x - 1] && m >= mag[c + x + 1]
+    let (rx, ry) = (&dx[y * w..(y + 1) * w], &dy[y * w..(y + 1) * w]);
+    let (p, c, n) = (y * mw + 1, (y + 1) * mw + 1, (y + 2) * mw + 1);
+    for x in 0..w {
+        let m = mag[c + x];
+        if m <= t.low {
+            continue;
+        }
+        let (xs, ys) = (rx[x] as i32, ry[x] as i32);
+        let ax = xs.abs();
+        let ay = ys.abs() << 15;
+        let tg22x = ax * TG22_Q15;
+        let keep = if ay < tg22x {
+            m > mag[c + x - 1] && m >= mag[c + x + 1]
+        } else {
+            let tg67x = tg22x + (ax << 16);
+            if ay > tg67x {
+                m > mag[p + x] && m >= mag[n + x]
+            } else if (xs ^ ys) < 0 {
+                m > mag[p + x + 1] && m > mag[n + x - 1]
             } else {
-                let tg67x = tg22x + (ax << 16);
-                if ay > tg67x {
-                    m > mag[p + x] && m >= mag[n + x]
-                } else if (xs ^ ys) < 0 {
-                    m > mag[p + x + 1] && m > mag[n + x - 1]
-                } else {
-                    m > mag[p + x - 1] && m > mag[n + x + 1]
-                }
-            };
-            if keep {
-                row[x] = if m > t.high {
-                    class::STRONG
-                } else {
-                    class::WEAK
-                };
+                m > mag[p + x - 1] && m > mag[n + x + 1]
             }
+        };
+        if keep {
+            row[x] = if m > t.high {
+                class::STRONG
+            } else {
+                class::WEAK
+            };
         }
     }
 }
@@ -163,36 +172,55 @@ fn gradients(img: &Image<u8>, l2: bool) -> (Vec<i16>, Vec<i16>, Vec<i32>) {
     let (w, h) = (img.width() as usize, img.height() as usize);
     let mw = w + 2;
     let (mut dx, mut dy) = (vec![0i16; w * h], vec![0i16; w * h]);
+    crate::par::row_bands2(&mut dx, w, &mut dy, w, |y0, bx, by| {
+        // Rows padded by replication: 0 and w + 1 copy the edges.
+        let mut pad = [vec![0i32; w + 2], vec![0i32; w + 2], vec![0i32; w + 2]];
+        let fill = |dst: &mut Vec<i32>, row: &[u8]| {
+            for (d, &v) in dst[1..=w].iter_mut().zip(row) {
+                *d = v as i32;
+            }
+            dst[0] = row[0] as i32;
+            dst[w + 1] = row[w - 1] as i32;
+        };
+        for (i, (ox, oy)) in bx
+            .chunks_exact_mut(w)
+            .zip(by.chunks_exact_mut(w))
+            .enumerate()
+        {
+            let y = y0 + i;
+            fill(&mut pad[0], img.row(y.saturating_sub(1) as u32));
+            fill(&mut pad[1], img.row(y as u32));
+            fill(&mut pad[2], img.row((y + 1).min(h - 1) as u32));
+            let (a, b, c) = (&pad[0], &pad[1], &pad[2]);
+            for x in 0..w {
+                let gx = (a[x + 2] - a[x]) + 2 * (b[x + 2] - b[x]) + (c[x + 2] - c[x]);
+                let gy = (c[x] + 2 * c[x + 1] + c[x + 2]) - (a[x] + 2 * a[x + 1] + a[x + 2]);
+                ox[x] = gx as i16;
+                oy[x] = gy as i16;
+            }
+        }
+    });
     let mut mag = vec![0i32; mw * (h + 2)];
-    // Rows padded by replication: 0 and w + 1 copy the edges.
-    let mut pad = [vec![0i32; w + 2], vec![0i32; w + 2], vec![0i32; w + 2]];
-    let fill = |dst: &mut Vec<i32>, row: &[u8]| {
-        for (d, &v) in dst[1..=w].iter_mut().zip(row) {
-            *d = v as i32;
-        }
-        dst[0] = row[0] as i32;
-        dst[w + 1] = row[w - 1] as i32;
-    };
-    for y in 0..h {
-        fill(&mut pad[0], img.row(y.saturating_sub(1) as u32));
-        fill(&mut pad[1], img.row(y as u32));
-        fill(&mut pad[2], img.row((y + 1).min(h - 1) as u32));
-        let (a, b, c) = (&pad[0], &pad[1], &pad[2]);
-        let (ox, oy) = (&mut dx[y * w..(y + 1) * w], &mut dy[y * w..(y + 1) * w]);
-        let om = &mut mag[(y + 1) * mw + 1..(y + 1) * mw + 1 + w];
-        for x in 0..w {
-            let gx = (a[x + 2] - a[x]) + 2 * (b[x + 2] - b[x]) + (c[x + 2] - c[x]);
-            let gy = (c[x] + 2 * c[x + 1] + c[x + 2]) - (a[x] + 2 * a[x + 1] + a[x + 2]);
-            ox[x] = gx as i16;
-            oy[x] = gy as i16;
-            om[x] = if l2 {
-                gx * gx + gy * gy
-            } else {
-                gx.abs() + gy.abs()
-            };
-        }
-    }
+    magnitudes(&dx, &dy, w, l2, &mut mag);
     (dx, dy, mag)
+}
+
+/// The magnitudes of `dx`, `dy` (`w` a row) into `mag`, which has a one-pixel ring of zeros
+/// (`(w + 2) x (h + 2)`), in row bands.
+fn magnitudes(dx: &[i16], dy: &[i16], w: usize, l2: bool, mag: &mut [i32]) {
+    let mw = w + 2;
+    let h = dx.len() / w.max(1);
+    let inner = &mut mag[mw..mw * (h + 1)];
+    crate::par::row_bands(inner, mw, |y0, band| {
+        for (i, m) in band.chunks_exact_mut(mw).enumerate() {
+            let y = y0 + i;
+            let (rx, ry) = (&dx[y * w..(y + 1) * w], &dy[y * w..(y + 1) * w]);
+            m[1..=w]
+                .iter_mut()
+                .zip(rx.iter().zip(ry))
+                .for_each(|(m, (&a, &b))| *m = magnitude(a, b, l2));
+        }
+    });
 }
 
 /// Hysteresis: 255 on candidates 8-connected to a strong candidate, 0 elsewhere.

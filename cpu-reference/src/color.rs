@@ -88,13 +88,15 @@ pub fn hsi_of(t: &HsvTables, p: [u8; 3]) -> [u8; 3] {
     [h, s as u8, ((sum + 1) / 3) as u8]
 }
 
-fn map_rgb<T: crate::Pixel>(img: &Image<[u8; 3]>, f: impl Fn([u8; 3]) -> T) -> Result<Image<T>> {
+fn map_rgb<T: crate::Pixel>(
+    img: &Image<[u8; 3]>,
+    f: impl Fn([u8; 3]) -> T + Sync + Send,
+) -> Result<Image<T>> {
     ensure_not_empty("img", img)?;
-    Image::from_vec(
-        img.width(),
-        img.height(),
-        img.as_slice().iter().map(|&p| f(p)).collect(),
-    )
+    let mut out = Image::<T>::new(img.width(), img.height())?;
+    let w = img.width() as usize;
+    crate::par::map(img.as_slice(), out.as_mut_slice(), w, |&p| f(p));
+    Ok(out)
 }
 
 /// Grey image (BT.601 fixed point), as `cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)`.
@@ -128,14 +130,16 @@ pub fn in_range(img: &Image<[u8; 3]>, lo: [u8; 3], hi: [u8; 3]) -> Result<Image<
 /// 255 where `lo <= v <= hi` on a grey image, else 0.
 pub fn in_range_gray(img: &Image<u8>, lo: u8, hi: u8) -> Result<Image<u8>> {
     ensure_not_empty("img", img)?;
-    Image::from_vec(
-        img.width(),
-        img.height(),
-        img.as_slice()
-            .iter()
-            .map(|&v| if lo <= v && v <= hi { 255 } else { 0 })
-            .collect(),
-    )
+    let mut out = Image::<u8>::new(img.width(), img.height())?;
+    let w = img.width() as usize;
+    crate::par::map(img.as_slice(), out.as_mut_slice(), w, |&v| {
+        if lo <= v && v <= hi {
+            255
+        } else {
+            0
+        }
+    });
+    Ok(out)
 }
 
 /// Parameters of the IVVI red enhancement.

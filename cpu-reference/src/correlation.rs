@@ -391,47 +391,58 @@ pub fn match_templates(
     for t in templates {
         t.output_size(img)?;
     }
-    let mut boxes: Option<BoxSums> = None;
-    let mut spectrum: Option<fft::Spectrum> = None;
-    let mut out = Vec::with_capacity(templates.len());
-    for t in templates {
+    // Direct sums or the FFT, whichever costs less for each template; the image's box sums
+    // and spectrum are made once, before the templates run in parallel.
+    let uses_fft = |t: &Template| -> Result<bool> {
         let (ow, oh) = t.output_size(img)?;
-        if t.mask.is_some() {
-            let sums = window_sums(img, t)?;
-            out.push(Image::from_vec(
-                ow,
-                oh,
-                sums.iter()
-                    .map(|&[s1, s2, x]| score(method, t, s1, s2, x))
-                    .collect(),
-            )?);
-            continue;
-        }
-        let b = boxes.get_or_insert_with(|| BoxSums::new(img));
-        let (tw, th) = (t.width(), t.height());
         let direct_cost = ow as f64 * oh as f64 * t.n as f64;
         let fft_cost = 40.0 * img.width() as f64 * img.height() as f64;
-        let x = if direct_cost > fft_cost {
-            let sp = spectrum.get_or_insert_with(|| fft::Spectrum::new(img));
-            sp.correlate(&t.pixels, ow, oh)
-        } else {
-            None
-        };
-        let x = match x {
-            Some(x) => x,
-            None => window_sums(img, t)?.iter().map(|s| s[2]).collect(),
-        };
-        let mut v = Vec::with_capacity(x.len());
-        for y in 0..oh {
-            let xr = &x[(y * ow) as usize..((y + 1) * ow) as usize];
-            v.extend(xr.iter().enumerate().map(|(xx, &xv)| {
-                let (s1, s2) = b.window(xx as u32, y, tw, th);
-                score(method, t, s1, s2, xv)
-            }));
-        }
-        out.push(Image::from_vec(ow, oh, v)?);
+        Ok(t.mask.is_none() && direct_cost > fft_cost)
+    };
+    let mut fft_any = false;
+    for t in templates {
+        fft_any |= uses_fft(t)?;
     }
-    Ok(out)
+    let boxes = templates
+        .iter()
+        .any(|t| t.mask.is_none())
+        .then(|| BoxSums::new(img));
+    let spectrum = fft_any.then(|| fft::Spectrum::new(img));
+    use rayon::prelude::*;
+    templates
+        .par_iter()
+        .map(|t| {
+            let (ow, oh) = t.output_size(img)?;
+            let Some(b) = boxes.as_ref().filter(|_| t.mask.is_none()) else {
+                let sums = window_sums(img, t)?;
+                return Image::from_vec(
+                    ow,
+                    oh,
+                    sums.iter()
+                        .map(|&[s1, s2, x]| score(method, t, s1, s2, x))
+                        .collect(),
+                );
+            };
+            let (tw, th) = (t.width(), t.height());
+            let x = match (uses_fft(t)?, spectrum.as_ref()) {
+                (true, Some(sp)) => sp.correlate(&t.pixels, ow, oh),
+                _ => None,
+            };
+            let x = match x {
+                Some(x) => x,
+                None => window_sums(img, t)?.iter().map(|s| s[2]).collect(),
+            };
+            let mut v = Vec::with_capacity(x.len());
+            for y in 0..oh {
+                let xr = &x[(y * ow) as usize..((y + 1) * ow) as usize];
+                v.extend(xr.iter().enumerate().map(|(xx, &xv)| {
+                    let (s1, s2) = b.window(xx as u32, y, tw, th);
+                    score(method, t, s1, s2, xv)
+                }));
+            }
+            Image::from_vec(ow, oh, v)
+        })
+        .collect()
 }
 
 /// Integral images of `I` and `I²` (wrapping `u32`: every window's difference is exact, since

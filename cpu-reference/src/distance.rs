@@ -123,29 +123,13 @@ pub fn distance_transform(img: &Image<u8>) -> Result<Image<u32>> {
     let inf = (w + h) as i32;
     let g = column_distances(img);
     let mut out = Image::<u32>::new(img.width(), img.height())?;
-    // Rows are independent: bands of rows share out over the host's threads (the same
-    // integers for any thread count).
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let band = if w * h < 1 << 16 {
-        h
-    } else {
-        h.div_ceil(threads)
-    }
-    .max(1);
-    std::thread::scope(|sc| {
-        for (k, rows) in out.as_mut_slice().chunks_mut(band * w).enumerate() {
-            let g = &g[k * band * w..];
-            let mut run = move || {
-                let (mut s, mut t) = (vec![0i32; w], vec![0i32; w]);
-                for (y, row) in rows.chunks_mut(w).enumerate() {
-                    row_envelope(&g[y * w..(y + 1) * w], row, &mut s, &mut t, inf);
-                }
-            };
-            if band == h {
-                run();
-            } else {
-                sc.spawn(run);
-            }
+    // Rows are independent: bands of rows on the current pool (the same integers for any
+    // thread count).
+    crate::par::row_bands(out.as_mut_slice(), w, |y0, rows| {
+        let (mut s, mut t) = (vec![0i32; w], vec![0i32; w]);
+        for (i, row) in rows.chunks_mut(w).enumerate() {
+            let y = y0 + i;
+            row_envelope(&g[y * w..(y + 1) * w], row, &mut s, &mut t, inf);
         }
     });
     Ok(out)

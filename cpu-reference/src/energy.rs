@@ -276,25 +276,26 @@ impl Tables {
     pub fn new(maps: &EnergyMaps) -> Result<Tables> {
         let (w, h) = maps.check()?;
         let (w, h) = (w as usize, h as usize);
-        // The symmetry tables (the largest) on a second thread; each table is computed whole
-        // by one thread, so the result does not depend on the threads.
-        let ((csv, csh), (cgv, cdv, rgh, rdh, ii)) = std::thread::scope(|sc| {
-            let sym = sc.spawn(|| {
+        // The symmetry tables (the largest) beside the others on the current pool; each table
+        // is computed whole by one thread, so the result does not depend on the threads.
+        let ((csv, csh), (cgv, cdv, rgh, rdh, ii)) = rayon::join(
+            || {
                 (
                     column_prefix(maps.sv.as_slice(), 2 * w - 1, h),
                     column_prefix(maps.sh.as_slice(), 2 * w - 1, h),
                 )
-            });
-            let rows = row_prefix(maps.gray.as_slice(), w, h);
-            let rest = (
-                column_prefix(maps.gv.as_slice(), w, h),
-                column_prefix(maps.dv.as_slice(), w, h),
-                row_prefix(maps.gh.as_slice(), w, h),
-                row_prefix(maps.dh.as_slice(), w, h),
-                column_prefix(&rows, w + 1, h),
-            );
-            (sym.join().expect("prefix thread"), rest)
-        });
+            },
+            || {
+                let rows = row_prefix(maps.gray.as_slice(), w, h);
+                (
+                    column_prefix(maps.gv.as_slice(), w, h),
+                    column_prefix(maps.dv.as_slice(), w, h),
+                    row_prefix(maps.gh.as_slice(), w, h),
+                    row_prefix(maps.dh.as_slice(), w, h),
+                    column_prefix(&rows, w + 1, h),
+                )
+            },
+        );
         Ok(Tables {
             w,
             h,
@@ -325,25 +326,14 @@ impl Tables {
     }
 
     /// The energies of a population (weights `k` from [`Weights::to_q16`]). Large
-    /// populations (exhaustive grids) share out over the host's threads in fixed chunks; each
+    /// populations (exhaustive grids) share out over the current thread pool; each
     /// energy is independent, so the result is the same for any thread count.
     pub fn energies(&self, pop: &[Individual], k: &[i32; 6]) -> Vec<i64> {
-        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-        if pop.len() < 8192 || threads == 1 {
-            return pop.iter().map(|i| self.energy(i, k)).collect();
-        }
-        let chunk = pop.len().div_ceil(threads);
-        let mut out = vec![0i64; pop.len()];
-        std::thread::scope(|s| {
-            for (o, p) in out.chunks_mut(chunk).zip(pop.chunks(chunk)) {
-                s.spawn(move || {
-                    for (e, i) in o.iter_mut().zip(p) {
-                        *e = self.energy(i, k);
-                    }
-                });
-            }
-        });
-        out
+        use rayon::prelude::*;
+        pop.par_iter()
+            .with_min_len(4096)
+            .map(|i| self.energy(i, k))
+            .collect()
     }
 
     /// The energy of one individual (Q32; see the module docs).

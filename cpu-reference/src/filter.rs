@@ -92,106 +92,194 @@ impl GaussianKernel {
     }
 }
 
-/// A separable integer filter, fused: row-pass results (`sum_k row_taps[k] *
-/// src[y][b(step * x + k - r)]`) live in a small cache of rows, and each output row is
-/// `sum_k col_taps[k] * rows[b(step * y + k - r)]`, handed to `finish(y, sums)`. The working
-/// set stays in cache and nothing image-sized is allocated but the output.
+/// The integer lanes of [`separable`]: `i16` (16 lanes of AVX2) where the result fits 16 bits,
+/// else `i32`. Arithmetic wraps, so it is exact modulo 2^16 (or 2^32) whatever the order.
+trait Lane: Copy + Default + Send + Sync {
+    fn from_u8(v: u8) -> Self;
+    fn from_tap(t: i32) -> Self;
+    /// `self * t`, wrapping.
+    fn times(self, t: Self) -> Self;
+    /// `self + a * t`, wrapping.
+    fn mul_add(self, a: Self, t: Self) -> Self;
+}
+
+impl Lane for i16 {
+    #[inline(always)]
+    fn from_u8(v: u8) -> Self {
+        v as i16
+    }
+    #[inline(always)]
+    fn from_tap(t: i32) -> Self {
+        t as i16
+    }
+    #[inline(always)]
+    fn times(self, t: Self) -> Self {
+        self.wrapping_mul(t)
+    }
+    #[inline(always)]
+    fn mul_add(self, a: Self, t: Self) -> Self {
+        self.wrapping_add(a.wrapping_mul(t))
+    }
+}
+
+impl Lane for i32 {
+    #[inline(always)]
+    fn from_u8(v: u8) -> Self {
+        v as i32
+    }
+    #[inline(always)]
+    fn from_tap(t: i32) -> Self {
+        t
+    }
+    #[inline(always)]
+    fn times(self, t: Self) -> Self {
+        self.wrapping_mul(t)
+    }
+    #[inline(always)]
+    fn mul_add(self, a: Self, t: Self) -> Self {
+        self.wrapping_add(a.wrapping_mul(t))
+    }
+}
+
+/// A separable integer filter of a `u8` image: output pixel `(x, y)` is the exact sum
+/// `sum_k sum_j col_taps[k] * row_taps[j] * src[b(step*y + k - rc)][b(step*x + j - rr)]`
+/// (`b` the border, `rr`, `rc` the taps' radii), handed a row at a time to
+/// `finish(sums, out_row)`.
 ///
-/// On x86-64 with AVX2 the same code is compiled a second time for AVX2 (8 lanes of `i32`
-/// multiplies; baseline SSE2 has no 32-bit multiply) and chosen at run time. Integer
-/// arithmetic either way, so the results are the same.
+/// Each row is made column pass first (the `col_taps` over whole source rows, contiguous),
+/// then row pass over that one row, padded by the border; for `step == 2` the row is split
+/// into its even and odd columns so that the decimated pass reads contiguous memory too. Row
+/// bands run on the current thread pool ([`crate::par`]); nothing image-sized is allocated
+/// but the output.
+///
+/// The lanes `T` are `i16` where the exact result fits 16 bits (signed, or unsigned read back
+/// through `as u16`): wrapping arithmetic is exact modulo 2^16, so intermediate overflow does
+/// not matter. On x86-64 with AVX2 the code is compiled a second time for AVX2 and chosen at
+/// run time; integer arithmetic either way, so the results are the same.
 #[allow(clippy::too_many_arguments)]
-fn separable(
+fn separable<T: Lane, O: Pixel>(
     src: &Image<u8>,
     row_taps: &[i32],
     col_taps: &[i32],
     step: usize,
-    out_w: usize,
-    out_h: usize,
     border: Border,
-    finish: impl FnMut(usize, &[i32]),
+    out: &mut Image<O>,
+    finish: impl Fn(&[T], &mut [O]) + Sync + Send,
 ) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: AVX2 is present, checked just above.
-        unsafe {
-            return separable_avx2(src, row_taps, col_taps, step, out_w, out_h, border, finish);
+    let out_w = out.width() as usize;
+    let band = |y0: usize, rows: &mut [O]| {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is present, checked just above.
+            unsafe {
+                return separable_band_avx2(
+                    src, row_taps, col_taps, step, border, y0, rows, out_w, &finish,
+                );
+            }
         }
-    }
-    separable_impl(src, row_taps, col_taps, step, out_w, out_h, border, finish)
+        separable_band(
+            src, row_taps, col_taps, step, border, y0, rows, out_w, &finish,
+        )
+    };
+    crate::par::row_bands(out.as_mut_slice(), out_w, band);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[allow(clippy::too_many_arguments)]
-unsafe fn separable_avx2(
+unsafe fn separable_band_avx2<T: Lane, O: Copy>(
     src: &Image<u8>,
     row_taps: &[i32],
     col_taps: &[i32],
     step: usize,
-    out_w: usize,
-    out_h: usize,
     border: Border,
-    finish: impl FnMut(usize, &[i32]),
+    y0: usize,
+    rows: &mut [O],
+    out_w: usize,
+    finish: &impl Fn(&[T], &mut [O]),
 ) {
-    separable_impl(src, row_taps, col_taps, step, out_w, out_h, border, finish)
+    separable_band(
+        src, row_taps, col_taps, step, border, y0, rows, out_w, finish,
+    )
 }
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn separable_impl(
+fn separable_band<T: Lane, O: Copy>(
     src: &Image<u8>,
     row_taps: &[i32],
     col_taps: &[i32],
     step: usize,
-    out_w: usize,
-    out_h: usize,
     border: Border,
-    mut finish: impl FnMut(usize, &[i32]),
+    y0: usize,
+    rows: &mut [O],
+    out_w: usize,
+    finish: &impl Fn(&[T], &mut [O]),
 ) {
     let (w, h) = (src.width() as usize, src.height() as usize);
     let (rr, rc) = (row_taps.len() / 2, col_taps.len() / 2);
-    let span = step * (out_w - 1) + row_taps.len();
-    let mut pad = vec![0i32; span];
-    let slots = col_taps.len();
-    let mut cache = vec![0i32; slots * out_w];
-    let mut tags = vec![usize::MAX; slots];
-    let mut acc = vec![0i32; out_w];
-    for y in 0..out_h {
-        acc.fill(0);
-        for (k, &t) in col_taps.iter().enumerate() {
+    let rt: Vec<T> = row_taps.iter().map(|&t| T::from_tap(t)).collect();
+    let ct: Vec<T> = col_taps.iter().map(|&t| T::from_tap(t)).collect();
+    // Column sums of the source columns -rr..w+rr.
+    let mut v = vec![T::default(); w + 2 * rr];
+    let half = v.len().div_ceil(2);
+    let (mut even, mut odd) = if step == 2 {
+        (vec![T::default(); half], vec![T::default(); half])
+    } else {
+        (Vec::new(), Vec::new())
+    };
+    let mut acc = vec![T::default(); out_w];
+    for (i, orow) in rows.chunks_exact_mut(out_w).enumerate() {
+        let y = y0 + i;
+        let body = &mut v[rr..rr + w];
+        for (k, &t) in ct.iter().enumerate() {
             let sy = border.index((step * y + k) as i64 - rc as i64, h);
-            let slot = sy % slots;
-            let row = &mut cache[slot * out_w..(slot + 1) * out_w];
-            if tags[slot] != sy {
-                tags[slot] = sy;
-                let srow = src.row(sy as u32);
-                for (i, p) in pad.iter_mut().enumerate() {
-                    *p = srow[border.index(i as i64 - rr as i64, w)] as i32;
-                }
-                row.fill(0);
-                for (j, &rt) in row_taps.iter().enumerate() {
-                    if rt == 0 {
-                        continue;
-                    }
-                    if step == 1 {
-                        row.iter_mut()
-                            .zip(&pad[j..j + out_w])
-                            .for_each(|(d, p)| *d += rt * p);
-                    } else {
-                        row.iter_mut()
-                            .enumerate()
-                            .for_each(|(x, d)| *d += rt * pad[step * x + j]);
-                    }
-                }
-            }
-            if t != 0 {
-                acc.iter_mut()
-                    .zip(row.iter())
-                    .for_each(|(a, v)| *a += t * v);
+            let srow = &src.row(sy as u32)[..w];
+            if k == 0 {
+                body.iter_mut()
+                    .zip(srow)
+                    .for_each(|(d, &s)| *d = T::from_u8(s).times(t));
+            } else {
+                body.iter_mut()
+                    .zip(srow)
+                    .for_each(|(d, &s)| *d = d.mul_add(T::from_u8(s), t));
             }
         }
-        finish(y, &acc);
+        for p in 0..rr {
+            v[p] = v[rr + border.index(p as i64 - rr as i64, w)];
+            v[rr + w + p] = v[rr + border.index((w + p) as i64, w)];
+        }
+        let line: &[T] = if step == 2 {
+            for (j, pair) in v.chunks(2).enumerate() {
+                even[j] = pair[0];
+                if let Some(&o) = pair.get(1) {
+                    odd[j] = o;
+                }
+            }
+            &[]
+        } else {
+            &v
+        };
+        let mut first = true;
+        for (j, &t) in rt.iter().enumerate() {
+            if row_taps[j] == 0 {
+                continue;
+            }
+            let from = match step {
+                1 => &line[j..j + out_w],
+                _ if j % 2 == 0 => &even[j / 2..j / 2 + out_w],
+                _ => &odd[j / 2..j / 2 + out_w],
+            };
+            if first {
+                acc.iter_mut().zip(from).for_each(|(a, &s)| *a = s.times(t));
+                first = false;
+            } else {
+                acc.iter_mut()
+                    .zip(from)
+                    .for_each(|(a, &s)| *a = a.mul_add(s, t));
+            }
+        }
+        finish(&acc, orow);
     }
 }
 
@@ -204,15 +292,22 @@ pub fn gaussian_blur(img: &Image<u8>, ksize: u32, sigma: f64) -> Result<Image<u8
 /// Gaussian blur with a prepared kernel (see [`gaussian_blur`]).
 pub fn gaussian_blur_with(img: &Image<u8>, kernel: &GaussianKernel) -> Result<Image<u8>> {
     ensure_not_empty("img", img)?;
-    let (w, h) = (img.width() as usize, img.height() as usize);
     let taps: Vec<i32> = kernel.taps().iter().map(|&t| t as i32).collect();
     let mut out = Image::<u8>::new(img.width(), img.height())?;
-    separable(img, &taps, &taps, 1, w, h, Border::Reflect101, |y, acc| {
-        out.row_mut(y as u32)
-            .iter_mut()
-            .zip(acc)
-            .for_each(|(o, &a)| *o = ((a + (1 << 15)) >> 16) as u8);
-    });
+    // The sum reaches 255 * 256 * 256: 32-bit lanes.
+    separable::<i32, u8>(
+        img,
+        &taps,
+        &taps,
+        1,
+        Border::Reflect101,
+        &mut out,
+        |acc, o| {
+            o.iter_mut()
+                .zip(acc)
+                .for_each(|(o, &a)| *o = ((a + (1 << 15)) >> 16) as u8);
+        },
+    );
     Ok(out)
 }
 
@@ -228,20 +323,19 @@ pub fn pyr_down(img: &Image<u8>) -> Result<Image<u8>> {
     let (ow, oh) = pyr_down_size(img.width(), img.height());
     const TAPS: [i32; 5] = [1, 4, 6, 4, 1];
     let mut out = Image::<u8>::new(ow, oh)?;
-    let (owu, ohu) = (ow as usize, oh as usize);
-    separable(
+    // The sum is at most 255 * 256 = 65280 (+ 128 for rounding): exact in 16-bit lanes,
+    // read as unsigned.
+    separable::<i16, u8>(
         img,
         &TAPS,
         &TAPS,
         2,
-        owu,
-        ohu,
         Border::Reflect101,
-        |y, acc| {
-            out.row_mut(y as u32)
-                .iter_mut()
+        &mut out,
+        |acc, o| {
+            o.iter_mut()
                 .zip(acc)
-                .for_each(|(o, &a)| *o = ((a + 128) >> 8) as u8);
+                .for_each(|(o, &a)| *o = ((a as u16).wrapping_add(128) >> 8) as u8);
         },
     );
     Ok(out)
@@ -293,22 +387,16 @@ pub fn check_sobel(dx: u32, dy: u32, ksize: u32) -> Result<()> {
 pub fn sobel(img: &Image<u8>, dx: u32, dy: u32, ksize: u32, border: Border) -> Result<Image<i16>> {
     ensure_not_empty("img", img)?;
     check_sobel(dx, dy, ksize)?;
-    let (w, h) = (img.width() as usize, img.height() as usize);
     let mut out = Image::<i16>::new(img.width(), img.height())?;
-    separable(
+    // |sum| <= 255 * 4 * 4 (the taps' absolute sums are at most 4): exact in 16-bit lanes.
+    separable::<i16, i16>(
         img,
         &deriv_taps(dx),
         &deriv_taps(dy),
         1,
-        w,
-        h,
         border,
-        |y, acc| {
-            out.row_mut(y as u32)
-                .iter_mut()
-                .zip(acc)
-                .for_each(|(o, &a)| *o = a as i16);
-        },
+        &mut out,
+        |acc, o| o.copy_from_slice(acc),
     );
     Ok(out)
 }

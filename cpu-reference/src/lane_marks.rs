@@ -124,10 +124,12 @@ pub fn lane_marks(gx: &Image<i16>, p: &MarkParams) -> Result<Image<u8>> {
     p.check()?;
     let (w, h) = gx.dimensions();
     let mut out = Image::<u8>::new(w, h)?;
-    for y in 0..h {
-        let row = gx.row(y);
-        mark_row(row, p, out.row_mut(y));
-    }
+    let wu = w as usize;
+    crate::par::row_bands(out.as_mut_slice(), wu, |y0, band| {
+        for (i, o) in band.chunks_exact_mut(wu).enumerate() {
+            mark_row(gx.row((y0 + i) as u32), p, o);
+        }
+    });
     Ok(out)
 }
 

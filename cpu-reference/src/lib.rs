@@ -22,6 +22,7 @@ pub mod image;
 pub mod lane_marks;
 pub mod line_edges;
 pub mod morphology;
+pub mod par;
 pub mod remap;
 pub mod stereo;
 pub mod symmetry;

@@ -207,13 +207,16 @@ pub fn line_edges(img: &Image<u8>, table: &WidthTable, floor: u8) -> Result<Imag
     validate(img, table)?;
     let (w, h) = img.dimensions();
     let mut out = Image::<u32>::new(WORDS_PER_ROW, h)?;
-    let data = out.as_mut_slice();
-    for y in 0..h {
-        let row = &img.as_slice()[(y * w) as usize..((y + 1) * w) as usize];
-        let (lo, hi) = table.rows[y as usize];
-        let o = &mut data[(y * WORDS_PER_ROW) as usize..((y + 1) * WORDS_PER_ROW) as usize];
-        scan_line(row, floor, Window::Fixed(lo, hi), o);
-    }
+    let wu = w as usize;
+    let words = WORDS_PER_ROW as usize;
+    crate::par::row_bands(out.as_mut_slice(), words, |y0, band| {
+        for (i, o) in band.chunks_exact_mut(words).enumerate() {
+            let y = y0 + i;
+            let row = &img.as_slice()[y * wu..(y + 1) * wu];
+            let (lo, hi) = table.rows[y];
+            scan_line(row, floor, Window::Fixed(lo, hi), o);
+        }
+    });
     Ok(out)
 }
 
@@ -240,10 +243,13 @@ pub fn line_edges_columns(img: &Image<u8>, table: &WidthTable, floor: u8) -> Res
             }
         }
     }
-    for (x, column) in t.chunks_exact(hu).enumerate() {
-        let o = &mut data[x * WORDS_PER_ROW as usize..(x + 1) * WORDS_PER_ROW as usize];
-        scan_line(column, floor, Window::AtCentre(&table.rows), o);
-    }
+    let words = WORDS_PER_ROW as usize;
+    crate::par::row_bands(data, words, |x0, band| {
+        for (i, o) in band.chunks_exact_mut(words).enumerate() {
+            let column = &t[(x0 + i) * hu..(x0 + i + 1) * hu];
+            scan_line(column, floor, Window::AtCentre(&table.rows), o);
+        }
+    });
     Ok(out)
 }
 

@@ -321,10 +321,13 @@ pub fn row_pass(src: &Image<u8>, op: Extremum, left: u32, right: u32) -> Image<u
         return src.clone();
     }
     let mut out = Image::<u8>::new(w, h).expect("same size as src");
-    let mut scratch = RowScratch::new(op, w as usize, l, r);
-    for y in 0..h {
-        row_into(op, src.row(y), out.row_mut(y), l, r, &mut scratch);
-    }
+    let wu = w as usize;
+    crate::par::row_bands(out.as_mut_slice(), wu, |y0, band| {
+        let mut scratch = RowScratch::new(op, wu, l, r);
+        for (i, dst) in band.chunks_exact_mut(wu).enumerate() {
+            row_into(op, src.row((y0 + i) as u32), dst, l, r, &mut scratch);
+        }
+    });
     out
 }
 
@@ -339,23 +342,42 @@ fn fused_pass(src: &Image<u8>, op: Extremum, e: Extents, cross: bool) -> Image<u
     let u = e.up.min(h - 1) as usize;
     let d = e.down.min(h - 1) as usize;
     let mut out = Image::<u8>::new(w, h).expect("same size as src");
-    let mut scratch = RowScratch::new(op, wu, l, r);
     if cross {
-        for y in 0..hu {
-            let dst = out.row_mut(y as u32);
-            row_into(op, src.row(y as u32), dst, l, r, &mut scratch);
-            for yy in y.saturating_sub(u)..=(y + d).min(hu - 1) {
-                if yy != y {
-                    combine_into(op, dst, src.row(yy as u32));
+        crate::par::row_bands(out.as_mut_slice(), wu, |y0, band| {
+            let mut scratch = RowScratch::new(op, wu, l, r);
+            for (i, dst) in band.chunks_exact_mut(wu).enumerate() {
+                let y = y0 + i;
+                row_into(op, src.row(y as u32), dst, l, r, &mut scratch);
+                for yy in y.saturating_sub(u)..=(y + d).min(hu - 1) {
+                    if yy != y {
+                        combine_into(op, dst, src.row(yy as u32));
+                    }
                 }
             }
-        }
+        });
         return out;
     }
+    crate::par::row_bands(out.as_mut_slice(), wu, |y0, band| {
+        fused_rows(src, op, (l, r, u, d), y0, band)
+    });
+    out
+}
+
+/// The rows `y0 ..` of [`fused_pass`]'s rectangle case into `band`, with a ring of its own.
+fn fused_rows(
+    src: &Image<u8>,
+    op: Extremum,
+    (l, r, u, d): (usize, usize, usize, usize),
+    y0: usize,
+    band: &mut [u8],
+) {
+    let (wu, hu) = (src.width() as usize, src.height() as usize);
+    let mut scratch = RowScratch::new(op, wu, l, r);
     let n = u + d + 1;
     let mut ring = vec![0u8; n * wu];
-    let mut next = 0usize;
-    for y in 0..hu {
+    let mut next = y0.saturating_sub(u);
+    for (i, dst) in band.chunks_exact_mut(wu).enumerate() {
+        let y = y0 + i;
         let lo = y.saturating_sub(u);
         let hi = (y + d).min(hu - 1);
         while next <= hi {
@@ -370,7 +392,6 @@ fn fused_pass(src: &Image<u8>, op: Extremum, e: Extents, cross: bool) -> Image<u
             );
             next += 1;
         }
-        let dst = out.row_mut(y as u32);
         let first = (lo % n) * wu;
         dst.copy_from_slice(&ring[first..first + wu]);
         for yy in lo + 1..=hi {
@@ -378,7 +399,6 @@ fn fused_pass(src: &Image<u8>, op: Extremum, e: Extents, cross: bool) -> Image<u
             combine_into(op, dst, &ring[slot..slot + wu]);
         }
     }
-    out
 }
 
 /// Column windows up to this many rows take [`fused_pass`].
@@ -398,16 +418,16 @@ pub fn column_pass(src: &Image<u8>, op: Extremum, up: u32, down: u32) -> Image<u
     let (wu, hu) = (w as usize, h as usize);
     let n = u + d + 1;
     if n <= 7 {
-        for y in 0..hu {
-            let lo = y.saturating_sub(u);
-            let hi = (y + d).min(hu - 1);
-            let dst = out.row_mut(y as u32);
-            for yy in lo..=hi {
-                if yy != y {
-                    combine_into(op, dst, src.row(yy as u32));
+        crate::par::row_bands(out.as_mut_slice(), wu, |y0, band| {
+            for (i, dst) in band.chunks_exact_mut(wu).enumerate() {
+                let y = y0 + i;
+                for yy in y.saturating_sub(u)..=(y + d).min(hu - 1) {
+                    if yy != y {
+                        combine_into(op, dst, src.row(yy as u32));
+                    }
                 }
             }
-        }
+        });
         return out;
     }
     // van Herk/Gil-Werman, as the GPU's `cols_vhgw`: padded row j is image row j - u. The n
@@ -529,26 +549,23 @@ pub fn cross_extremum(img: &Image<u8>, op: Extremum, n: u32) -> Result<Image<u8>
     if n == 0 {
         return Ok(out);
     }
-    let nu = n as usize;
-    if n < w {
-        let wu = w as usize;
-        for y in 0..h {
-            let src = img.row(y);
-            let dst = out.row_mut(y);
-            combine_into(op, &mut dst[nu..], &src[..wu - nu]);
-            combine_into(op, &mut dst[..wu - nu], &src[nu..]);
-        }
-    }
-    if n < h {
-        for y in 0..h {
-            if y >= n {
-                combine_into(op, out.row_mut(y), img.row(y - n));
+    let (nu, wu, hu) = (n as usize, w as usize, h as usize);
+    crate::par::row_bands(out.as_mut_slice(), wu, |y0, band| {
+        for (i, dst) in band.chunks_exact_mut(wu).enumerate() {
+            let y = y0 + i;
+            if nu < wu {
+                let src = img.row(y as u32);
+                combine_into(op, &mut dst[nu..], &src[..wu - nu]);
+                combine_into(op, &mut dst[..wu - nu], &src[nu..]);
             }
-            if y + n < h {
-                combine_into(op, out.row_mut(y), img.row(y + n));
+            if y >= nu {
+                combine_into(op, dst, img.row((y - nu) as u32));
+            }
+            if y + nu < hu {
+                combine_into(op, dst, img.row((y + nu) as u32));
             }
         }
-    }
+    });
     Ok(out)
 }
 

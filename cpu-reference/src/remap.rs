@@ -238,31 +238,27 @@ pub fn remap(
     let (w, h) = (src.width() as i32, src.height() as i32);
     let s = src.as_slice();
     let wu = w as usize;
-    let data = match interp {
-        Interp::Bilinear => map
-            .xy
-            .iter()
-            .map(|&[x, y]| {
-                let (xi, yi) = (x >> 5, y >> 5);
-                if xi >= 0 && yi >= 0 && xi + 1 < w && yi + 1 < h {
-                    // The whole 2x2 neighbourhood is inside: no border logic.
-                    let i = yi as usize * wu + xi as usize;
-                    let (fx, fy) = ((x & 31) as u32, (y & 31) as u32);
-                    let top = (32 - fx) * s[i] as u32 + fx * s[i + 1] as u32;
-                    let bottom = (32 - fx) * s[i + wu] as u32 + fx * s[i + wu + 1] as u32;
-                    (((32 - fy) * top + fy * bottom + 512) >> 10) as u8
-                } else {
-                    remap_pixel(src, x, y, interp, border)
-                }
-            })
-            .collect(),
-        Interp::Nearest => map
-            .xy
-            .iter()
-            .map(|&[x, y]| remap_pixel(src, x, y, interp, border))
-            .collect(),
-    };
-    Image::from_vec(map.width, map.height, data)
+    let mut out = Image::<u8>::new(map.width, map.height)?;
+    let mw = map.width as usize;
+    match interp {
+        Interp::Bilinear => crate::par::map(&map.xy, out.as_mut_slice(), mw, |&[x, y]| {
+            let (xi, yi) = (x >> 5, y >> 5);
+            if xi >= 0 && yi >= 0 && xi + 1 < w && yi + 1 < h {
+                // The whole 2x2 neighbourhood is inside: no border logic.
+                let i = yi as usize * wu + xi as usize;
+                let (fx, fy) = ((x & 31) as u32, (y & 31) as u32);
+                let top = (32 - fx) * s[i] as u32 + fx * s[i + 1] as u32;
+                let bottom = (32 - fx) * s[i + wu] as u32 + fx * s[i + wu + 1] as u32;
+                (((32 - fy) * top + fy * bottom + 512) >> 10) as u8
+            } else {
+                remap_pixel(src, x, y, interp, border)
+            }
+        }),
+        Interp::Nearest => crate::par::map(&map.xy, out.as_mut_slice(), mw, |&[x, y]| {
+            remap_pixel(src, x, y, interp, border)
+        }),
+    }
+    Ok(out)
 }
 
 /// A rectangle of the ground seen from above, and its resolution.

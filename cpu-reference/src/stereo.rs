@@ -457,6 +457,32 @@ fn match_with<T: Acc>(
     let invalid = params.invalid_value() as i32;
     let mut disp = Image::filled(w as u32, h as u32, invalid).unwrap();
     let mut cost = Image::filled(w as u32, h as u32, 0i32).unwrap();
+    // Row bands in parallel; each band starts its column sums afresh (exact integer sums, so
+    // the split does not change a value).
+    crate::par::row_bands2(
+        disp.as_mut_slice(),
+        w,
+        cost.as_mut_slice(),
+        w,
+        |first, drows, crows| match_rows::<T>(lp, rp, params, g, first, drows, crows),
+    );
+    (disp, cost)
+}
+
+/// [`match_with`] for the output rows `first .. first + drows.len() / width` (`drows`,
+/// `crows` those rows of the disparity and cost images).
+fn match_rows<T: Acc>(
+    lp: &Image<u8>,
+    rp: &Image<u8>,
+    params: &StereoBmParams,
+    g: &Geometry,
+    first: usize,
+    drows: &mut [i32],
+    crows: &mut [i32],
+) {
+    let w = g.width as usize;
+    let (by0, by1) = (first as i32, (first + drows.len() / w) as i32);
+    let (y0, y1) = (g.y0.max(by0), g.y1.min(by1));
     let nd = g.ndisp as usize;
     let r = g.r;
     let wsz = (2 * r + 1) as usize;
@@ -497,8 +523,8 @@ fn match_with<T: Acc>(
         }
     };
     let uniq = params.uniqueness_ratio;
-    for y in g.y0..g.y1 {
-        if y == g.y0 {
+    for y in y0..y1 {
+        if y == y0 {
             for j in (y - r)..=(y + r) {
                 update(&mut vcol, &mut vtex, j as usize, None);
             }
@@ -517,8 +543,9 @@ fn match_with<T: Acc>(
                 .for_each(|(s, &v)| *s = s.add(v));
         }
         let mut tsum: i32 = vtex[..wsz].iter().sum();
-        let drow = disp.row_mut(y as u32);
-        let crow_start = y as usize * w;
+        let ry = (y - by0) as usize;
+        let drow = &mut drows[ry * w..(ry + 1) * w];
+        let crow_start = ry * w;
         for x in 0..g.cols as usize {
             if x > 0 {
                 let (add, sub) = (
@@ -554,10 +581,9 @@ fn match_with<T: Acc>(
             };
             let den = p + n - 2 * minsad + (p - n).abs();
             drow[out_x] = subpixel(g.ndisp - mind as i32 - 1 + g.mindisp, p - n, den);
-            cost.as_mut_slice()[crow_start + out_x] = minsad;
+            crows[crow_start + out_x] = minsad;
         }
     }
-    (disp, cost)
 }
 
 /// OpenCV's `dispDescale` for 16-bit output.

@@ -11,6 +11,9 @@ pub struct BackendArg {
     /// Where kernels run: auto picks a hardware GPU, else the CPU reference (software GPUs only with VV_ALLOW_SOFTWARE_GPU=1).
     #[arg(long, default_value = "auto", value_parser = parse_backend)]
     pub backend: Backend,
+    /// Host threads for the CPU reference and the pipelines' host stages (default: one a core).
+    #[arg(long)]
+    pub threads: Option<usize>,
 }
 
 fn parse_backend(s: &str) -> std::result::Result<Backend, String> {
@@ -19,7 +22,10 @@ fn parse_backend(s: &str) -> std::result::Result<Backend, String> {
 
 /// Opens the context of `--backend`, naming the adapter when it was chosen by name.
 pub fn context(b: &BackendArg) -> Result<Context> {
-    let ctx = Context::new(b.backend)?;
+    let ctx = match b.threads {
+        Some(n) => Context::with_threads(b.backend, n)?,
+        None => Context::new(b.backend)?,
+    };
     if b.backend != Backend::Auto {
         // Auto logs its choice itself.
         eprintln!("adapter: {}", ctx.adapter_info());

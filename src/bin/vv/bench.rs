@@ -19,11 +19,15 @@ impl InfoArgs {
         for a in Context::adapters(Backend::Auto) {
             println!("  {a}");
         }
-        let ctx = Context::new(backend.backend)?;
+        let ctx = match backend.threads {
+            Some(n) => Context::with_threads(backend.backend, n)?,
+            None => Context::new(backend.backend)?,
+        };
         println!(
-            "chosen for --backend {}: {}",
+            "chosen for --backend {}: {} ({} host threads)",
             backend.backend,
-            ctx.adapter_info()
+            ctx.adapter_info(),
+            ctx.threads()
         );
         Ok(())
     }
@@ -40,6 +44,10 @@ pub struct BenchArgs {
     /// Time budget per measurement, milliseconds.
     #[arg(long, default_value_t = 300)]
     budget_ms: u64,
+    /// Backends to measure: vulkan, gl, cpu (the CPU reference on all cores), cpu1 (on one
+    /// thread).
+    #[arg(long, value_delimiter = ',', default_value = "vulkan,gl,cpu1,cpu")]
+    backends: Vec<String>,
 }
 
 impl BenchArgs {
@@ -48,12 +56,23 @@ impl BenchArgs {
             kernel,
             sizes,
             budget_ms,
+            backends,
         } = self;
-        bench_table(kernel.as_deref(), &sizes, Duration::from_millis(budget_ms))
+        bench_table(
+            kernel.as_deref(),
+            &sizes,
+            Duration::from_millis(budget_ms),
+            &backends,
+        )
     }
 }
 
-fn bench_table(kernel: Option<&str>, sizes: &[(u32, u32)], budget: Duration) -> Result<()> {
+fn bench_table(
+    kernel: Option<&str>,
+    sizes: &[(u32, u32)],
+    budget: Duration,
+    names: &[String],
+) -> Result<()> {
     if let Some(k) = kernel {
         if !bench::FAMILIES.iter().any(|(f, _)| *f == k) {
             let names: Vec<&str> = bench::FAMILIES.iter().map(|(f, _)| *f).collect();
@@ -64,13 +83,34 @@ fn bench_table(kernel: Option<&str>, sizes: &[(u32, u32)], budget: Duration) -> 
         }
     }
     let mut backends: Vec<(String, Context)> = Vec::new();
-    for b in [Backend::Vulkan, Backend::Gl] {
-        match Context::new(b) {
-            Ok(c) => backends.push((format!("{b}"), c)),
-            Err(e) => eprintln!("{b}: not measured ({e})"),
+    for name in names {
+        let opened = match name.as_str() {
+            "vulkan" => Context::new(Backend::Vulkan),
+            "gl" => Context::new(Backend::Gl),
+            "cpu1" => Context::with_threads(Backend::Cpu, 1),
+            "cpu" => continue,
+            other => {
+                return Err(Error::invalid(
+                    "backends",
+                    format!("`{other}` is not one of vulkan, gl, cpu1, cpu"),
+                ))
+            }
+        };
+        match opened {
+            Ok(c) => backends.push((
+                if name == "cpu1" {
+                    "cpu-ref 1 thread".into()
+                } else {
+                    name.clone()
+                },
+                c,
+            )),
+            Err(e) => eprintln!("{name}: not measured ({e})"),
         }
     }
-    backends.push(("cpu-ref".into(), Context::cpu()));
+    // The CPU reference on all cores, last: the ratios are against it.
+    let all = Context::cpu();
+    backends.push((format!("cpu-ref {} threads", all.threads()), all));
     println!("Adapters:");
     for (n, c) in &backends {
         println!("- {n}: {}", c.adapter_info());
@@ -90,15 +130,15 @@ fn bench_table(kernel: Option<&str>, sizes: &[(u32, u32)], budget: Duration) -> 
         header += " imageproc MPix/s (ms) |";
         rule += "---:|";
     }
-    for (n, _) in backends.iter().filter(|(n, _)| n != "cpu-ref") {
-        header += &format!(" {n}/cpu-ref |");
+    for (n, _) in backends.iter().filter(|(n, _)| !n.ends_with("threads")) {
+        header += &format!(" {n} / all threads |");
         rule += "---:|";
     }
     if peer {
-        header += " cpu-ref/imageproc |";
+        header += " cpu-ref all threads / imageproc |";
         rule += "---:|";
     }
-    for (n, _) in backends.iter().filter(|(n, _)| n != "cpu-ref") {
+    for (n, _) in backends.iter().filter(|(n, _)| !n.ends_with("threads")) {
         header += &format!(" {n} upload / download ms |");
         rule += "---:|";
     }

@@ -635,31 +635,18 @@ impl<'c> LineDetector<'c> {
     }
 
     /// Detects the line in several frames, their kernels in one submission.
-    /// Several frames' host parts run on parallel threads (in order; the result does not
-    /// depend on the thread count).
+    /// Several frames' host parts run on the context's threads (in order; the result does
+    /// not depend on the thread count).
     pub fn detect_batch(&self, frames: &[&Image<u8>]) -> Result<Vec<LineDetection>> {
         let cands = self.scan(frames)?;
-        let n = threads();
-        if n <= 1 || cands.len() < 2 {
+        if cands.len() < 2 {
             return Ok(cands.iter().map(|c| self.fit(c)).collect());
         }
-        let chunk = cands.len().div_ceil(n);
-        Ok(std::thread::scope(|sc| {
-            let handles: Vec<_> = cands
-                .chunks(chunk)
-                .map(|part| sc.spawn(move || part.iter().map(|c| self.fit(c)).collect::<Vec<_>>()))
-                .collect();
-            handles
-                .into_iter()
-                .flat_map(|h| h.join().expect("fit thread"))
-                .collect()
-        }))
+        use rayon::prelude::*;
+        Ok(self
+            .ctx
+            .install(|| cands.par_iter().map(|c| self.fit(c)).collect()))
     }
-}
-
-/// Host threads for the fits (the machine's cores).
-fn threads() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 fn rank(d: &LineDetection) -> (bool, u128) {

@@ -935,44 +935,19 @@ impl SignDetector {
             }
         } else {
             // The CPU reference: the same sums (`match_templates` is what its recorder runs), the
-            // regions shared out over the host's threads in order, so the result does not
-            // depend on the thread count.
+            // regions shared out over the context's threads, so the result does not depend on
+            // the thread count.
             let one = |(meta, crop, fits): &((u32, u32, u32), Image<u8>, Vec<&ModelEntry>)| -> Result<Vec<Detection>> {
                 let ts: Vec<Template> = fits.iter().map(|m| m.template.clone()).collect();
                 let maps = crate::cpu::correlation::match_templates(crop, &ts, Method::CCoeffNormed)?;
                 Ok(fits.iter().zip(&maps).flat_map(|(m, map)| peaks(*meta, m, map)).collect())
             };
-            let n = std::thread::available_parallelism().map_or(1, |n| n.get());
-            // Each thread takes the next region (sizes vary a lot); results go back in order.
-            let next = std::sync::atomic::AtomicUsize::new(0);
-            type Share = Result<Vec<(usize, Vec<Detection>)>>;
-            let parts: Vec<Share> = std::thread::scope(|sc| {
-                let handles: Vec<_> = (0..n.min(work.len()).max(1))
-                    .map(|_| {
-                        let (work, one, next) = (&work, &one, &next);
-                        sc.spawn(move || {
-                            let mut got = Vec::new();
-                            loop {
-                                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                                if i >= work.len() {
-                                    break Ok(got);
-                                }
-                                got.push((i, one(&work[i])?));
-                            }
-                        })
-                    })
-                    .collect();
-                handles
-                    .into_iter()
-                    .map(|h| h.join().expect("correlation thread"))
-                    .collect()
-            });
-            let mut all: Vec<(usize, Vec<Detection>)> = Vec::new();
-            for p in parts {
-                all.extend(p?);
-            }
-            all.sort_by_key(|e| e.0);
-            cands.extend(all.into_iter().flat_map(|e| e.1));
+            // Regions on the context's threads (rayon balances their very different sizes);
+            // results are collected in order.
+            use rayon::prelude::*;
+            let all: Vec<Vec<Detection>> =
+                ctx.install(|| work.par_iter().map(one).collect::<Result<_>>())?;
+            cands.extend(all.into_iter().flatten());
         }
         Ok((cands, regions, gray_rb.wait()?))
     }
