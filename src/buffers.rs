@@ -265,6 +265,7 @@ pub fn unpack<T: Pixel>(width: u32, height: u32, bytes: &[u8]) -> Result<Image<T
 pub struct Recorder<'c> {
     pub(crate) ctx: &'c Context,
     encoder: Option<wgpu::CommandEncoder>,
+    uniforms: crate::dispatch::UniformArena,
     submitted: Arc<AtomicBool>,
 }
 
@@ -280,6 +281,7 @@ impl Context {
         Recorder {
             ctx: self,
             encoder,
+            uniforms: Default::default(),
             submitted: Arc::new(AtomicBool::new(false)),
         }
     }
@@ -386,7 +388,14 @@ impl<'c> Recorder<'c> {
     ) -> Result<()> {
         let g = self.gpu().expect("dispatch on a GPU context");
         let enc = self.encoder.as_mut().expect("GPU recorder has an encoder");
-        g.dispatch(enc, k, params, bindings, Groups::Direct(groups))
+        g.dispatch(
+            enc,
+            &mut self.uniforms,
+            k,
+            params,
+            bindings,
+            Groups::Direct(groups),
+        )
     }
 
     /// Records a dispatch whose workgroup counts a previous kernel wrote into `args`.
@@ -399,7 +408,14 @@ impl<'c> Recorder<'c> {
     ) -> Result<()> {
         let g = self.gpu().expect("dispatch on a GPU context");
         let enc = self.encoder.as_mut().expect("GPU recorder has an encoder");
-        g.dispatch(enc, k, params, bindings, Groups::Indirect(args))
+        g.dispatch(
+            enc,
+            &mut self.uniforms,
+            k,
+            params,
+            bindings,
+            Groups::Indirect(args),
+        )
     }
 
     /// Records a copy of `words` words from `src` (starting at word `src_word`) to the start
@@ -545,8 +561,11 @@ impl<'c> Recorder<'c> {
             return Ok(());
         };
         g.check_lost()?;
+        // Errors of the recording (which opens no scope) surface at this check.
+        g.check_lost()?;
         let oom = g.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let val = g.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        self.uniforms.flush(&g.queue);
         g.queue.submit([enc.finish()]);
         let val = pollster::block_on(val.pop());
         let oom = pollster::block_on(oom.pop());

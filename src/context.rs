@@ -180,6 +180,9 @@ impl fmt::Display for AdapterInfo {
     }
 }
 
+/// A compiled entry point and its bind group layout.
+pub(crate) type CompiledKernel = (wgpu::ComputePipeline, wgpu::BindGroupLayout);
+
 /// An opened GPU: device, queue and the compiled-pipeline cache.
 pub(crate) struct Gpu {
     pub device: wgpu::Device,
@@ -188,7 +191,8 @@ pub(crate) struct Gpu {
     pub lost: Arc<Mutex<Option<String>>>,
     /// The first wgpu error no error scope caught (taken by the next check).
     pub uncaptured: Arc<Mutex<Option<String>>>,
-    pub pipelines: Mutex<HashMap<(&'static str, &'static str), wgpu::ComputePipeline>>,
+    /// Compiled pipelines and their bind group layouts, by `(family, entry)`.
+    pub pipelines: Mutex<HashMap<(&'static str, &'static str), CompiledKernel>>,
     pub modules: Mutex<HashMap<&'static str, wgpu::ShaderModule>>,
     /// Constant host-built tables (HSV divisors, trig tables, ...), uploaded once.
     pub tables: Mutex<HashMap<&'static str, wgpu::Buffer>>,

@@ -2,7 +2,6 @@
 
 use crate::context::Gpu;
 use crate::{Error, Result};
-use wgpu::util::DeviceExt;
 
 /// How many workgroups a dispatch runs.
 #[derive(Clone, Copy)]
@@ -21,8 +20,12 @@ pub(crate) struct Kernel {
 }
 
 impl Gpu {
-    /// The compiled pipeline of `k`, compiled on first use and cached for the context's life.
-    pub(crate) fn pipeline(&self, k: Kernel) -> Result<wgpu::ComputePipeline> {
+    /// The compiled pipeline of `k` and its bind group layout, compiled on first use and
+    /// cached for the context's life.
+    pub(crate) fn pipeline(
+        &self,
+        k: Kernel,
+    ) -> Result<(wgpu::ComputePipeline, wgpu::BindGroupLayout)> {
         if let Some(p) = self.pipelines.lock().unwrap().get(&(k.family, k.entry)) {
             return Ok(p.clone());
         }
@@ -62,19 +65,26 @@ impl Gpu {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Shader(format!("{}::{}: {e}", k.family, k.entry)));
         }
+        let entry = (p.clone(), p.get_bind_group_layout(0));
         self.pipelines
             .lock()
             .unwrap()
-            .insert((k.family, k.entry), p.clone());
-        Ok(p)
+            .insert((k.family, k.entry), entry.clone());
+        Ok(entry)
     }
 
     /// Records one dispatch of `k` into `encoder`: `params` become the uniform at binding 0
-    /// (padded to 16 bytes), `bindings` are `(binding, buffer)` storage bindings, `groups` the
-    /// workgroup counts. Every binding the entry point uses must be given, no other.
+    /// (padded to 16 bytes, a slot of `arena`), `bindings` are `(binding, buffer)` storage
+    /// bindings, `groups` the workgroup counts. Every binding the entry point uses must be
+    /// given, no other.
+    ///
+    /// No error scope is opened here: a validation error (a binding that does not match the
+    /// shader: a bug, not bad input) reaches the device's error handler and is returned by
+    /// the recorder's `submit`, named by the bind group's label (the entry point).
     pub(crate) fn dispatch(
         &self,
         encoder: &mut wgpu::CommandEncoder,
+        arena: &mut UniformArena,
         k: Kernel,
         params: &[u32],
         bindings: &[(u32, &wgpu::Buffer)],
@@ -93,33 +103,26 @@ impl Gpu {
                 return Ok(());
             }
         }
-        let pipeline = self.pipeline(k)?;
-        let mut words = params.to_vec();
-        words.resize(params.len().div_ceil(4).max(1) * 4, 0);
-        let uniform = self
-            .device
-            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("params"),
-                contents: bytemuck::cast_slice(&words),
-                usage: wgpu::BufferUsages::UNIFORM,
-            });
-        let mut entries = vec![wgpu::BindGroupEntry {
+        let (pipeline, layout) = self.pipeline(k)?;
+        let (uniform, offset, size) = arena.push(self, params);
+        let mut entries = Vec::with_capacity(bindings.len() + 1);
+        entries.push(wgpu::BindGroupEntry {
             binding: 0,
-            resource: uniform.as_entire_binding(),
-        }];
+            resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                buffer: &uniform,
+                offset,
+                size: Some(size),
+            }),
+        });
         entries.extend(bindings.iter().map(|(b, buf)| wgpu::BindGroupEntry {
             binding: *b,
             resource: buf.as_entire_binding(),
         }));
-        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let bind_group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some(k.entry),
-            layout: &pipeline.get_bind_group_layout(0),
+            layout: &layout,
             entries: &entries,
         });
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::Shader(format!("{}::{}: {e}", k.family, k.entry)));
-        }
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some(k.entry),
             timestamp_writes: None,
@@ -131,6 +134,55 @@ impl Gpu {
             Groups::Indirect(buf) => pass.dispatch_workgroups_indirect(buf, 0),
         }
         Ok(())
+    }
+}
+
+/// The uniforms of one recorder: slots in 64 KiB buffers (aligned as the device asks),
+/// filled on the host while recording and written to the device once, by
+/// [`UniformArena::flush`] just before the submission, instead of one buffer a dispatch.
+#[derive(Default)]
+pub(crate) struct UniformArena {
+    chunks: Vec<(wgpu::Buffer, Vec<u8>)>,
+}
+
+impl UniformArena {
+    const CHUNK: u64 = 64 * 1024;
+
+    /// A slot holding `params` (padded to 16 bytes): `(buffer, offset, size)`.
+    fn push(&mut self, g: &Gpu, params: &[u32]) -> (wgpu::Buffer, u64, std::num::NonZeroU64) {
+        let size = (params.len().div_ceil(4).max(1) * 16) as u64;
+        let align = g.limits.min_uniform_buffer_offset_alignment.max(16) as u64;
+        let fits =
+            |data: &Vec<u8>| (data.len() as u64).next_multiple_of(align) + size <= Self::CHUNK;
+        if !self.chunks.last().is_some_and(|(_, d)| fits(d)) {
+            let buf = g.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("params"),
+                size: Self::CHUNK.max(size),
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            self.chunks
+                .push((buf, Vec::with_capacity(Self::CHUNK as usize)));
+        }
+        let (buf, data) = self.chunks.last_mut().expect("a chunk");
+        let offset = (data.len() as u64).next_multiple_of(align);
+        data.resize(offset as usize, 0);
+        data.extend_from_slice(bytemuck::cast_slice(params));
+        data.resize((offset + size) as usize, 0);
+        (
+            buf.clone(),
+            offset,
+            std::num::NonZeroU64::new(size).expect("size >= 16"),
+        )
+    }
+
+    /// Writes every slot to the device (ordered before the next submission).
+    pub(crate) fn flush(&mut self, queue: &wgpu::Queue) {
+        for (buf, data) in self.chunks.drain(..) {
+            if !data.is_empty() {
+                queue.write_buffer(&buf, 0, &data);
+            }
+        }
     }
 }
 

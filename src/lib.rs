@@ -66,6 +66,7 @@ pub mod pipelines;
 pub mod remap;
 pub mod shaders;
 pub mod stereo;
+pub mod stream;
 pub mod symmetry;
 
 pub use buffers::{DeviceBuffer, DeviceImage, Readback, Recorder, SliceReadback};

@@ -326,3 +326,44 @@ pub fn progress(len: u64, unit: &str) -> indicatif::ProgressBar {
     );
     bar
 }
+
+/// The frames of a command: `inputs`, then the paths listed in `list` (one a line, blank lines
+/// skipped; `-` reads standard input), read lazily so that a list of any length costs no
+/// memory.
+pub fn frame_paths(
+    inputs: Vec<PathBuf>,
+    list: Option<&Path>,
+) -> Result<Box<dyn Iterator<Item = Result<PathBuf>>>> {
+    use std::io::BufRead;
+    let listed: Box<dyn Iterator<Item = Result<PathBuf>>> = match list {
+        None => Box::new(std::iter::empty()),
+        Some(l) => {
+            let reader: Box<dyn BufRead> = if l == Path::new("-") {
+                Box::new(std::io::BufReader::new(std::io::stdin()))
+            } else {
+                let f = std::fs::File::open(l)
+                    .map_err(|e| Error::Io(format!("--list {}: {e}", l.display())))?;
+                Box::new(std::io::BufReader::new(f))
+            };
+            let name = l.display().to_string();
+            Box::new(reader.lines().filter_map(move |line| match line {
+                Ok(s) if s.trim().is_empty() => None,
+                Ok(s) => Some(Ok(PathBuf::from(s.trim()))),
+                Err(e) => Some(Err(Error::Io(format!("--list {name}: {e}")))),
+            }))
+        }
+    };
+    Ok(Box::new(inputs.into_iter().map(Ok).chain(listed)))
+}
+
+/// A progress display for `unit`s of unknown number (a counter and the rate).
+pub fn progress_count(unit: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new_spinner();
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{{spinner}} {{pos}} {unit} {{elapsed}} ({{per_sec}})"
+        ))
+        .expect("a valid template"),
+    );
+    bar
+}

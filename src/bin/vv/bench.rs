@@ -48,6 +48,10 @@ pub struct BenchArgs {
     /// thread).
     #[arg(long, value_delimiter = ',', default_value = "vulkan,gl,cpu1,cpu")]
     backends: Vec<String>,
+    /// Measure the host cost of a dispatch instead (chains of 1, 10 and 100 dispatches of a
+    /// trivial kernel on 8x8 images, on the GPU backends).
+    #[arg(long)]
+    dispatch: bool,
 }
 
 impl BenchArgs {
@@ -57,7 +61,11 @@ impl BenchArgs {
             sizes,
             budget_ms,
             backends,
+            dispatch,
         } = self;
+        if dispatch {
+            return dispatch_table(Duration::from_millis(budget_ms), &backends);
+        }
         bench_table(
             kernel.as_deref(),
             &sizes,
@@ -208,6 +216,66 @@ fn bench_table(
     println!(
         "\nMPix/s = frame pixels / median kernel time (record + submit + wait; data on the device). \
          Ratios > 1 mean the first is faster. Single run on one machine; compare within a run."
+    );
+    Ok(())
+}
+
+/// The host cost of a dispatch: chains of `n` saturating subtractions of 8x8 images (the
+/// GPU's work is negligible), timed for recording and submitting, and for the whole round
+/// trip with one 8x8 readback.
+fn dispatch_table(budget: Duration, names: &[String]) -> Result<()> {
+    use std::time::Instant;
+    use vehicle_vision::Image;
+    println!("| backend | chain | record + submit µs/dispatch | round trip µs/dispatch |");
+    println!("|---|---:|---:|---:|");
+    let a = Image::<u8>::filled(8, 8, 200)?;
+    let b = Image::<u8>::filled(8, 8, 1)?;
+    for name in names {
+        let backend = match name.as_str() {
+            "vulkan" => Backend::Vulkan,
+            "gl" => Backend::Gl,
+            _ => continue,
+        };
+        let ctx = match Context::new(backend) {
+            Ok(c) => c,
+            Err(e) => {
+                eprintln!("{name}: not measured ({e})");
+                continue;
+            }
+        };
+        for n in [1usize, 10, 100] {
+            let (mut host, mut total) = (Vec::new(), Vec::new());
+            let start = Instant::now();
+            while start.elapsed() < budget || host.len() < 5 {
+                let t0 = Instant::now();
+                let mut rec = ctx.recorder();
+                let da = rec.upload(&a)?;
+                let db = rec.upload(&b)?;
+                let mut x = da;
+                for _ in 0..n {
+                    x = rec.subtract_saturating(&x, &db)?;
+                }
+                let rb = rec.readback::<u8>(&x)?;
+                rec.submit()?;
+                let t1 = Instant::now();
+                rb.wait()?;
+                host.push(t1 - t0);
+                total.push(t0.elapsed());
+            }
+            let med = |v: &mut Vec<Duration>| {
+                v.sort();
+                v[v.len() / 2].as_secs_f64() * 1e6 / n as f64
+            };
+            println!(
+                "| {} | {n} | {:.1} | {:.1} |",
+                ctx.adapter_info(),
+                med(&mut host),
+                med(&mut total)
+            );
+        }
+    }
+    println!(
+        "\nMedians; record + submit includes two 8x8 uploads and one readback request a chain."
     );
     Ok(())
 }

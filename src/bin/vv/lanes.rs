@@ -40,7 +40,8 @@ pub struct DetectArgs {
     inputs: Vec<PathBuf>,
     #[command(flatten)]
     camera: CameraFlags,
-    /// Estimate the camera from the frames given (straight road) instead of the flags.
+    /// Estimate the camera from the first 200 frames given (straight road) instead of the
+    /// flags.
     #[arg(long)]
     auto_calibrate: bool,
     /// Focal length for --auto-calibrate, px (default: a 60° horizontal field of view).
@@ -65,19 +66,29 @@ pub struct DetectArgs {
     backend: BackendArg,
 }
 
+/// Frames `vv lanes detect --auto-calibrate` calibrates on: the first of the stream.
+const CALIBRATION_FRAMES: usize = 200;
+
 impl DetectArgs {
     pub fn run(self) -> Result<()> {
         let ctx = context(&self.backend)?;
-        let mut frames = Vec::new();
-        for p in &self.inputs {
+        // Frames are decoded one at a time in the loop below, so memory stays flat however
+        // many are given; only --auto-calibrate holds its first CALIBRATION_FRAMES.
+        let open = |p: &PathBuf| -> Result<(Image<[u8; 3]>, Image<u8>)> {
             let rgb = Image::<[u8; 3]>::open_rgb(p)?;
             let gray = vehicle_vision::cpu::color::to_gray(&rgb)?;
-            frames.push((rgb, gray));
-        }
-        let (w, h) = frames[0].1.dimensions();
+            Ok((rgb, gray))
+        };
+        let (w, h) = open(&self.inputs[0])?.1.dimensions();
         let params = LaneParams::default();
         let camera = if self.auto_calibrate {
-            let refs: Vec<&Image<u8>> = frames.iter().map(|f| &f.1).collect();
+            let frames = self
+                .inputs
+                .iter()
+                .take(CALIBRATION_FRAMES)
+                .map(|p| Ok(open(p)?.1))
+                .collect::<Result<Vec<_>>>()?;
+            let refs: Vec<&Image<u8>> = frames.iter().collect();
             let fx = self.focal.unwrap_or_else(|| default_focal(w));
             let c = auto_calibrate(&ctx, &refs, fx, &params)?;
             eprintln!(
@@ -98,9 +109,10 @@ impl DetectArgs {
         if let Some(d) = &self.draw {
             std::fs::create_dir_all(d).map_err(|e| Error::Io(format!("{}: {e}", d.display())))?;
         }
-        let bar = progress(frames.len() as u64, "frames");
-        for (k, (path, (rgb, gray))) in self.inputs.iter().zip(&frames).enumerate() {
+        let bar = progress(self.inputs.len() as u64, "frames");
+        for (k, path) in self.inputs.iter().enumerate() {
             bar.inc(1);
+            let (rgb, gray) = &open(path)?;
             if gray.dimensions() != (w, h) {
                 return Err(Error::invalid(
                     "inputs",

@@ -5,10 +5,8 @@ use clap::{Args, Subcommand};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use vehicle_vision::pipelines::pisala::{self, LineDetector, LineParams, Polarity};
+use vehicle_vision::stream::StreamOptions;
 use vehicle_vision::{Error, Image, Result};
-
-/// Frames decoded and detected together by `vv pisala detect` (one submission each).
-const BATCH: usize = 64;
 
 /// The PISALA subcommands.
 #[derive(Subcommand)]
@@ -31,8 +29,15 @@ impl PisalaCmd {
 #[derive(Args)]
 pub struct DetectArgs {
     /// Input frames.
-    #[arg(required = true)]
+    #[arg(required_unless_present = "list")]
     inputs: Vec<PathBuf>,
+    /// A file listing more input frames, one path a line (`-`: standard input), read as the
+    /// frames are processed (for recorded drives of any length).
+    #[arg(long)]
+    list: Option<PathBuf>,
+    /// Frames a batch (one submission); default: from the device's limits.
+    #[arg(long)]
+    batch: Option<usize>,
     #[command(flatten)]
     cam: CameraFlags,
     /// Width of the painted line, mm.
@@ -55,6 +60,8 @@ impl DetectArgs {
     pub fn run(self) -> Result<()> {
         let DetectArgs {
             inputs,
+            list,
+            batch,
             cam,
             line_width_mm,
             polarity,
@@ -67,7 +74,17 @@ impl DetectArgs {
         let open = |p: &PathBuf| -> Result<Image<u8>> {
             vehicle_vision::cpu::color::to_gray(&Image::<[u8; 3]>::open_rgb(p)?)
         };
-        let (w, h) = open(&inputs[0])?.dimensions();
+        let bar = match list {
+            None => progress(inputs.len() as u64, "frames"),
+            Some(_) => crate::args::progress_count("frames"),
+        };
+        let mut paths = crate::args::frame_paths(inputs, list.as_deref())?.peekable();
+        let first = match paths.peek() {
+            Some(Ok(p)) => p.clone(),
+            Some(Err(e)) => return Err(e.clone()),
+            None => return Err(Error::invalid("inputs", "no frame given")),
+        };
+        let (w, h) = open(&first)?.dimensions();
         let camera = cam.camera(w, h)?;
         let params = LineParams {
             line_width_mm,
@@ -78,56 +95,77 @@ impl DetectArgs {
         if let Some(d) = &draw {
             std::fs::create_dir_all(d).map_err(|e| Error::Io(format!("{}: {e}", d.display())))?;
         }
-        // Frames are decoded and detected BATCH at a time (one submission a batch), so that
-        // memory stays bounded however many frames are given.
-        let bar = progress(inputs.len() as u64, "frames");
-        let (mut n, mut dt) = (0, Duration::ZERO);
-        for chunk in inputs.chunks(BATCH) {
-            let frames = chunk.iter().map(open).collect::<Result<Vec<_>>>()?;
-            let t = Instant::now();
-            let refs: Vec<&Image<u8>> = frames.iter().collect();
-            let found = det.detect_batch(&refs)?;
-            dt += t.elapsed();
-            bar.inc(chunk.len() as u64);
-            for ((path, frame), d) in chunk.iter().zip(&frames).zip(&found) {
-                n += d.centre.is_some() as usize;
-                let line = if json {
-                    serde_json::json!({
-                        "file": path.display().to_string(),
-                        "status": d.status.as_str(),
-                        "centre": line_json(&d.centre),
-                        "left": line_json(&d.left),
-                        "right": line_json(&d.right),
-                    })
-                    .to_string()
-                } else {
-                    match &d.centre {
-                        Some(c) => format!(
-                            "{}: centre ({:.1}, {:.1}) - ({:.1}, {:.1}) px, rho {:.1} mm, phi {:.1}°, inliers {}/{}",
-                            path.display(), c.x1, c.y1, c.x2, c.y2, c.rho_mm, c.phi_deg,
-                            d.inliers[0], d.inliers[1]
-                        ),
-                        None => format!("{}: {}", path.display(), d.status.as_str()),
-                    }
-                };
-                bar.suspend(|| println!("{line}"));
-                if let Some(dir) = &draw {
-                    let name = path
-                        .file_stem()
-                        .map(|s| s.to_string_lossy().to_string())
-                        .unwrap_or_default();
-                    pisala::draw(frame, d)?.save(dir.join(format!("{name}.png")))?;
+        // Frames are decoded as the stream pulls them, in bounded batches (one submission a
+        // batch), and printed as they come, so memory stays flat however many are given.
+        let pulled = std::cell::RefCell::new(std::collections::VecDeque::new());
+        let frames = paths.map(|p| {
+            let p = p?;
+            pulled.borrow_mut().push_back(p.clone());
+            open(&p)
+        });
+        let (mut n, mut total) = (0usize, 0usize);
+        let mut failed: Vec<String> = Vec::new();
+        let t = Instant::now();
+        let opts = StreamOptions { batch };
+        for found in det.stream(frames, opts) {
+            let path = pulled.borrow_mut().pop_front().unwrap_or_default();
+            total += 1;
+            bar.inc(1);
+            let d = match found {
+                Ok(d) => d,
+                Err(e) => {
+                    let msg = format!("{}: {e}", path.display());
+                    bar.suspend(|| eprintln!("{msg}"));
+                    failed.push(msg);
+                    continue;
                 }
+            };
+            n += d.centre.is_some() as usize;
+            let line = if json {
+                serde_json::json!({
+                    "file": path.display().to_string(),
+                    "status": d.status.as_str(),
+                    "centre": line_json(&d.centre),
+                    "left": line_json(&d.left),
+                    "right": line_json(&d.right),
+                })
+                .to_string()
+            } else {
+                match &d.centre {
+                    Some(c) => format!(
+                        "{}: centre ({:.1}, {:.1}) - ({:.1}, {:.1}) px, rho {:.1} mm, phi {:.1}°, inliers {}/{}",
+                        path.display(), c.x1, c.y1, c.x2, c.y2, c.rho_mm, c.phi_deg,
+                        d.inliers[0], d.inliers[1]
+                    ),
+                    None => format!("{}: {}", path.display(), d.status.as_str()),
+                }
+            };
+            bar.suspend(|| println!("{line}"));
+            if let Some(dir) = &draw {
+                let name = path
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().to_string())
+                    .unwrap_or_default();
+                pisala::draw(&open(&path)?, &d)?.save(dir.join(format!("{name}.png")))?;
             }
         }
         bar.finish_and_clear();
+        let dt: Duration = t.elapsed();
         eprintln!(
-            "{n} of {} frames with a line, {:.2} ms a frame ({})",
-            inputs.len(),
-            ms(dt) / inputs.len() as f64,
+            "{n} of {total} frames with a line, {:.2} ms a frame including decoding ({})",
+            ms(dt) / total.max(1) as f64,
             ctx.adapter_info()
         );
-        Ok(())
+        match failed.first() {
+            None => Ok(()),
+            Some(first) => Err(Error::invalid(
+                "inputs",
+                format!(
+                    "{} of {total} frames could not be processed (the first: {first})",
+                    failed.len()
+                ),
+            )),
+        }
     }
 }
 

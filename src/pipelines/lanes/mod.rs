@@ -216,6 +216,12 @@ pub struct LaneDetector<'c> {
     repitched: std::sync::Mutex<Option<(i32, Box<LaneDetector<'c>>)>>,
 }
 
+/// The kernels of [`LaneDetector::detect_submit`] in flight: per frame, its Hough lines and
+/// its mark image, pending.
+pub struct PendingLanes<'c> {
+    pending: Vec<(crate::hough::PendingLines<'c>, crate::Readback<u8>)>,
+}
+
 impl<'c> LaneDetector<'c> {
     /// A detector for frames of `camera` on `ctx`. Errors: parameters out of range (named),
     /// or a camera that does not see the view's ground.
@@ -322,16 +328,58 @@ impl<'c> LaneDetector<'c> {
 
     /// The lane lines of a grey frame of the camera's size.
     pub fn detect(&self, frame: &Image<u8>) -> Result<Lanes> {
-        self.check(frame)?;
+        let mut found = self.detect_finish(self.detect_submit(&[frame])?)?;
+        Ok(found.remove(0))
+    }
+
+    /// The kernels of every frame (grey, the camera's size) in one submission, without
+    /// waiting; [`LaneDetector::detect_finish`] gives the lanes.
+    pub fn detect_submit(&self, frames: &[&Image<u8>]) -> Result<PendingLanes<'c>> {
+        for f in frames {
+            self.check(f)?;
+        }
         let mut rec = self.ctx.recorder();
-        let i = rec.upload(frame)?;
-        let bird = rec.birdseye(&i, &self.map)?;
-        let marks = self.record_marks(&mut rec, &bird)?;
-        let pending = rec.hough_lines(&marks, &self.hough, None)?;
-        let marks = rec.readback::<u8>(&marks)?;
+        let mut pending = Vec::with_capacity(frames.len());
+        for f in frames {
+            let i = rec.upload(*f)?;
+            let bird = rec.birdseye(&i, &self.map)?;
+            let marks = self.record_marks(&mut rec, &bird)?;
+            let lines = rec.hough_lines(&marks, &self.hough, None)?;
+            pending.push((lines, rec.readback::<u8>(&marks)?));
+        }
         rec.submit()?;
-        let peaks = pending.wait()?;
-        Ok(self.lanes_of(&peaks, &marks.wait()?))
+        Ok(PendingLanes { pending })
+    }
+
+    /// Waits for [`LaneDetector::detect_submit`]'s kernels and finds each frame's lanes.
+    pub fn detect_finish(&self, p: PendingLanes<'c>) -> Result<Vec<Lanes>> {
+        p.pending
+            .into_iter()
+            .map(|(lines, marks)| {
+                let peaks = lines.wait()?;
+                Ok(self.lanes_of(&peaks, &marks.wait()?))
+            })
+            .collect()
+    }
+
+    /// Streams `frames` (any iterator; see [`crate::stream`]): the lanes of each frame, in
+    /// order, in bounded batches, the next batch's kernels running while the previous
+    /// batch's lines are fitted.
+    pub fn stream<'s>(
+        &'s self,
+        frames: impl IntoIterator<Item = Result<Image<u8>>> + 's,
+        opts: crate::stream::StreamOptions,
+    ) -> crate::stream::FrameStream<'s, u8, PendingLanes<'c>, Lanes> {
+        let px = self.camera.width as usize * self.camera.height as usize;
+        match crate::stream::batch_of(self.ctx, opts, px) {
+            Ok(batch) => crate::stream::FrameStream::new(
+                frames.into_iter(),
+                batch,
+                move |f: &[&Image<u8>]| self.detect_submit(f),
+                move |p| Ok(self.detect_finish(p)?.into_iter().map(Ok).collect()),
+            ),
+            Err(e) => crate::stream::FrameStream::failed(e),
+        }
     }
 
     /// The ground points of a bird's-eye Hough line at the view's near and far edges.

@@ -75,6 +75,7 @@ pub enum Scan {
     Columns,
 }
 use crate::morphology::BackgroundParams;
+use crate::stream::{FrameStream, StreamOptions};
 use crate::{Context, DeviceImage, Error, Image, Recorder, Result};
 use glam::{DVec2, DVec3};
 use rand_pcg::rand_core::{RngCore, SeedableRng};
@@ -520,6 +521,12 @@ impl<'c> LineDetector<'c> {
 
     /// Steps 1 and 2 of every frame in one submission (the kernel part).
     pub fn scan(&self, frames: &[&Image<u8>]) -> Result<Vec<Candidates>> {
+        self.scan_submit(frames)?.wait()
+    }
+
+    /// [`LineDetector::scan`] without waiting: the kernels are submitted, the readbacks
+    /// pending (on the CPU reference they have already run).
+    pub fn scan_submit(&self, frames: &[&Image<u8>]) -> Result<PendingScan> {
         for f in frames {
             self.check_frame(f)?;
         }
@@ -538,20 +545,34 @@ impl<'c> LineDetector<'c> {
             pending.push(p);
         }
         rec.submit()?;
-        pending
-            .into_iter()
-            .map(|[a, b, c, d]| {
-                let get = |r: Option<crate::Readback<u32>>| {
-                    r.map(|r| r.wait().and_then(|i| decode(&i))).transpose()
-                };
-                Ok(Candidates {
-                    dark: get(a)?,
-                    bright: get(b)?,
-                    dark_columns: get(c)?,
-                    bright_columns: get(d)?,
-                })
-            })
-            .collect()
+        Ok(PendingScan { pending })
+    }
+
+    /// Streams `frames` (any iterator; see [`crate::stream`]): one detection a frame, in
+    /// order, in bounded batches, the next batch's kernels running while the previous
+    /// batch's host steps (3 to 5) run on the context's threads.
+    pub fn stream<'s>(
+        &'s self,
+        frames: impl IntoIterator<Item = Result<Image<u8>>> + 's,
+        opts: StreamOptions,
+    ) -> FrameStream<'s, u8, PendingScan, LineDetection> {
+        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
+        match crate::stream::batch_of(self.ctx, opts, w * h) {
+            Ok(batch) => FrameStream::new(
+                frames.into_iter(),
+                batch,
+                move |f: &[&Image<u8>]| self.scan_submit(f),
+                move |p: PendingScan| Ok(self.finish(p)?.into_iter().map(Ok).collect()),
+            ),
+            Err(e) => FrameStream::failed(e),
+        }
+    }
+
+    /// Waits for a [`PendingScan`] and runs steps 3 to 5 of its frames on the context's
+    /// threads.
+    pub fn finish(&self, pending: PendingScan) -> Result<Vec<LineDetection>> {
+        let cands = pending.wait()?;
+        Ok(self.fit_all(&cands))
     }
 
     /// Steps 3 to 5 (the host part) on one frame's candidates.
@@ -639,13 +660,53 @@ impl<'c> LineDetector<'c> {
     /// not depend on the thread count).
     pub fn detect_batch(&self, frames: &[&Image<u8>]) -> Result<Vec<LineDetection>> {
         let cands = self.scan(frames)?;
+        Ok(self.fit_all(&cands))
+    }
+
+    /// Steps 3 to 5 of several frames on the context's threads (in order).
+    fn fit_all(&self, cands: &[Candidates]) -> Vec<LineDetection> {
         if cands.len() < 2 {
-            return Ok(cands.iter().map(|c| self.fit(c)).collect());
+            return cands.iter().map(|c| self.fit(c)).collect();
         }
         use rayon::prelude::*;
-        Ok(self
-            .ctx
-            .install(|| cands.par_iter().map(|c| self.fit(c)).collect()))
+        self.ctx
+            .install(|| cands.par_iter().map(|c| self.fit(c)).collect())
+    }
+}
+
+/// The kernels of [`LineDetector::scan_submit`] in flight: per frame, the pending readbacks
+/// of its scans.
+pub struct PendingScan {
+    pending: Vec<[Option<crate::Readback<u32>>; 4]>,
+}
+
+impl PendingScan {
+    /// Frames in flight.
+    pub fn len(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// Whether no frame is in flight.
+    pub fn is_empty(&self) -> bool {
+        self.pending.is_empty()
+    }
+
+    /// Waits for the readbacks and decodes every frame's candidates.
+    pub fn wait(self) -> Result<Vec<Candidates>> {
+        self.pending
+            .into_iter()
+            .map(|[a, b, c, d]| {
+                let get = |r: Option<crate::Readback<u32>>| {
+                    r.map(|r| r.wait().and_then(|i| decode(&i))).transpose()
+                };
+                Ok(Candidates {
+                    dark: get(a)?,
+                    bright: get(b)?,
+                    dark_columns: get(c)?,
+                    bright_columns: get(d)?,
+                })
+            })
+            .collect()
     }
 }
 

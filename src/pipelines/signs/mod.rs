@@ -977,6 +977,33 @@ impl SignDetector {
         Ok((per_shape, g))
     }
 
+    /// Streams RGB `frames` (any iterator; see [`crate::stream`]): [`SignDetector::detect`]
+    /// of each frame, in order, in bounded batches.
+    pub fn stream<'s>(
+        &'s self,
+        ctx: &'s Context,
+        frames: impl IntoIterator<Item = Result<Image<[u8; 3]>>> + 's,
+        db: Option<&'s SignDatabase>,
+        opts: crate::stream::StreamOptions,
+    ) -> crate::stream::FrameStream<'s, [u8; 3], Vec<Result<Vec<Detection>>>, Vec<Detection>> {
+        let mut frames = frames.into_iter().peekable();
+        let px = frames
+            .peek()
+            .and_then(|f| f.as_ref().ok())
+            .map_or(0, |f| f.width() as usize * f.height() as usize * 3);
+        match crate::stream::batch_of(ctx, opts, px) {
+            Ok(batch) => crate::stream::FrameStream::new(
+                frames,
+                batch,
+                move |f: &[&Image<[u8; 3]>]| {
+                    Ok(f.iter().map(|f| self.detect(ctx, f, db)).collect())
+                },
+                Ok,
+            ),
+            Err(e) => crate::stream::FrameStream::failed(e),
+        }
+    }
+
     /// Detects signs in an RGB frame, and classifies them when `db` is given.
     ///
     /// Without a database the candidates compete across shapes by correlation ([`suppress`]).

@@ -799,6 +799,31 @@ fn search_niches(
     Ok(best)
 }
 
+/// Streams grey `frames` of `camera`'s size (any iterator; see [`crate::stream`]):
+/// [`detect_vehicles`] of each frame, in order, in bounded batches.
+pub fn stream_vehicles<'s>(
+    ctx: &'s Context,
+    frames: impl IntoIterator<Item = Result<Image<u8>>> + 's,
+    camera: &'s Camera,
+    p: &'s VehicleParams,
+    opts: crate::stream::StreamOptions,
+) -> crate::stream::FrameStream<'s, u8, Vec<Result<Vec<VehicleDetection>>>, Vec<VehicleDetection>> {
+    let px = camera.width as usize * camera.height as usize;
+    match crate::stream::batch_of(ctx, opts, px) {
+        Ok(batch) => crate::stream::FrameStream::new(
+            frames.into_iter(),
+            batch,
+            move |f: &[&Image<u8>]| {
+                Ok(f.iter()
+                    .map(|f| detect_vehicles(ctx, f, camera, p))
+                    .collect())
+            },
+            Ok,
+        ),
+        Err(e) => crate::stream::FrameStream::failed(e),
+    }
+}
+
 /// Detects vehicles in a grey frame of the camera's size (see the module docs).
 pub fn detect_vehicles(
     ctx: &Context,
