@@ -7,7 +7,8 @@ struct Params {
     height: u32,     // pixels
     in_stride: u32,  // words per row of the input
     out_stride: u32, // words per row of the output
-    lo: u32,         // in_range: lower bounds, packed like a pixel; red: hue window
+    lo: u32,         // in_range: lower bounds, packed like a pixel; red: hue window;
+                     // to_hsx: 1 for HSI; mask_logic: the operation
     hi: u32,         // in_range: upper bounds; red: saturation floor; achromatic: 3 t²
     _p0: u32,
     _p1: u32,

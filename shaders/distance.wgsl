@@ -7,7 +7,7 @@ struct Params {
     height: u32,     // pixels
     stride: u32,     // words per row of the u8 input
     inf: i32,        // larger than any distance: width + height
-    lut_len: u32,    // entries of the emphasis table
+    n: u32,          // emphasis: entries of the table; threshold: the threshold; chamfer: the pass
     out_stride: u32, // words per row of the u8 output (lookup)
     _p0: u32,
     _p1: u32,
@@ -136,7 +136,7 @@ fn emphasis(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
         if (x < P.width) {
             let d = dist_in[y * P.width + x];
             var v = 0u;
-            if (d < P.lut_len) {
+            if (d < P.n) {
                 v = lut[d];
             }
             word = word | (v << (8u * k));
@@ -146,7 +146,7 @@ fn emphasis(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
 }
 
 // Edge mask of one gradient component: 255 where |response| > threshold (response: i16, two a
-// word, in resp; threshold in P.lut_len). One invocation per output word.
+// word, in resp; threshold in P.n). One invocation per output word.
 @group(0) @binding(10) var<storage, read> resp: array<u32>;
 
 @compute @workgroup_size(64, 1, 1)
@@ -163,7 +163,7 @@ fn threshold_abs(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_wor
         if (x < P.width) {
             let w = resp[y * P.stride + (x >> 1u)];
             let g = i32(((w >> ((x & 1u) * 16u)) & 0xffffu) << 16u) >> 16u;
-            if (abs(g) > i32(P.lut_len)) {
+            if (abs(g) > i32(P.n)) {
                 word = word | (255u << (8u * k));
             }
         }
@@ -183,12 +183,12 @@ fn relax(i: u32, prev: u32, w: u32) -> u32 {
     return v;
 }
 
-// Line `line` of pass `P.lut_len` (0 rows, 1 columns, 2 diagonals, 3 anti-diagonals): its
+// Line `line` of pass `P.n` (0 rows, 1 columns, 2 diagonals, 3 anti-diagonals): its
 // first cell and step, and its length.
 fn line_geometry(line: u32) -> vec4<u32> {
     let w = P.width;
     let h = P.height;
-    switch P.lut_len {
+    switch P.n {
         case 0u: {
             return vec4<u32>(line * w, 1u, w, 3u);
         }
@@ -230,7 +230,7 @@ fn chamfer_init(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
 @compute @workgroup_size(64, 1, 1)
 fn chamfer_pass(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let line = linear(gid, nwg);
-    let lines = select(select(P.width + P.height - 1u, P.width, P.lut_len == 1u), P.height, P.lut_len == 0u);
+    let lines = select(select(P.width + P.height - 1u, P.width, P.n == 1u), P.height, P.n == 0u);
     if (line >= lines) {
         return;
     }

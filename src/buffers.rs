@@ -19,8 +19,62 @@ use std::sync::{Arc, Mutex};
 use std::task::{Poll, Waker};
 
 enum Storage {
-    Gpu(Arc<wgpu::Buffer>),
+    Gpu(PooledBuffer),
     Cpu(Arc<dyn Any + Send + Sync>),
+}
+
+/// Image buffers no longer referenced, by exact size in bytes, for later images of the same
+/// size (a stream's frames allocate the same images every batch). Owned by the context's
+/// GPU; at most [`BufferPool::MAX_BYTES`] are kept.
+#[derive(Default)]
+pub(crate) struct BufferPool {
+    free: Mutex<(std::collections::HashMap<u64, Vec<wgpu::Buffer>>, u64)>,
+}
+
+impl BufferPool {
+    /// The most bytes of free buffers kept.
+    pub(crate) const MAX_BYTES: u64 = 256 << 20;
+
+    fn take(&self, size: u64) -> Option<wgpu::Buffer> {
+        let mut free = self.free.lock().unwrap_or_else(|e| e.into_inner());
+        let b = free.0.get_mut(&size)?.pop()?;
+        free.1 -= size;
+        Some(b)
+    }
+
+    fn give(&self, buf: wgpu::Buffer) {
+        let mut free = self.free.lock().unwrap_or_else(|e| e.into_inner());
+        let size = buf.size();
+        if free.1 + size <= Self::MAX_BYTES {
+            free.1 += size;
+            free.0.entry(size).or_default().push(buf);
+        }
+    }
+
+    /// Bytes of free buffers held.
+    pub(crate) fn free_bytes(&self) -> u64 {
+        self.free.lock().unwrap_or_else(|e| e.into_inner()).1
+    }
+}
+
+/// A GPU image buffer that goes back to its pool when the last image holding it is dropped.
+///
+/// Only kernel outputs are pooled. Reuse is safe because everything that writes them is
+/// recorded in a command encoder (the clear on reuse, the kernels), never by
+/// `Queue::write_buffer` (uploads take fresh buffers), and commands run in submission order:
+/// a recorder that reuses a buffer another, unsubmitted recorder still reads writes it only
+/// within its own command buffer, and the other's own writes come before its reads.
+struct PooledBuffer {
+    buf: Option<wgpu::Buffer>,
+    pool: std::sync::Weak<BufferPool>,
+}
+
+impl Drop for PooledBuffer {
+    fn drop(&mut self) {
+        if let (Some(b), Some(p)) = (self.buf.take(), self.pool.upgrade()) {
+            p.give(b);
+        }
+    }
 }
 
 /// An image that lives where the context's kernels run: a GPU buffer, or host memory on the
@@ -88,7 +142,10 @@ impl DeviceImage {
             width,
             height,
             format,
-            storage: Arc::new(Storage::Gpu(Arc::new(buffer))),
+            storage: Arc::new(Storage::Gpu(PooledBuffer {
+                buf: Some(buffer),
+                pool: std::sync::Weak::new(),
+            })),
         }
     }
 
@@ -102,7 +159,7 @@ impl DeviceImage {
 
     pub(crate) fn buffer(&self) -> Option<&wgpu::Buffer> {
         match &*self.storage {
-            Storage::Gpu(b) => Some(b),
+            Storage::Gpu(b) => b.buf.as_ref(),
             Storage::Cpu(_) => None,
         }
     }
@@ -368,21 +425,49 @@ impl<'c> Recorder<'c> {
 
     /// A new image of the given size and format on the device (contents undefined).
     pub(crate) fn alloc_image(
-        &self,
+        &mut self,
+        width: u32,
+        height: u32,
+        format: PixelFormat,
+    ) -> Result<DeviceImage> {
+        self.alloc_image_with(width, height, format)
+    }
+
+    /// [`Recorder::alloc_image`], from the context's pool where a free buffer of the size is
+    /// there (cleared first, so that a reused buffer reads as a fresh one).
+    fn alloc_image_with(
+        &mut self,
         width: u32,
         height: u32,
         format: PixelFormat,
     ) -> Result<DeviceImage> {
         let words = format.stride_words(width) as u64 * height as u64;
-        let buf = self.alloc_words("image buffer (bytes)", words)?;
-        Ok(DeviceImage::from_buffer(width, height, format, buf))
+        let g = self.gpu().expect("alloc on a GPU context");
+        g.check_lost()?;
+        let buf = match g.pool.take(words.max(1) * 4) {
+            Some(b) => {
+                let enc = self.encoder.as_mut().expect("GPU recorder has an encoder");
+                enc.clear_buffer(&b, 0, None);
+                b
+            }
+            None => self.alloc_words("image buffer (bytes)", words)?,
+        };
+        Ok(DeviceImage {
+            width,
+            height,
+            format,
+            storage: Arc::new(Storage::Gpu(PooledBuffer {
+                buf: Some(buf),
+                pool: Arc::downgrade(&g.pool),
+            })),
+        })
     }
 
     /// Records a dispatch (see [`Gpu::dispatch`]).
-    pub(crate) fn dispatch(
+    pub(crate) fn dispatch<P: crate::dispatch::Uniform>(
         &mut self,
         k: Kernel,
-        params: &[u32],
+        params: &P,
         bindings: &[(u32, &wgpu::Buffer)],
         groups: [u32; 3],
     ) -> Result<()> {
@@ -392,17 +477,17 @@ impl<'c> Recorder<'c> {
             enc,
             &mut self.uniforms,
             k,
-            params,
+            bytemuck::bytes_of(params),
             bindings,
             Groups::Direct(groups),
         )
     }
 
     /// Records a dispatch whose workgroup counts a previous kernel wrote into `args`.
-    pub(crate) fn dispatch_indirect(
+    pub(crate) fn dispatch_indirect<P: crate::dispatch::Uniform>(
         &mut self,
         k: Kernel,
-        params: &[u32],
+        params: &P,
         bindings: &[(u32, &wgpu::Buffer)],
         args: &wgpu::Buffer,
     ) -> Result<()> {
@@ -412,7 +497,7 @@ impl<'c> Recorder<'c> {
             enc,
             &mut self.uniforms,
             k,
-            params,
+            bytemuck::bytes_of(params),
             bindings,
             Groups::Indirect(args),
         )
@@ -449,7 +534,12 @@ impl<'c> Recorder<'c> {
         match self.gpu() {
             None => Ok(DeviceImage::from_cpu(img.clone())),
             Some(g) => {
-                let out = self.alloc_image(img.width(), img.height(), T::FORMAT)?;
+                // A fresh buffer, never pooled: `Queue::write_buffer` lands at the next
+                // submission of any recorder, so a buffer it writes must not be shared (see
+                // `PooledBuffer`).
+                let words = T::FORMAT.stride_words(img.width()) as u64 * img.height() as u64;
+                let buf = self.alloc_words("image buffer (bytes)", words)?;
+                let out = DeviceImage::from_buffer(img.width(), img.height(), T::FORMAT, buf);
                 g.queue.write_buffer(out.buffer().unwrap(), 0, &pack(img));
                 Ok(out)
             }

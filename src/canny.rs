@@ -41,17 +41,32 @@ const CLASSIFY_LABEL: Kernel = k("classify_label");
 const MARK_STRONG: Kernel = k("mark_strong");
 const EDGES: Kernel = k("edges");
 
-fn params(w: u32, h: u32, t: CannyThresholds) -> [u32; 8] {
-    [
-        w,
-        h,
-        PixelFormat::I16.stride_words(w),
-        PixelFormat::U8.stride_words(w),
-        t.low as u32,
-        t.high as u32,
-        t.l2 as u32,
-        0,
-    ]
+crate::dispatch::uniform!(
+    "canny",
+    /// The uniform of `shaders/canny.wgsl`.
+    Params {
+        width: u32,
+        height: u32,
+        grad_stride: u32,
+        u8_stride: u32,
+        low: i32,
+        high: i32,
+        l2: u32,
+        _pad: u32,
+    }
+);
+
+fn params(w: u32, h: u32, t: CannyThresholds) -> Params {
+    Params {
+        width: w,
+        height: h,
+        grad_stride: PixelFormat::I16.stride_words(w),
+        u8_stride: PixelFormat::U8.stride_words(w),
+        low: t.low,
+        high: t.high,
+        l2: t.l2 as u32,
+        _pad: 0,
+    }
 }
 
 impl Recorder<'_> {

@@ -20,6 +20,21 @@ use crate::buffers::{DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};
 use crate::{Context, Error, Image, PixelFormat, Result};
 use vehicle_vision_cpu::color as cpu;
+
+crate::dispatch::uniform!(
+    "color",
+    /// The uniform of `shaders/color.wgsl`.
+    Params {
+        width: u32,
+        height: u32,
+        in_stride: u32,
+        out_stride: u32,
+        lo: u32,
+        hi: u32,
+        _p0: u32,
+        _p1: u32,
+    }
+);
 pub use vehicle_vision_cpu::color::{HsvTables, MaskOp, RedParams};
 
 const fn k(entry: &'static str) -> Kernel {
@@ -59,7 +74,15 @@ impl Recorder<'_> {
         let (w, h) = img.dimensions();
         let out = self.alloc_image(w, h, PixelFormat::U8)?;
         let tables = self.tables()?;
-        let p = [w, h, img.stride_words(), out.stride_words(), lo, hi, 0, 0];
+        let p = Params {
+            width: w,
+            height: h,
+            in_stride: img.stride_words(),
+            out_stride: out.stride_words(),
+            lo,
+            hi,
+            ..Default::default()
+        };
         self.dispatch(
             kernel,
             &p,
@@ -88,16 +111,14 @@ impl Recorder<'_> {
         let tables = self.tables()?;
         self.dispatch(
             TO_HSX,
-            &[
-                w,
-                h,
-                img.stride_words(),
-                out.stride_words(),
-                hsi as u32,
-                0,
-                0,
-                0,
-            ],
+            &Params {
+                width: w,
+                height: h,
+                in_stride: img.stride_words(),
+                out_stride: out.stride_words(),
+                lo: hsi as u32,
+                ..Default::default()
+            },
             &[
                 (1, img.buffer().unwrap()),
                 (2, out.buffer().unwrap()),
@@ -149,16 +170,15 @@ impl Recorder<'_> {
         let out = self.alloc_image(w, h, PixelFormat::U8)?;
         self.dispatch(
             IN_RANGE_GRAY,
-            &[
-                w,
-                h,
-                img.stride_words(),
-                out.stride_words(),
-                lo as u32,
-                hi as u32,
-                0,
-                0,
-            ],
+            &Params {
+                width: w,
+                height: h,
+                in_stride: img.stride_words(),
+                out_stride: out.stride_words(),
+                lo: lo as u32,
+                hi: hi as u32,
+                ..Default::default()
+            },
             &[(1, img.buffer().unwrap()), (2, out.buffer().unwrap())],
             linear_groups(out.stride_words() as u64 * h as u64),
         )?;
@@ -219,7 +239,14 @@ impl Recorder<'_> {
         };
         self.dispatch(
             MASK_LOGIC,
-            &[w, h, a.stride_words(), out.stride_words(), code, 0, 0, 0],
+            &Params {
+                width: w,
+                height: h,
+                in_stride: a.stride_words(),
+                out_stride: out.stride_words(),
+                lo: code,
+                ..Default::default()
+            },
             &[
                 (1, a.buffer().unwrap()),
                 (2, out.buffer().unwrap()),

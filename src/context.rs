@@ -194,6 +194,8 @@ pub(crate) struct Gpu {
     /// Compiled pipelines and their bind group layouts, by `(family, entry)`.
     pub pipelines: Mutex<HashMap<(&'static str, &'static str), CompiledKernel>>,
     pub modules: Mutex<HashMap<&'static str, wgpu::ShaderModule>>,
+    /// Free image buffers for reuse (see `buffers::BufferPool`).
+    pub pool: Arc<crate::buffers::BufferPool>,
     /// Constant host-built tables (HSV divisors, trig tables, ...), uploaded once.
     pub tables: Mutex<HashMap<&'static str, wgpu::Buffer>>,
 }
@@ -567,6 +569,7 @@ impl Context {
                 pipelines: Mutex::new(HashMap::new()),
                 modules: Mutex::new(HashMap::new()),
                 tables: Mutex::new(HashMap::new()),
+                pool: Default::default(),
             })),
             info,
             threads,
@@ -597,6 +600,14 @@ impl Context {
                 .min(g.limits.max_buffer_size),
             Inner::Cpu => u64::MAX,
         }
+    }
+
+    /// Bytes of free GPU image buffers this context keeps for reuse: an image's buffer goes
+    /// back to the context when the last [`crate::DeviceImage`] holding it is dropped, and a
+    /// later image of the same size takes it (at most 256 MiB are kept; 0 on the CPU
+    /// reference).
+    pub fn pooled_bytes(&self) -> u64 {
+        self.gpu().map_or(0, |g| g.pool.free_bytes())
     }
 
     /// Every adapter with compute shaders on `backend` ([`Backend::Auto`]: all), best first

@@ -27,6 +27,25 @@ pub use vehicle_vision_cpu::correlation::{
     find_peaks, Method, Peak, Template, MAX_TEMPLATE_AREA, SCORE_ONE,
 };
 
+crate::dispatch::uniform!(
+    "correlation",
+    /// The uniform of `shaders/correlation.wgsl`.
+    Params {
+        img_w: u32,
+        img_h: u32,
+        img_stride: u32,
+        tw: u32,
+        th: u32,
+        t_stride: u32,
+        out_w: u32,
+        out_h: u32,
+        count: u32,
+        method: u32,
+        masked: u32,
+        _pad: u32,
+    }
+);
+
 const MATCH: Kernel = Kernel {
     family: "correlation",
     entry: "match_group",
@@ -111,20 +130,20 @@ impl Recorder<'_> {
             let res = self.alloc_words("score maps (words)", npix * k)?;
             self.dispatch(
                 MATCH,
-                &[
-                    w,
-                    h,
-                    img.stride_words(),
+                &Params {
+                    img_w: w,
+                    img_h: h,
+                    img_stride: img.stride_words(),
                     tw,
                     th,
-                    PixelFormat::U8.stride_words(tw),
-                    ow,
-                    oh,
-                    k as u32,
-                    method.opencv_code(),
-                    masked as u32,
-                    0,
-                ],
+                    t_stride: PixelFormat::U8.stride_words(tw),
+                    out_w: ow,
+                    out_h: oh,
+                    count: k as u32,
+                    method: method.opencv_code(),
+                    masked: masked as u32,
+                    _pad: 0,
+                },
                 &[
                     (1, img.buffer().unwrap()),
                     (2, tb.buffer().unwrap()),

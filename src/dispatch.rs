@@ -3,6 +3,43 @@
 use crate::context::Gpu;
 use crate::{Error, Result};
 
+/// The uniform parameters of a kernel family's entry points: a `#[repr(C)]`, `Pod` struct
+/// whose fields mirror the WGSL `Params` struct of `shaders/<family>.wgsl` by name, order,
+/// offset and size (checked against naga's reflection in `tests/shaders.rs`). Made by
+/// [`uniform!`].
+pub(crate) trait Uniform: bytemuck::Pod {
+    /// The struct's layout, as [`crate::shaders::UniformLayout`].
+    fn layout() -> crate::shaders::UniformLayout;
+}
+
+/// Defines a family's uniform struct: `uniform!("family", Name { field: type, ... })`. The
+/// struct is `#[repr(C)]`, `Pod` and `Default` (zeroed), with every field public to the
+/// crate.
+macro_rules! uniform {
+    ($family:literal, $(#[$m:meta])* $name:ident { $($(#[$fm:meta])* $f:ident : $t:ty),* $(,)? }) => {
+        $(#[$m])*
+        #[repr(C)]
+        #[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+        pub(crate) struct $name {
+            $($(#[$fm])* pub(crate) $f: $t),*
+        }
+        impl crate::dispatch::Uniform for $name {
+            fn layout() -> crate::shaders::UniformLayout {
+                crate::shaders::UniformLayout {
+                    family: $family.to_string(),
+                    size: std::mem::size_of::<$name>() as u32,
+                    fields: vec![$(crate::shaders::UniformField {
+                        name: stringify!($f).to_string(),
+                        offset: std::mem::offset_of!($name, $f) as u32,
+                        size: std::mem::size_of::<$t>() as u32,
+                    }),*],
+                }
+            }
+        }
+    };
+}
+pub(crate) use uniform;
+
 /// How many workgroups a dispatch runs.
 #[derive(Clone, Copy)]
 pub(crate) enum Groups<'a> {
@@ -86,7 +123,7 @@ impl Gpu {
         encoder: &mut wgpu::CommandEncoder,
         arena: &mut UniformArena,
         k: Kernel,
-        params: &[u32],
+        params: &[u8],
         bindings: &[(u32, &wgpu::Buffer)],
         groups: Groups<'_>,
     ) -> Result<()> {
@@ -149,8 +186,8 @@ impl UniformArena {
     const CHUNK: u64 = 64 * 1024;
 
     /// A slot holding `params` (padded to 16 bytes): `(buffer, offset, size)`.
-    fn push(&mut self, g: &Gpu, params: &[u32]) -> (wgpu::Buffer, u64, std::num::NonZeroU64) {
-        let size = (params.len().div_ceil(4).max(1) * 16) as u64;
+    fn push(&mut self, g: &Gpu, params: &[u8]) -> (wgpu::Buffer, u64, std::num::NonZeroU64) {
+        let size = (params.len().div_ceil(16).max(1) * 16) as u64;
         let align = g.limits.min_uniform_buffer_offset_alignment.max(16) as u64;
         let fits =
             |data: &Vec<u8>| (data.len() as u64).next_multiple_of(align) + size <= Self::CHUNK;
@@ -167,7 +204,7 @@ impl UniformArena {
         let (buf, data) = self.chunks.last_mut().expect("a chunk");
         let offset = (data.len() as u64).next_multiple_of(align);
         data.resize(offset as usize, 0);
-        data.extend_from_slice(bytemuck::cast_slice(params));
+        data.extend_from_slice(params);
         data.resize((offset + size) as usize, 0);
         (
             buf.clone(),

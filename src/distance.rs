@@ -30,6 +30,21 @@ const fn k(entry: &'static str) -> Kernel {
         entry,
     }
 }
+crate::dispatch::uniform!(
+    "distance",
+    /// The uniform of `shaders/distance.wgsl`.
+    Params {
+        width: u32,
+        height: u32,
+        stride: u32,
+        inf: i32,
+        n: u32,
+        out_stride: u32,
+        _p0: u32,
+        _p1: u32,
+    }
+);
+
 const COLUMNS: Kernel = k("columns");
 const ROWS: Kernel = k("rows");
 const EMPHASIS: Kernel = k("emphasis");
@@ -55,7 +70,13 @@ impl Recorder<'_> {
         let s = self.alloc_words("envelope scratch (bytes)", n)?;
         let t = self.alloc_words("envelope scratch (bytes)", n)?;
         let out = self.alloc_image(w, h, PixelFormat::U32)?;
-        let p = [w, h, edges.stride_words(), w + h, 0, 0, 0, 0];
+        let p = Params {
+            width: w,
+            height: h,
+            stride: edges.stride_words(),
+            inf: (w + h) as i32,
+            ..Default::default()
+        };
         self.dispatch(
             COLUMNS,
             &p,
@@ -89,7 +110,13 @@ impl Recorder<'_> {
         let out = self.alloc_image(w, h, PixelFormat::U8)?;
         self.dispatch(
             EMPHASIS,
-            &[w, h, 0, 0, words.len() as u32, out.stride_words(), 0, 0],
+            &Params {
+                width: w,
+                height: h,
+                n: words.len() as u32,
+                out_stride: out.stride_words(),
+                ..Default::default()
+            },
             &[
                 (7, table.buffer().unwrap()),
                 (8, out.buffer().unwrap()),
@@ -116,7 +143,13 @@ impl Recorder<'_> {
         let out = self.alloc_image(w, h, PixelFormat::U32)?;
         let buf = out.buffer().unwrap();
         let px = linear_groups(w as u64 * h as u64);
-        let p = |pass: u32| [w, h, edges.stride_words(), 0, pass, 0, 0, 0];
+        let p = |pass: u32| Params {
+            width: w,
+            height: h,
+            stride: edges.stride_words(),
+            n: pass,
+            ..Default::default()
+        };
         self.dispatch(
             CHAMFER_INIT,
             &p(0),
@@ -150,16 +183,14 @@ impl Recorder<'_> {
         let out = self.alloc_image(w, h, PixelFormat::U8)?;
         self.dispatch(
             THRESHOLD_ABS,
-            &[
-                w,
-                h,
-                response.stride_words(),
-                0,
-                threshold as u32,
-                out.stride_words(),
-                0,
-                0,
-            ],
+            &Params {
+                width: w,
+                height: h,
+                stride: response.stride_words(),
+                n: threshold as u32,
+                out_stride: out.stride_words(),
+                ..Default::default()
+            },
             &[(8, out.buffer().unwrap()), (10, response.buffer().unwrap())],
             linear_groups(out.stride_words() as u64 * h as u64),
         )?;

@@ -38,6 +38,33 @@ pub use vehicle_vision_cpu::energy::{
     edge_strength, to_f64, EnergyMaps, Individual, Tables, Weights, INVALID_ENERGY,
 };
 
+crate::dispatch::uniform!(
+    "energy",
+    /// The uniform of `shaders/energy.wgsl`.
+    Params {
+        width: u32,
+        height: u32,
+        stride: u32,
+        src_w: u32,
+        dst: u32,
+        count: u32,
+        cgv: u32,
+        cdv: u32,
+        csv: u32,
+        csh: u32,
+        rgh: u32,
+        rdh: u32,
+        ii: u32,
+        k0: i32,
+        k1: i32,
+        k2: i32,
+        k3: i32,
+        k4: i32,
+        k5: i32,
+        _pad0: u32,
+    }
+);
+
 const fn k(entry: &'static str) -> Kernel {
     Kernel {
         family: "energy",
@@ -74,30 +101,27 @@ impl DeviceEnergyTables {
         }
     }
 
-    fn params(&self, count: u32, k: &[i32; 6]) -> [u32; 20] {
+    fn params(&self, count: u32, k: &[i32; 6]) -> Params {
         let o = self.offsets;
-        [
-            self.width,
-            self.height,
-            0,
-            0,
-            0,
+        Params {
+            width: self.width,
+            height: self.height,
             count,
-            o[0],
-            o[1],
-            o[2],
-            o[3],
-            o[4],
-            o[5],
-            o[6],
-            k[0] as u32,
-            k[1] as u32,
-            k[2] as u32,
-            k[3] as u32,
-            k[4] as u32,
-            k[5] as u32,
-            0,
-        ]
+            cgv: o[0],
+            cdv: o[1],
+            csv: o[2],
+            csh: o[3],
+            rgh: o[4],
+            rdh: o[5],
+            ii: o[6],
+            k0: k[0],
+            k1: k[1],
+            k2: k[2],
+            k3: k[3],
+            k4: k[4],
+            k5: k[5],
+            ..Default::default()
+        }
     }
 
     /// The energies of `pop` (Q32, [`INVALID_ENERGY`] for individuals outside the model's
@@ -184,11 +208,14 @@ impl Recorder<'_> {
         }
         let (w, h) = s.dimensions();
         let out = self.alloc_image(w, h, PixelFormat::U8)?;
-        let mut a = [0u32; 20];
-        a[0] = w;
-        a[1] = h;
-        a[2] = out.stride_words();
-        a[3] = s.stride_words();
+        // `src_w` carries the words per row of the i16 input.
+        let a = Params {
+            width: w,
+            height: h,
+            stride: out.stride_words(),
+            src_w: s.stride_words(),
+            ..Default::default()
+        };
         self.dispatch(
             STRENGTH,
             &a,
@@ -268,14 +295,13 @@ impl Recorder<'_> {
         let tab = self.alloc_slice::<u32>("energy tables (words)", total as usize)?;
         let tmp = self.alloc_words("row sums of the frame (words)", hl * (wl + 1))?;
         let stride = PixelFormat::U8.stride_words(w);
-        let p = |src_w: u32, dst: u32| -> [u32; 20] {
-            let mut a = [0u32; 20];
-            a[0] = w;
-            a[1] = h;
-            a[2] = stride;
-            a[3] = src_w;
-            a[4] = dst;
-            a
+        let p = |src_w: u32, dst: u32| Params {
+            width: w,
+            height: h,
+            stride,
+            src_w,
+            dst,
+            ..Default::default()
         };
         let buf = |d: &DeviceImage| d.buffer().unwrap().clone();
         for (img, o) in [(&maps.gv, offsets[0]), (&maps.dv, offsets[1])] {

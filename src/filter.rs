@@ -65,28 +65,53 @@ fn params(
     mode: u32,
     round: u32,
     shift: u32,
-) -> [u32; 24] {
-    let mut p = [0u32; 24];
-    p[..13].copy_from_slice(&[
+) -> Params {
+    let mut t = [[0i32; 4]; 2];
+    for (i, &v) in taps.iter().enumerate() {
+        t[i / 4][i % 4] = v;
+    }
+    Params {
         in_w,
         in_h,
         in_stride,
         out_w,
         out_h,
         out_stride,
-        taps.len() as u32,
+        ntaps: taps.len() as u32,
         step,
-        border.code(),
-        signed_in as u32,
+        border: border.code(),
+        signed_in: signed_in as u32,
         mode,
         round,
         shift,
-    ]);
-    for (i, t) in taps.iter().enumerate() {
-        p[16 + i] = *t as u32;
+        taps: t,
+        ..Default::default()
     }
-    p
 }
+
+crate::dispatch::uniform!(
+    "filter",
+    /// The uniform of `shaders/filter.wgsl`.
+    Params {
+        in_w: u32,
+        in_h: u32,
+        in_stride: u32,
+        out_w: u32,
+        out_h: u32,
+        out_stride: u32,
+        ntaps: u32,
+        step: u32,
+        border: u32,
+        signed_in: u32,
+        mode: u32,
+        round: u32,
+        shift: u32,
+        _p0: u32,
+        _p1: u32,
+        _p2: u32,
+        taps: [[i32; 4]; 2],
+    }
+);
 
 impl Recorder<'_> {
     /// Separable filter: rows with `row_taps` (decimating by `step`), then columns.

@@ -41,36 +41,57 @@ const VOTE: Kernel = k("vote");
 const FIND_PEAKS: Kernel = k("find_peaks");
 const SEGMENTS: Kernel = k("segments");
 
+crate::dispatch::uniform!(
+    "hough",
+    /// The uniform of `shaders/hough.wgsl`.
+    Params {
+        width: u32,
+        height: u32,
+        stride: u32,
+        num_theta: u32,
+        num_rho: u32,
+        rho_offset: i32,
+        seed: u32,
+        subset_thr: u32,
+        use_subset: u32,
+        threshold: u32,
+        radius: u32,
+        capacity: u32,
+        max_groups: u32,
+        n_lines: u32,
+        min_len_sq: u32,
+        max_gap: u32,
+        corridor: u32,
+        line_stride: u32,
+        counted: u32,
+        _p2: u32,
+    }
+);
+
 fn uniforms(
     table: &HoughTable,
     edges: (u32, u32),
     subset: Option<(u32, u32)>,
     capacity: u32,
-) -> [u32; 20] {
+) -> Params {
     let p = &table.params;
-    [
-        edges.0,
-        edges.1,
-        PixelFormat::U8.stride_words(edges.0),
-        table.num_theta,
-        table.num_rho,
-        table.rho_offset as u32,
-        subset.map_or(0, |s| s.0),
-        subset.map_or(0, |s| s.1),
-        subset.is_some() as u32,
-        p.threshold,
-        p.nms_radius,
+    Params {
+        width: edges.0,
+        height: edges.1,
+        stride: PixelFormat::U8.stride_words(edges.0),
+        num_theta: table.num_theta,
+        num_rho: table.num_rho,
+        rho_offset: table.rho_offset,
+        seed: subset.map_or(0, |s| s.0),
+        subset_thr: subset.map_or(0, |s| s.1),
+        use_subset: subset.is_some() as u32,
+        threshold: p.threshold,
+        radius: p.nms_radius,
         capacity,
         // `vote` indexes linearly over x and y; 32768 keeps x within every device's limit.
-        32_768,
-        0,
-        0,
-        0,
-        0,
-        0,
-        0,
-        0,
-    ]
+        max_groups: 32_768,
+        ..Default::default()
+    }
 }
 
 impl<'c> Recorder<'c> {
@@ -232,13 +253,13 @@ impl<'c> Recorder<'c> {
         let trig = self.upload_slice(&table.to_words())?;
         let out = self.alloc_slice::<u32>("segment list (bytes)", 6 * capacity as usize)?;
         let mut p = uniforms(table, (w, h), None, capacity);
-        p[14] = sp.min_line_length.saturating_mul(sp.min_line_length);
-        p[15] = sp.max_line_gap;
-        p[16] = sp.corridor;
+        p.min_len_sq = sp.min_line_length.saturating_mul(sp.min_line_length);
+        p.max_gap = sp.max_line_gap;
+        p.corridor = sp.corridor;
         let (list, counters, n) = match lines {
             Lines::Host(list) => {
                 // (theta bin, rho bin) pairs; fresh counters.
-                p[17] = 2;
+                p.line_stride = 2;
                 let flat: Vec<u32> = list.iter().flat_map(|l| [l.theta_bin, l.rho_bin]).collect();
                 let n = list.len() as u32;
                 (
@@ -250,12 +271,12 @@ impl<'c> Recorder<'c> {
             Lines::PeakList(list, counters) => {
                 // (votes, theta bin, rho bin) triples, as many as the peak finder counted
                 // in word 1 of its counters (at most the list's room).
-                p[17] = 3;
-                p[18] = 1;
+                p.line_stride = 3;
+                p.counted = 1;
                 (list.clone(), counters.clone(), (list.len() / 3) as u32)
             }
         };
-        p[13] = n;
+        p.n_lines = n;
         self.dispatch(
             SEGMENTS,
             &p,

@@ -24,6 +24,21 @@ use crate::{Border, Context, Image, PixelFormat, Result};
 use vehicle_vision_cpu::lane_marks as cpu;
 pub use vehicle_vision_cpu::lane_marks::{mark_centres, MarkParams};
 
+crate::dispatch::uniform!(
+    "lane_marks",
+    /// The uniform of `shaders/lane_marks.wgsl`.
+    Params {
+        width: u32,
+        height: u32,
+        gx_stride: u32,
+        out_stride: u32,
+        threshold: i32,
+        min_width: u32,
+        max_width: u32,
+        _pad: u32,
+    }
+);
+
 const MARKS: Kernel = Kernel {
     family: "lane_marks",
     entry: "marks",
@@ -44,16 +59,16 @@ impl Recorder<'_> {
         let out = self.alloc_image(w, h, PixelFormat::U8)?;
         self.dispatch(
             MARKS,
-            &[
-                w,
-                h,
-                gx.stride_words(),
-                out.stride_words(),
-                p.threshold as u32,
-                p.min_width,
-                p.max_width,
-                0,
-            ],
+            &Params {
+                width: w,
+                height: h,
+                gx_stride: gx.stride_words(),
+                out_stride: out.stride_words(),
+                threshold: p.threshold,
+                min_width: p.min_width,
+                max_width: p.max_width,
+                _pad: 0,
+            },
             &[(1, gx.buffer().unwrap()), (2, out.buffer().unwrap())],
             linear_groups(h as u64),
         )?;

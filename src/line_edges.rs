@@ -26,6 +26,18 @@ pub use vehicle_vision_cpu::line_edges::{
     decode, EdgePair, WidthTable, MAX_CANDIDATES, SUBPIXEL, WORDS_PER_ROW,
 };
 
+crate::dispatch::uniform!(
+    "line_edges",
+    /// The uniform of `shaders/line_edges.wgsl`.
+    Params {
+        width: u32,
+        height: u32,
+        stride: u32,
+        floor: u32,
+        columns: u32,
+    }
+);
+
 const SCAN: Kernel = Kernel {
     family: "line_edges",
     entry: "scan",
@@ -105,7 +117,13 @@ impl Recorder<'_> {
         let out = self.alloc_image(WORDS_PER_ROW, lines, PixelFormat::U32)?;
         self.dispatch(
             SCAN,
-            &[w, h, img.stride_words(), floor as u32, columns as u32],
+            &Params {
+                width: w,
+                height: h,
+                stride: img.stride_words(),
+                floor: floor as u32,
+                columns: columns as u32,
+            },
             &[
                 (1, img.buffer().unwrap()),
                 (2, table.image.buffer().unwrap()),

@@ -55,17 +55,32 @@ const ROWS_DIRECT_MAX: u32 = 8;
 /// Column windows up to this many rows use `cols_direct`; taller ones `cols_vhgw`.
 const COLS_DIRECT_MAX: u32 = 8;
 
-fn params(img: &DeviceImage, op: Extremum, a: u32, b: u32, use_aux: bool) -> [u32; 8] {
-    [
-        img.width(),
-        img.height(),
-        img.stride_words(),
-        op.code(),
+crate::dispatch::uniform!(
+    "morphology",
+    /// The uniform of `shaders/morphology.wgsl`.
+    Params {
+        width: u32,
+        height: u32,
+        stride: u32,
+        op: u32,
+        a: u32,
+        b: u32,
+        use_aux: u32,
+        dst_stride: u32,
+    }
+);
+
+fn params(img: &DeviceImage, op: Extremum, a: u32, b: u32, use_aux: bool) -> Params {
+    Params {
+        width: img.width(),
+        height: img.height(),
+        stride: img.stride_words(),
+        op: op.code(),
         a,
         b,
-        use_aux as u32,
-        0,
-    ]
+        use_aux: use_aux as u32,
+        dst_stride: 0,
+    }
 }
 
 /// Workgroups for kernels where one invocation makes `rows` rows of one word column.
@@ -77,7 +92,7 @@ impl Recorder<'_> {
     fn transpose(&mut self, src: &DeviceImage) -> Result<DeviceImage> {
         let out = self.alloc_image(src.height(), src.width(), PixelFormat::U8)?;
         let mut p = params(src, Extremum::Min, 0, 0, false);
-        p[7] = out.stride_words();
+        p.dst_stride = out.stride_words();
         self.dispatch(
             TRANSPOSE,
             &p,

@@ -31,6 +31,25 @@ pub use vehicle_vision_cpu::remap::{
     birdseye_map, perspective_map, undistort_map, BirdseyeRegion, Interp, RemapBorder, RemapMap,
 };
 
+crate::dispatch::uniform!(
+    "remap",
+    /// The uniform of `shaders/remap.wgsl`.
+    Params {
+        src_w: u32,
+        src_h: u32,
+        src_stride: u32,
+        out_w: u32,
+        out_h: u32,
+        out_stride: u32,
+        interp: u32,
+        border: u32,
+        value: u32,
+        _p0: u32,
+        _p1: u32,
+        _p2: u32,
+    }
+);
+
 const REMAP: Kernel = Kernel {
     family: "remap",
     entry: "remap",
@@ -102,20 +121,18 @@ impl Recorder<'_> {
                 };
                 self.dispatch(
                     REMAP,
-                    &[
-                        img.width(),
-                        img.height(),
-                        img.stride_words(),
-                        map.width,
-                        map.height,
-                        out.stride_words(),
-                        icode,
-                        bcode,
+                    &Params {
+                        src_w: img.width(),
+                        src_h: img.height(),
+                        src_stride: img.stride_words(),
+                        out_w: map.width,
+                        out_h: map.height,
+                        out_stride: out.stride_words(),
+                        interp: icode,
+                        border: bcode,
                         value,
-                        0,
-                        0,
-                        0,
-                    ],
+                        ..Default::default()
+                    },
                     &[
                         (1, img.buffer().unwrap()),
                         (2, out.buffer().unwrap()),

@@ -100,3 +100,93 @@ pub fn validate(family: &str, wgsl: &str) -> Result<(), String> {
     .map_err(|e| format!("{family}.wgsl: {}", e.emit_to_string(&wgsl)))?;
     Ok(())
 }
+
+/// One field of a kernel family's uniform parameters.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct UniformField {
+    /// The field's name (the same on both sides).
+    pub name: String,
+    /// Offset from the start of the struct, bytes.
+    pub offset: u32,
+    /// Size, bytes.
+    pub size: u32,
+}
+
+/// The uniform parameters of a kernel family: the struct bound as `var<uniform>` at group 0,
+/// binding 0 of `shaders/<family>.wgsl`, or the `#[repr(C)]` struct the host fills for it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct UniformLayout {
+    /// The family.
+    pub family: String,
+    /// Size of the struct, bytes.
+    pub size: u32,
+    /// Its fields in order.
+    pub fields: Vec<UniformField>,
+}
+
+/// The host side: the layout of the parameter struct every family's kernels are dispatched
+/// with (one `#[repr(C)]`, `bytemuck::Pod` struct a family, its fields named as the WGSL
+/// struct's). `tests/shaders.rs` checks each against [`shader_uniform_layout`].
+pub fn host_uniform_layouts() -> Vec<UniformLayout> {
+    use crate::dispatch::Uniform;
+    vec![
+        crate::canny::Params::layout(),
+        crate::color::Params::layout(),
+        crate::correlation::Params::layout(),
+        crate::distance::Params::layout(),
+        crate::energy::Params::layout(),
+        crate::filter::Params::layout(),
+        crate::hough::Params::layout(),
+        crate::lane_marks::Params::layout(),
+        crate::line_edges::Params::layout(),
+        crate::morphology::Params::layout(),
+        crate::remap::Params::layout(),
+        crate::stereo::Params::layout(),
+        crate::symmetry::Params::layout(),
+    ]
+}
+
+/// The shader side: naga's reflection of the uniform struct at group 0, binding 0 of
+/// `family`'s expanded source (offsets and sizes as WGSL lays them out).
+pub fn shader_uniform_layout(family: &str) -> Result<UniformLayout, String> {
+    let src = source(family).ok_or_else(|| format!("no shader family `{family}`"))?;
+    uniform_layout_of(family, &src)
+}
+
+/// naga's reflection of the uniform struct at group 0, binding 0 of the WGSL `src` (already
+/// expanded), named `family`.
+pub fn uniform_layout_of(family: &str, src: &str) -> Result<UniformLayout, String> {
+    let src = src.to_string();
+    let module = naga::front::wgsl::parse_str(&src)
+        .map_err(|e| format!("{family}.wgsl: {}", e.emit_to_string(&src)))?;
+    let mut layouter = naga::proc::Layouter::default();
+    layouter
+        .update(module.to_ctx())
+        .map_err(|e| format!("{family}.wgsl: layout: {e}"))?;
+    let (_, var) = module
+        .global_variables
+        .iter()
+        .find(|(_, v)| {
+            v.space == naga::AddressSpace::Uniform
+                && v.binding
+                    .as_ref()
+                    .is_some_and(|b| b.group == 0 && b.binding == 0)
+        })
+        .ok_or_else(|| format!("{family}.wgsl: no uniform at group 0, binding 0"))?;
+    let ty = &module.types[var.ty];
+    let naga::TypeInner::Struct { members, span } = &ty.inner else {
+        return Err(format!("{family}.wgsl: the uniform is not a struct"));
+    };
+    Ok(UniformLayout {
+        family: family.to_string(),
+        size: *span,
+        fields: members
+            .iter()
+            .map(|m| UniformField {
+                name: m.name.clone().unwrap_or_default(),
+                offset: m.offset,
+                size: layouter[m.ty].size,
+            })
+            .collect(),
+    })
+}

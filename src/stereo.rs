@@ -56,9 +56,48 @@ const BAND_MASK: Kernel = k("band_mask");
 /// The most bytes one band of the cost volume takes (less where the device allows less).
 pub const MAX_BAND_BYTES: u64 = 32 << 20;
 
-/// The uniform words of `shaders/stereo.wgsl`'s `Params`, in order.
+crate::dispatch::uniform!(
+    "stereo",
+    /// The uniform of `shaders/stereo.wgsl`.
+    Params {
+        width: u32,
+        height: u32,
+        stride: u32,
+        cap: i32,
+        r: i32,
+        nd: i32,
+        mindisp: i32,
+        lofs: i32,
+        rofs: i32,
+        cols: i32,
+        ncols: i32,
+        b0: i32,
+        b1: i32,
+        texture: i32,
+        uniq: i32,
+        invalid: i32,
+        x0: i32,
+        x1: i32,
+        y0: i32,
+        y1: i32,
+        lr: i32,
+        min_x1: i32,
+        max_x1: i32,
+        speckle_size: i32,
+        speckle_range: i32,
+        pf_r: i32,
+        scale_g: i32,
+        scale_s: i32,
+        out_stride: u32,
+        band_lo: i32,
+        band_hi: i32,
+        mask_stride: u32,
+    }
+);
+
+/// The uniform of a matching run (every band's but for `b0`, `b1`).
 struct Words {
-    w: [u32; 32],
+    w: Params,
 }
 
 impl Words {
@@ -72,49 +111,45 @@ impl Words {
         } else {
             -1
         };
-        let i = |v: i32| v as u32;
         Words {
-            w: [
-                w,
-                h,
-                PixelFormat::U8.stride_words(w),
-                i(p.prefilter_cap),
-                i(g.r),
-                i(g.ndisp),
-                i(g.mindisp),
-                i(g.lofs),
-                i(g.rofs),
-                i(g.cols),
-                i(g.ext_cols()),
-                0,
-                0,
-                i(p.texture_threshold),
-                i(p.uniqueness_ratio),
-                i(p.invalid_value() as i32),
-                i(g.x0),
-                i(g.x1),
-                i(g.y0),
-                i(g.y1),
-                i(lr),
-                i((g.mindisp + g.ndisp).max(0)),
-                i(g.width + g.mindisp.min(0)),
-                i(p.speckle_window_size),
-                i(p.speckle_range),
-                i(pf_r),
-                i(scale_g0 * scale_s),
-                i(scale_s),
-                PixelFormat::I16.stride_words(w),
-                0,
-                0,
-                PixelFormat::U8.stride_words(w),
-            ],
+            w: Params {
+                width: w,
+                height: h,
+                stride: PixelFormat::U8.stride_words(w),
+                cap: p.prefilter_cap,
+                r: g.r,
+                nd: g.ndisp,
+                mindisp: g.mindisp,
+                lofs: g.lofs,
+                rofs: g.rofs,
+                cols: g.cols,
+                ncols: g.ext_cols(),
+                b0: 0,
+                b1: 0,
+                texture: p.texture_threshold,
+                uniq: p.uniqueness_ratio,
+                invalid: p.invalid_value() as i32,
+                x0: g.x0,
+                x1: g.x1,
+                y0: g.y0,
+                y1: g.y1,
+                lr,
+                min_x1: (g.mindisp + g.ndisp).max(0),
+                max_x1: g.width + g.mindisp.min(0),
+                speckle_size: p.speckle_window_size,
+                speckle_range: p.speckle_range,
+                pf_r,
+                scale_g: scale_g0 * scale_s,
+                scale_s,
+                out_stride: PixelFormat::I16.stride_words(w),
+                band_lo: 0,
+                band_hi: 0,
+                mask_stride: PixelFormat::U8.stride_words(w),
+            },
         }
     }
-    fn band(&self, b0: i32, b1: i32) -> [u32; 32] {
-        let mut w = self.w;
-        w[11] = b0 as u32;
-        w[12] = b1 as u32;
-        w
+    fn band(&self, b0: i32, b1: i32) -> Params {
+        Params { b0, b1, ..self.w }
     }
 }
 
@@ -273,13 +308,15 @@ impl Recorder<'_> {
         }
         let (w, h) = disp.dimensions();
         let out = self.alloc_image(w, h, PixelFormat::U8)?;
-        let mut words = [0u32; 32];
-        words[0] = w;
-        words[1] = h;
-        words[28] = PixelFormat::I16.stride_words(w);
-        words[29] = window.0 as u32;
-        words[30] = window.1 as u32;
-        words[31] = PixelFormat::U8.stride_words(w);
+        let words = Params {
+            width: w,
+            height: h,
+            out_stride: PixelFormat::I16.stride_words(w),
+            band_lo: window.0,
+            band_hi: window.1,
+            mask_stride: PixelFormat::U8.stride_words(w),
+            ..Default::default()
+        };
         self.dispatch(
             BAND_MASK,
             &words,

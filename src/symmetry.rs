@@ -32,21 +32,40 @@ const HISTOGRAM: Kernel = Kernel {
     entry: "histogram",
 };
 
-fn uniforms(w: u32, h: u32, p: &SymmetryParams, rows: (u32, u32)) -> [u32; 12] {
-    [
-        w,
-        h,
-        PixelFormat::I16.stride_words(w),
-        p.code(),
-        p.tv as u32,
-        p.th as u32,
-        p.d_min,
-        p.d_max,
-        rows.0,
-        rows.1,
-        0,
-        0,
-    ]
+crate::dispatch::uniform!(
+    "symmetry",
+    /// The uniform of `shaders/symmetry.wgsl`.
+    Params {
+        width: u32,
+        height: u32,
+        stride: u32,
+        code: u32,
+        tv: i32,
+        th: i32,
+        d_min: u32,
+        d_max: u32,
+        y0: u32,
+        y1: u32,
+        _p0: u32,
+        _p1: u32,
+    }
+);
+
+fn uniforms(w: u32, h: u32, p: &SymmetryParams, rows: (u32, u32)) -> Params {
+    Params {
+        width: w,
+        height: h,
+        stride: PixelFormat::I16.stride_words(w),
+        code: p.code(),
+        tv: p.tv,
+        th: p.th,
+        d_min: p.d_min,
+        d_max: p.d_max,
+        y0: rows.0,
+        y1: rows.1,
+        _p0: 0,
+        _p1: 0,
+    }
 }
 
 impl Recorder<'_> {

@@ -118,3 +118,42 @@ fn a_lost_device_gives_device_lost() {
     let err = vehicle_vision::morphology::erode(&ctx, &img, se, 1).unwrap_err();
     assert!(matches!(err, Error::DeviceLost(_)), "{err}");
 }
+
+#[test]
+fn image_buffers_are_reused_and_reuse_changes_no_result() {
+    use vehicle_vision::morphology::StructuringElement;
+    let Ok(ctx) = Context::new(Backend::Vulkan) else {
+        eprintln!("no Vulkan adapter: skipped");
+        return;
+    };
+    let mut r = common::rng("pool_reuse");
+    let imgs: Vec<_> = (0..4)
+        .map(|_| common::random_image_of(&mut r, 61, 37))
+        .collect();
+    let se = StructuringElement::rect(5, 3);
+    let cpu = Context::cpu();
+    let want: Vec<_> = imgs
+        .iter()
+        .map(|i| vehicle_vision::morphology::erode(&cpu, i, se, 2).unwrap())
+        .collect();
+    assert_eq!(ctx.pooled_bytes(), 0);
+    // Several frames in one recorder (buffers freed mid-recording are taken again by the
+    // next frame), then again in a second recorder from the pool.
+    for round in 0..2 {
+        let mut rec = ctx.recorder();
+        let mut rbs = Vec::new();
+        for img in &imgs {
+            let d = rec.upload(img).unwrap();
+            let e = rec.erode(&d, se, 2).unwrap();
+            rbs.push(rec.readback::<u8>(&e).unwrap());
+        }
+        rec.submit().unwrap();
+        for (i, rb) in rbs.into_iter().enumerate() {
+            assert_eq!(rb.wait().unwrap(), want[i], "round {round}, image {i}");
+        }
+        assert!(
+            ctx.pooled_bytes() > 0,
+            "round {round}: nothing went back to the pool"
+        );
+    }
+}

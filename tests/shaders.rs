@@ -116,3 +116,32 @@ fn every_family_has_its_five_files() {
         }
     }
 }
+
+#[test]
+fn every_family_s_uniform_struct_matches_its_shader() {
+    let host = shaders::host_uniform_layouts();
+    let families: Vec<&str> = shaders::SOURCES.iter().map(|(f, _)| *f).collect();
+    let mut named: Vec<&str> = host.iter().map(|l| l.family.as_str()).collect();
+    named.sort();
+    assert_eq!(named, families, "one host uniform struct a family");
+    for h in &host {
+        let s = shaders::shader_uniform_layout(&h.family).unwrap_or_else(|e| panic!("{e}"));
+        for (a, b) in h.fields.iter().zip(&s.fields) {
+            assert_eq!(a, b, "{}: host field against shader field", h.family);
+        }
+        assert_eq!(h.fields.len(), s.fields.len(), "{}: field count", h.family);
+        assert_eq!(h.size, s.size, "{}: struct size, bytes", h.family);
+    }
+    // The check can fail: a shader struct with a field more, or one renamed, differs.
+    let canny = host.iter().find(|l| l.family == "canny").unwrap();
+    let src = shaders::source("canny").unwrap();
+    for (from, to) in [
+        ("    low: i32,", "    low: i32,\n    extra: u32,"),
+        ("high", "hi"),
+    ] {
+        let changed = src.replace(from, to);
+        let l = shaders::uniform_layout_of("canny", &changed).unwrap();
+        assert_ne!(&l, canny, "{to}");
+    }
+    assert_eq!(&shaders::uniform_layout_of("canny", &src).unwrap(), canny);
+}

@@ -94,13 +94,17 @@ impl GaussianKernel {
 
 /// The integer lanes of [`separable`]: `i16` (16 lanes of AVX2) where the result fits 16 bits,
 /// else `i32`. Arithmetic wraps, so it is exact modulo 2^16 (or 2^32) whatever the order.
-trait Lane: Copy + Default + Send + Sync {
+trait Lane: Copy + Default + Send + Sync + 'static {
     fn from_u8(v: u8) -> Self;
     fn from_tap(t: i32) -> Self;
     /// `self * t`, wrapping.
     fn times(self, t: Self) -> Self;
     /// `self + a * t`, wrapping.
     fn mul_add(self, a: Self, t: Self) -> Self;
+    /// `self + a`, wrapping.
+    fn add(self, a: Self) -> Self;
+    /// `self - a`, wrapping.
+    fn sub(self, a: Self) -> Self;
 }
 
 impl Lane for i16 {
@@ -119,6 +123,14 @@ impl Lane for i16 {
     #[inline(always)]
     fn mul_add(self, a: Self, t: Self) -> Self {
         self.wrapping_add(a.wrapping_mul(t))
+    }
+    #[inline(always)]
+    fn add(self, a: Self) -> Self {
+        self.wrapping_add(a)
+    }
+    #[inline(always)]
+    fn sub(self, a: Self) -> Self {
+        self.wrapping_sub(a)
     }
 }
 
@@ -139,6 +151,65 @@ impl Lane for i32 {
     fn mul_add(self, a: Self, t: Self) -> Self {
         self.wrapping_add(a.wrapping_mul(t))
     }
+    #[inline(always)]
+    fn add(self, a: Self) -> Self {
+        self.wrapping_add(a)
+    }
+    #[inline(always)]
+    fn sub(self, a: Self) -> Self {
+        self.wrapping_sub(a)
+    }
+}
+
+/// How a list of taps mirrors about its centre.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Fold {
+    /// `t[j] == t[n - 1 - j]`.
+    Symmetric,
+    /// `t[j] == -t[n - 1 - j]` (so the centre tap is 0).
+    Antisymmetric,
+    None,
+}
+
+impl Fold {
+    fn of(t: &[i32]) -> Fold {
+        let n = t.len();
+        if (0..n).all(|j| t[j] == t[n - 1 - j]) {
+            Fold::Symmetric
+        } else if (0..n).all(|j| t[j] == -t[n - 1 - j]) {
+            Fold::Antisymmetric
+        } else {
+            Fold::None
+        }
+    }
+}
+
+/// The row pass's lanes `H` made from the column pass's `V`: the same for 16-bit filters;
+/// for 32-bit row passes after a 16-bit column pass (the Gaussian), the column sums are read
+/// as unsigned (exact when the column taps are non-negative and a sum stays under 2^16).
+trait Widen<V>: Lane {
+    fn widen(v: V) -> Self;
+}
+
+impl Widen<i16> for i16 {
+    #[inline(always)]
+    fn widen(v: i16) -> i16 {
+        v
+    }
+}
+
+impl Widen<i16> for i32 {
+    #[inline(always)]
+    fn widen(v: i16) -> i32 {
+        v as u16 as i32
+    }
+}
+
+impl Widen<i32> for i32 {
+    #[inline(always)]
+    fn widen(v: i32) -> i32 {
+        v
+    }
 }
 
 /// A separable integer filter of a `u8` image: output pixel `(x, y)` is the exact sum
@@ -157,13 +228,14 @@ impl Lane for i32 {
 /// not matter. On x86-64 with AVX2 the code is compiled a second time for AVX2 and chosen at
 /// run time; integer arithmetic either way, so the results are the same.
 #[allow(clippy::too_many_arguments)]
-fn separable<T: Lane, O: Pixel>(
+fn separable<V: Lane, T: Widen<V>, O: Pixel>(
     src: &Image<u8>,
     row_taps: &[i32],
     col_taps: &[i32],
     step: usize,
     border: Border,
     out: &mut Image<O>,
+    direct: bool,
     finish: impl Fn(&[T], &mut [O]) + Sync + Send,
 ) {
     let out_w = out.width() as usize;
@@ -172,13 +244,13 @@ fn separable<T: Lane, O: Pixel>(
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: AVX2 is present, checked just above.
             unsafe {
-                return separable_band_avx2(
-                    src, row_taps, col_taps, step, border, y0, rows, out_w, &finish,
+                return separable_band_avx2::<V, T, O>(
+                    src, row_taps, col_taps, step, border, y0, rows, out_w, direct, &finish,
                 );
             }
         }
-        separable_band(
-            src, row_taps, col_taps, step, border, y0, rows, out_w, &finish,
+        separable_band::<V, T, O>(
+            src, row_taps, col_taps, step, border, y0, rows, out_w, direct, &finish,
         )
     };
     crate::par::row_bands(out.as_mut_slice(), out_w, band);
@@ -187,7 +259,7 @@ fn separable<T: Lane, O: Pixel>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[allow(clippy::too_many_arguments)]
-unsafe fn separable_band_avx2<T: Lane, O: Copy>(
+unsafe fn separable_band_avx2<V: Lane, T: Widen<V>, O: Copy + 'static>(
     src: &Image<u8>,
     row_taps: &[i32],
     col_taps: &[i32],
@@ -196,16 +268,17 @@ unsafe fn separable_band_avx2<T: Lane, O: Copy>(
     y0: usize,
     rows: &mut [O],
     out_w: usize,
+    direct: bool,
     finish: &impl Fn(&[T], &mut [O]),
 ) {
     separable_band(
-        src, row_taps, col_taps, step, border, y0, rows, out_w, finish,
+        src, row_taps, col_taps, step, border, y0, rows, out_w, direct, finish,
     )
 }
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn separable_band<T: Lane, O: Copy>(
+fn separable_band<V: Lane, T: Widen<V>, O: Copy + 'static>(
     src: &Image<u8>,
     row_taps: &[i32],
     col_taps: &[i32],
@@ -214,13 +287,22 @@ fn separable_band<T: Lane, O: Copy>(
     y0: usize,
     rows: &mut [O],
     out_w: usize,
+    direct: bool,
     finish: &impl Fn(&[T], &mut [O]),
 ) {
     let (w, h) = (src.width() as usize, src.height() as usize);
     let (rr, rc) = (row_taps.len() / 2, col_taps.len() / 2);
+    let n = row_taps.len();
     let rt: Vec<T> = row_taps.iter().map(|&t| T::from_tap(t)).collect();
-    let ct: Vec<T> = col_taps.iter().map(|&t| T::from_tap(t)).collect();
+    let ct: Vec<V> = col_taps.iter().map(|&t| V::from_tap(t)).collect();
+    // Symmetric taps (Gaussians, pyrDown, Sobel's smoothing) add pairs of rows or columns
+    // first, antisymmetric ones (the first derivative) subtract them: half the passes and
+    // multiplies. Taps j and n - 1 - j have the same parity, so with `step == 2` a pair of
+    // columns comes from one of the even / odd rows.
+    let (row_fold, col_fold) = (Fold::of(row_taps), Fold::of(col_taps));
+    let nc = col_taps.len();
     // Column sums of the source columns -rr..w+rr.
+    let mut vs = vec![V::default(); w];
     let mut v = vec![T::default(); w + 2 * rr];
     let half = v.len().div_ceil(2);
     let (mut even, mut odd) = if step == 2 {
@@ -228,58 +310,151 @@ fn separable_band<T: Lane, O: Copy>(
     } else {
         (Vec::new(), Vec::new())
     };
-    let mut acc = vec![T::default(); out_w];
+    // `direct`: the row pass writes the output row itself (no `finish`).
+    assert!(!direct || std::any::TypeId::of::<O>() == std::any::TypeId::of::<T>());
+    let mut acc = vec![T::default(); if direct { 0 } else { out_w }];
+    // Where the column and row lanes are one type, the column pass writes straight into the
+    // padded row (no widening copy).
+    let same = std::any::TypeId::of::<V>() == std::any::TypeId::of::<T>();
     for (i, orow) in rows.chunks_exact_mut(out_w).enumerate() {
         let y = y0 + i;
-        let body = &mut v[rr..rr + w];
-        for (k, &t) in ct.iter().enumerate() {
+        let vs: &mut [V] = if same {
+            // SAFETY: V and T are the same type (checked just above), and v[rr..rr + w] is
+            // in bounds.
+            unsafe { std::slice::from_raw_parts_mut(v[rr..].as_mut_ptr() as *mut V, w) }
+        } else {
+            &mut vs
+        };
+        let row = |k: usize| {
             let sy = border.index((step * y + k) as i64 - rc as i64, h);
-            let srow = &src.row(sy as u32)[..w];
-            if k == 0 {
-                body.iter_mut()
-                    .zip(srow)
-                    .for_each(|(d, &s)| *d = T::from_u8(s).times(t));
-            } else {
-                body.iter_mut()
-                    .zip(srow)
-                    .for_each(|(d, &s)| *d = d.mul_add(T::from_u8(s), t));
+            &src.row(sy as u32)[..w]
+        };
+        match col_fold {
+            Fold::Symmetric | Fold::Antisymmetric => {
+                // The centre row (or zeros), then one pass a pair of rows.
+                if col_fold == Fold::Symmetric {
+                    let c = ct[rc];
+                    vs.iter_mut()
+                        .zip(row(rc))
+                        .for_each(|(d, &s)| *d = V::from_u8(s).times(c));
+                } else {
+                    vs.fill(V::default());
+                }
+                let anti = col_fold == Fold::Antisymmetric;
+                for k in 0..rc {
+                    if col_taps[k] == 0 {
+                        continue;
+                    }
+                    let (t, a, b) = (ct[k], row(k), row(nc - 1 - k));
+                    vs.iter_mut()
+                        .zip(a.iter().zip(b))
+                        .for_each(|(d, (&p, &q))| {
+                            let (p, q) = (V::from_u8(p), V::from_u8(q));
+                            *d = d.mul_add(if anti { p.sub(q) } else { p.add(q) }, t)
+                        });
+                }
             }
+            Fold::None => {
+                for (k, &t) in ct.iter().enumerate() {
+                    if k == 0 {
+                        vs.iter_mut()
+                            .zip(row(k))
+                            .for_each(|(d, &s)| *d = V::from_u8(s).times(t));
+                    } else {
+                        vs.iter_mut()
+                            .zip(row(k))
+                            .for_each(|(d, &s)| *d = d.mul_add(V::from_u8(s), t));
+                    }
+                }
+            }
+        }
+        if !same {
+            v[rr..rr + w]
+                .iter_mut()
+                .zip(vs.iter())
+                .for_each(|(d, &s)| *d = T::widen(s));
         }
         for p in 0..rr {
             v[p] = v[rr + border.index(p as i64 - rr as i64, w)];
             v[rr + w + p] = v[rr + border.index((w + p) as i64, w)];
         }
-        let line: &[T] = if step == 2 {
-            for (j, pair) in v.chunks(2).enumerate() {
+        if step == 2 {
+            let pairs = v.len() / 2;
+            for (j, pair) in v[..2 * pairs].chunks_exact(2).enumerate() {
                 even[j] = pair[0];
-                if let Some(&o) = pair.get(1) {
-                    odd[j] = o;
-                }
+                odd[j] = pair[1];
             }
-            &[]
-        } else {
-            &v
-        };
-        let mut first = true;
-        for (j, &t) in rt.iter().enumerate() {
-            if row_taps[j] == 0 {
-                continue;
-            }
-            let from = match step {
-                1 => &line[j..j + out_w],
-                _ if j % 2 == 0 => &even[j / 2..j / 2 + out_w],
-                _ => &odd[j / 2..j / 2 + out_w],
-            };
-            if first {
-                acc.iter_mut().zip(from).for_each(|(a, &s)| *a = s.times(t));
-                first = false;
-            } else {
-                acc.iter_mut()
-                    .zip(from)
-                    .for_each(|(a, &s)| *a = a.mul_add(s, t));
+            if !v.len().is_multiple_of(2) {
+                even[pairs] = v[v.len() - 1];
             }
         }
-        finish(&acc, orow);
+        let from = |j: usize| -> &[T] {
+            match step {
+                1 => &v[j..j + out_w],
+                _ if j.is_multiple_of(2) => &even[j / 2..j / 2 + out_w],
+                _ => &odd[j / 2..j / 2 + out_w],
+            }
+        };
+        let acc: &mut [T] = if direct {
+            // SAFETY: `direct` is only set where O and T are one type (asserted on entry),
+            // and `orow` holds `out_w` of them.
+            unsafe { std::slice::from_raw_parts_mut(orow.as_mut_ptr() as *mut T, out_w) }
+        } else {
+            &mut acc
+        };
+        if row_fold != Fold::None {
+            let mut start = 0;
+            if row_fold == Fold::Symmetric {
+                let c = rt[rr];
+                acc.iter_mut()
+                    .zip(from(rr))
+                    .for_each(|(a, &s)| *a = s.times(c));
+            } else {
+                // The first pair assigns.
+                match (0..rr).find(|&j| row_taps[j] != 0) {
+                    Some(j) => {
+                        let t = rt[j];
+                        acc.iter_mut()
+                            .zip(from(j).iter().zip(from(n - 1 - j)))
+                            .for_each(|(a, (&p, &q))| *a = p.sub(q).times(t));
+                        start = j + 1;
+                    }
+                    None => acc.fill(T::default()),
+                }
+            }
+            let anti = row_fold == Fold::Antisymmetric;
+            for j in start..rr {
+                if row_taps[j] == 0 {
+                    continue;
+                }
+                let t = rt[j];
+                acc.iter_mut()
+                    .zip(from(j).iter().zip(from(n - 1 - j)))
+                    .for_each(|(a, (&p, &q))| {
+                        *a = a.mul_add(if anti { p.sub(q) } else { p.add(q) }, t)
+                    });
+            }
+        } else {
+            let mut first = true;
+            for (j, &t) in rt.iter().enumerate() {
+                if row_taps[j] == 0 {
+                    continue;
+                }
+                if first {
+                    acc.iter_mut()
+                        .zip(from(j))
+                        .for_each(|(a, &s)| *a = s.times(t));
+                    first = false;
+                } else {
+                    acc.iter_mut()
+                        .zip(from(j))
+                        .for_each(|(a, &s)| *a = a.mul_add(s, t));
+                }
+            }
+        }
+        if !direct {
+            finish(acc, orow);
+        }
     }
 }
 
@@ -294,14 +469,16 @@ pub fn gaussian_blur_with(img: &Image<u8>, kernel: &GaussianKernel) -> Result<Im
     ensure_not_empty("img", img)?;
     let taps: Vec<i32> = kernel.taps().iter().map(|&t| t as i32).collect();
     let mut out = Image::<u8>::new(img.width(), img.height())?;
-    // The sum reaches 255 * 256 * 256: 32-bit lanes.
-    separable::<i32, u8>(
+    // Column sums reach 255 * 256 (16-bit lanes, read as unsigned), the whole sum
+    // 255 * 256 * 256 (32-bit lanes for the row pass).
+    separable::<i16, i32, u8>(
         img,
         &taps,
         &taps,
         1,
         Border::Reflect101,
         &mut out,
+        false,
         |acc, o| {
             o.iter_mut()
                 .zip(acc)
@@ -325,13 +502,14 @@ pub fn pyr_down(img: &Image<u8>) -> Result<Image<u8>> {
     let mut out = Image::<u8>::new(ow, oh)?;
     // The sum is at most 255 * 256 = 65280 (+ 128 for rounding): exact in 16-bit lanes,
     // read as unsigned.
-    separable::<i16, u8>(
+    separable::<i16, i16, u8>(
         img,
         &TAPS,
         &TAPS,
         2,
         Border::Reflect101,
         &mut out,
+        false,
         |acc, o| {
             o.iter_mut()
                 .zip(acc)
@@ -389,14 +567,15 @@ pub fn sobel(img: &Image<u8>, dx: u32, dy: u32, ksize: u32, border: Border) -> R
     check_sobel(dx, dy, ksize)?;
     let mut out = Image::<i16>::new(img.width(), img.height())?;
     // |sum| <= 255 * 4 * 4 (the taps' absolute sums are at most 4): exact in 16-bit lanes.
-    separable::<i16, i16>(
+    separable::<i16, i16, i16>(
         img,
         &deriv_taps(dx),
         &deriv_taps(dy),
         1,
         border,
         &mut out,
-        |acc, o| o.copy_from_slice(acc),
+        true,
+        |_, _| {},
     );
     Ok(out)
 }
