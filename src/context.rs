@@ -254,6 +254,8 @@ pub(crate) enum Inner {
 #[derive(Clone)]
 pub(crate) enum Threads {
     Global,
+    /// One thread: the calling one, no pool (`vehicle_vision_cpu::par::sequential`).
+    One,
     Own(Arc<rayon::ThreadPool>),
 }
 
@@ -264,6 +266,9 @@ impl Threads {
         };
         if n == 0 {
             return Err(Error::invalid("threads", "0 threads: give at least 1"));
+        }
+        if n == 1 {
+            return Ok(Threads::One);
         }
         rayon::ThreadPoolBuilder::new()
             .num_threads(n)
@@ -516,6 +521,7 @@ impl Context {
     pub fn threads(&self) -> usize {
         match &self.threads {
             Threads::Global => rayon::current_num_threads(),
+            Threads::One => 1,
             Threads::Own(p) => p.current_num_threads(),
         }
     }
@@ -526,6 +532,7 @@ impl Context {
     pub fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
         match &self.threads {
             Threads::Global => f(),
+            Threads::One => vehicle_vision_cpu::par::sequential(f),
             Threads::Own(p) => p.install(f),
         }
     }

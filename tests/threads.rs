@@ -135,6 +135,9 @@ fn run_all(ctx: &Context, img: &Image<u8>) -> Result<Vec<(&'static str, Vec<u8>)
 
 #[test]
 fn the_same_bytes_for_1_2_and_7_threads() {
+    // Small bands, so that every kernel splits its rows, and differently for 2 and 7 threads
+    // (the default keeps light kernels on frames this small on one thread).
+    vehicle_vision::cpu::par::set_min_band_work(4096);
     let mut r = rng("threads_same_bytes");
     let ctxs: Vec<Context> = [1, 2, 7]
         .iter()

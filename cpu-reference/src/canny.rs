@@ -115,7 +115,7 @@ fn classify_slices(
     out: &mut [u8],
 ) {
     debug_assert_eq!(out.len(), w * h);
-    crate::par::row_bands(out, w, |y0, band| {
+    crate::par::row_bands_costing(out, w, 2, |y0, band| {
         for (i, row) in band.chunks_exact_mut(w).enumerate() {
             classify_row(dx, dy, mag, w, y0 + i, t, row);
         }
@@ -172,7 +172,7 @@ fn gradients(img: &Image<u8>, l2: bool) -> (Vec<i16>, Vec<i16>, Vec<i32>) {
     let (w, h) = (img.width() as usize, img.height() as usize);
     let mw = w + 2;
     let (mut dx, mut dy) = (vec![0i16; w * h], vec![0i16; w * h]);
-    crate::par::row_bands2(&mut dx, w, &mut dy, w, |y0, bx, by| {
+    crate::par::row_bands2(&mut dx, w, &mut dy, w, 2, |y0, bx, by| {
         // Rows padded by replication: 0 and w + 1 copy the edges.
         let mut pad = [vec![0i32; w + 2], vec![0i32; w + 2], vec![0i32; w + 2]];
         let fill = |dst: &mut Vec<i32>, row: &[u8]| {

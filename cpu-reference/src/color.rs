@@ -95,7 +95,8 @@ fn map_rgb<T: crate::Pixel>(
     ensure_not_empty("img", img)?;
     let mut out = Image::<T>::new(img.width(), img.height())?;
     let w = img.width() as usize;
-    crate::par::map(img.as_slice(), out.as_mut_slice(), w, |&p| f(p));
+    // A colour conversion costs a few units a pixel (table lookups, divisions).
+    crate::par::map(img.as_slice(), out.as_mut_slice(), w, 4, |&p| f(p));
     Ok(out)
 }
 
@@ -132,7 +133,7 @@ pub fn in_range_gray(img: &Image<u8>, lo: u8, hi: u8) -> Result<Image<u8>> {
     ensure_not_empty("img", img)?;
     let mut out = Image::<u8>::new(img.width(), img.height())?;
     let w = img.width() as usize;
-    crate::par::map(img.as_slice(), out.as_mut_slice(), w, |&v| {
+    crate::par::map(img.as_slice(), out.as_mut_slice(), w, 1, |&v| {
         if lo <= v && v <= hi {
             255
         } else {

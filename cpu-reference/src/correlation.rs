@@ -408,41 +408,39 @@ pub fn match_templates(
         .any(|t| t.mask.is_none())
         .then(|| BoxSums::new(img));
     let spectrum = fft_any.then(|| fft::Spectrum::new(img));
-    use rayon::prelude::*;
-    templates
-        .par_iter()
-        .map(|t| {
-            let (ow, oh) = t.output_size(img)?;
-            let Some(b) = boxes.as_ref().filter(|_| t.mask.is_none()) else {
-                let sums = window_sums(img, t)?;
-                return Image::from_vec(
-                    ow,
-                    oh,
-                    sums.iter()
-                        .map(|&[s1, s2, x]| score(method, t, s1, s2, x))
-                        .collect(),
-                );
-            };
-            let (tw, th) = (t.width(), t.height());
-            let x = match (uses_fft(t)?, spectrum.as_ref()) {
-                (true, Some(sp)) => sp.correlate(&t.pixels, ow, oh),
-                _ => None,
-            };
-            let x = match x {
-                Some(x) => x,
-                None => window_sums(img, t)?.iter().map(|s| s[2]).collect(),
-            };
-            let mut v = Vec::with_capacity(x.len());
-            for y in 0..oh {
-                let xr = &x[(y * ow) as usize..((y + 1) * ow) as usize];
-                v.extend(xr.iter().enumerate().map(|(xx, &xv)| {
-                    let (s1, s2) = b.window(xx as u32, y, tw, th);
-                    score(method, t, s1, s2, xv)
-                }));
-            }
-            Image::from_vec(ow, oh, v)
-        })
-        .collect()
+    crate::par::map_items(templates, 1, |t| {
+        let (ow, oh) = t.output_size(img)?;
+        let Some(b) = boxes.as_ref().filter(|_| t.mask.is_none()) else {
+            let sums = window_sums(img, t)?;
+            return Image::from_vec(
+                ow,
+                oh,
+                sums.iter()
+                    .map(|&[s1, s2, x]| score(method, t, s1, s2, x))
+                    .collect(),
+            );
+        };
+        let (tw, th) = (t.width(), t.height());
+        let x = match (uses_fft(t)?, spectrum.as_ref()) {
+            (true, Some(sp)) => sp.correlate(&t.pixels, ow, oh),
+            _ => None,
+        };
+        let x = match x {
+            Some(x) => x,
+            None => window_sums(img, t)?.iter().map(|s| s[2]).collect(),
+        };
+        let mut v = Vec::with_capacity(x.len());
+        for y in 0..oh {
+            let xr = &x[(y * ow) as usize..((y + 1) * ow) as usize];
+            v.extend(xr.iter().enumerate().map(|(xx, &xv)| {
+                let (s1, s2) = b.window(xx as u32, y, tw, th);
+                score(method, t, s1, s2, xv)
+            }));
+        }
+        Image::from_vec(ow, oh, v)
+    })
+    .into_iter()
+    .collect()
 }
 
 /// Integral images of `I` and `I²` (wrapping `u32`: every window's difference is exact, since

@@ -278,7 +278,7 @@ impl Tables {
         let (w, h) = (w as usize, h as usize);
         // The symmetry tables (the largest) beside the others on the current pool; each table
         // is computed whole by one thread, so the result does not depend on the threads.
-        let ((csv, csh), (cgv, cdv, rgh, rdh, ii)) = rayon::join(
+        let ((csv, csh), (cgv, cdv, rgh, rdh, ii)) = crate::par::join(
             || {
                 (
                     column_prefix(maps.sv.as_slice(), 2 * w - 1, h),
@@ -329,11 +329,7 @@ impl Tables {
     /// populations (exhaustive grids) share out over the current thread pool; each
     /// energy is independent, so the result is the same for any thread count.
     pub fn energies(&self, pop: &[Individual], k: &[i32; 6]) -> Vec<i64> {
-        use rayon::prelude::*;
-        pop.par_iter()
-            .with_min_len(4096)
-            .map(|i| self.energy(i, k))
-            .collect()
+        crate::par::map_items(pop, 4096, |i| self.energy(i, k))
     }
 
     /// The energy of one individual (Q32; see the module docs).

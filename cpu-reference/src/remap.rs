@@ -241,7 +241,7 @@ pub fn remap(
     let mut out = Image::<u8>::new(map.width, map.height)?;
     let mw = map.width as usize;
     match interp {
-        Interp::Bilinear => crate::par::map(&map.xy, out.as_mut_slice(), mw, |&[x, y]| {
+        Interp::Bilinear => crate::par::map(&map.xy, out.as_mut_slice(), mw, 4, |&[x, y]| {
             let (xi, yi) = (x >> 5, y >> 5);
             if xi >= 0 && yi >= 0 && xi + 1 < w && yi + 1 < h {
                 // The whole 2x2 neighbourhood is inside: no border logic.
@@ -254,7 +254,7 @@ pub fn remap(
                 remap_pixel(src, x, y, interp, border)
             }
         }),
-        Interp::Nearest => crate::par::map(&map.xy, out.as_mut_slice(), mw, |&[x, y]| {
+        Interp::Nearest => crate::par::map(&map.xy, out.as_mut_slice(), mw, 4, |&[x, y]| {
             remap_pixel(src, x, y, interp, border)
         }),
     }

@@ -464,6 +464,8 @@ fn match_with<T: Acc>(
         w,
         cost.as_mut_slice(),
         w,
+        // A pixel costs about one unit a disparity.
+        g.ndisp.max(1) as usize,
         |first, drows, crows| match_rows::<T>(lp, rp, params, g, first, drows, crows),
     );
     (disp, cost)

@@ -668,9 +668,8 @@ impl<'c> LineDetector<'c> {
         if cands.len() < 2 {
             return cands.iter().map(|c| self.fit(c)).collect();
         }
-        use rayon::prelude::*;
         self.ctx
-            .install(|| cands.par_iter().map(|c| self.fit(c)).collect())
+            .install(|| crate::cpu::par::map_items(cands, 1, |c| self.fit(c)))
     }
 }
 

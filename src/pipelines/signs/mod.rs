@@ -944,9 +944,11 @@ impl SignDetector {
             };
             // Regions on the context's threads (rayon balances their very different sizes);
             // results are collected in order.
-            use rayon::prelude::*;
-            let all: Vec<Vec<Detection>> =
-                ctx.install(|| work.par_iter().map(one).collect::<Result<_>>())?;
+            let all: Vec<Vec<Detection>> = ctx.install(|| {
+                crate::cpu::par::map_items(&work, 1, one)
+                    .into_iter()
+                    .collect::<Result<_>>()
+            })?;
             cands.extend(all.into_iter().flatten());
         }
         Ok((cands, regions, gray_rb.wait()?))
