@@ -107,59 +107,38 @@ trait Lane: Copy + Default + Send + Sync + 'static {
     fn sub(self, a: Self) -> Self;
 }
 
-impl Lane for i16 {
-    #[inline(always)]
-    fn from_u8(v: u8) -> Self {
-        v as i16
-    }
-    #[inline(always)]
-    fn from_tap(t: i32) -> Self {
-        t as i16
-    }
-    #[inline(always)]
-    fn times(self, t: Self) -> Self {
-        self.wrapping_mul(t)
-    }
-    #[inline(always)]
-    fn mul_add(self, a: Self, t: Self) -> Self {
-        self.wrapping_add(a.wrapping_mul(t))
-    }
-    #[inline(always)]
-    fn add(self, a: Self) -> Self {
-        self.wrapping_add(a)
-    }
-    #[inline(always)]
-    fn sub(self, a: Self) -> Self {
-        self.wrapping_sub(a)
-    }
+/// `Lane` for a primitive integer: wrapping arithmetic, taps and pixels by `as`.
+macro_rules! lane {
+    ($($t:ty),*) => {$(
+        impl Lane for $t {
+            #[inline(always)]
+            fn from_u8(v: u8) -> Self {
+                v as $t
+            }
+            #[inline(always)]
+            fn from_tap(t: i32) -> Self {
+                t as $t
+            }
+            #[inline(always)]
+            fn times(self, t: Self) -> Self {
+                self.wrapping_mul(t)
+            }
+            #[inline(always)]
+            fn mul_add(self, a: Self, t: Self) -> Self {
+                self.wrapping_add(a.wrapping_mul(t))
+            }
+            #[inline(always)]
+            fn add(self, a: Self) -> Self {
+                self.wrapping_add(a)
+            }
+            #[inline(always)]
+            fn sub(self, a: Self) -> Self {
+                self.wrapping_sub(a)
+            }
+        }
+    )*};
 }
-
-impl Lane for i32 {
-    #[inline(always)]
-    fn from_u8(v: u8) -> Self {
-        v as i32
-    }
-    #[inline(always)]
-    fn from_tap(t: i32) -> Self {
-        t
-    }
-    #[inline(always)]
-    fn times(self, t: Self) -> Self {
-        self.wrapping_mul(t)
-    }
-    #[inline(always)]
-    fn mul_add(self, a: Self, t: Self) -> Self {
-        self.wrapping_add(a.wrapping_mul(t))
-    }
-    #[inline(always)]
-    fn add(self, a: Self) -> Self {
-        self.wrapping_add(a)
-    }
-    #[inline(always)]
-    fn sub(self, a: Self) -> Self {
-        self.wrapping_sub(a)
-    }
-}
+lane!(i16, i32);
 
 /// How a list of taps mirrors about its centre.
 #[derive(Clone, Copy, PartialEq, Eq)]
