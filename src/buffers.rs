@@ -423,19 +423,9 @@ impl<'c> Recorder<'c> {
         Ok(buf)
     }
 
-    /// A new image of the given size and format on the device (contents undefined).
+    /// A new image of the given size and format on the device, zeroed: a buffer from the
+    /// context's pool when one of the size is free (cleared first), else a new one.
     pub(crate) fn alloc_image(
-        &mut self,
-        width: u32,
-        height: u32,
-        format: PixelFormat,
-    ) -> Result<DeviceImage> {
-        self.alloc_image_with(width, height, format)
-    }
-
-    /// [`Recorder::alloc_image`], from the context's pool where a free buffer of the size is
-    /// there (cleared first, so that a reused buffer reads as a fresh one).
-    fn alloc_image_with(
         &mut self,
         width: u32,
         height: u32,
@@ -471,16 +461,7 @@ impl<'c> Recorder<'c> {
         bindings: &[(u32, &wgpu::Buffer)],
         groups: [u32; 3],
     ) -> Result<()> {
-        let g = self.gpu().expect("dispatch on a GPU context");
-        let enc = self.encoder.as_mut().expect("GPU recorder has an encoder");
-        g.dispatch(
-            enc,
-            &mut self.uniforms,
-            k,
-            bytemuck::bytes_of(params),
-            bindings,
-            Groups::Direct(groups),
-        )
+        self.record(k, params, bindings, Groups::Direct(groups))
     }
 
     /// Records a dispatch whose workgroup counts a previous kernel wrote into `args`.
@@ -491,16 +472,20 @@ impl<'c> Recorder<'c> {
         bindings: &[(u32, &wgpu::Buffer)],
         args: &wgpu::Buffer,
     ) -> Result<()> {
+        self.record(k, params, bindings, Groups::Indirect(args))
+    }
+
+    fn record<P: crate::dispatch::Uniform>(
+        &mut self,
+        k: Kernel,
+        params: &P,
+        bindings: &[(u32, &wgpu::Buffer)],
+        groups: Groups<'_>,
+    ) -> Result<()> {
         let g = self.gpu().expect("dispatch on a GPU context");
         let enc = self.encoder.as_mut().expect("GPU recorder has an encoder");
-        g.dispatch(
-            enc,
-            &mut self.uniforms,
-            k,
-            bytemuck::bytes_of(params),
-            bindings,
-            Groups::Indirect(args),
-        )
+        let params = bytemuck::bytes_of(params);
+        g.dispatch(enc, &mut self.uniforms, k, params, bindings, groups)
     }
 
     /// Records a copy of `words` words from `src` (starting at word `src_word`) to the start

@@ -16,16 +16,23 @@ pub struct BackendArg {
     pub threads: Option<usize>,
 }
 
+impl BackendArg {
+    /// The context of `--backend` with `--threads` host threads (default: one a core).
+    pub fn open(&self) -> Result<Context> {
+        match self.threads {
+            Some(n) => Context::with_threads(self.backend, n),
+            None => Context::new(self.backend),
+        }
+    }
+}
+
 fn parse_backend(s: &str) -> std::result::Result<Backend, String> {
     s.parse().map_err(|e: Error| e.to_string())
 }
 
 /// Opens the context of `--backend`, naming the adapter when it was chosen by name.
 pub fn context(b: &BackendArg) -> Result<Context> {
-    let ctx = match b.threads {
-        Some(n) => Context::with_threads(b.backend, n)?,
-        None => Context::new(b.backend)?,
-    };
+    let ctx = b.open()?;
     if b.backend != Backend::Auto {
         // Auto logs its choice itself.
         eprintln!("adapter: {}", ctx.adapter_info());

@@ -19,10 +19,7 @@ impl InfoArgs {
         for a in Context::adapters(Backend::Auto) {
             println!("  {a}");
         }
-        let ctx = match backend.threads {
-            Some(n) => Context::with_threads(backend.backend, n)?,
-            None => Context::new(backend.backend)?,
-        };
+        let ctx = backend.open()?;
         println!(
             "chosen for --backend {}: {} ({} host threads)",
             backend.backend,
