@@ -12,10 +12,12 @@
 pub const SOURCES: &[(&str, &str)] = &[
     ("canny", include_str!("../shaders/canny.wgsl")),
     ("color", include_str!("../shaders/color.wgsl")),
+    ("corners", include_str!("../shaders/corners.wgsl")),
     ("correlation", include_str!("../shaders/correlation.wgsl")),
     ("distance", include_str!("../shaders/distance.wgsl")),
     ("energy", include_str!("../shaders/energy.wgsl")),
     ("filter", include_str!("../shaders/filter.wgsl")),
+    ("flow", include_str!("../shaders/flow.wgsl")),
     ("hough", include_str!("../shaders/hough.wgsl")),
     ("lane_marks", include_str!("../shaders/lane_marks.wgsl")),
     ("line_edges", include_str!("../shaders/line_edges.wgsl")),
@@ -132,7 +134,9 @@ pub fn host_uniform_layouts() -> Vec<UniformLayout> {
     vec![
         crate::canny::Params::layout(),
         crate::color::Params::layout(),
+        crate::corners::Params::layout(),
         crate::correlation::Params::layout(),
+        crate::flow::Params::layout(),
         crate::distance::Params::layout(),
         crate::energy::Params::layout(),
         crate::filter::Params::layout(),

@@ -1,0 +1,284 @@
+//! Pyramidal Lucas-Kanade tracking on the GPU (`shaders/flow.wgsl`): both pyramids, the
+//! Scharr derivatives of every level and, a level at a time, the first frame's windows (one
+//! invocation a point and pixel) and the iterations (one invocation a point), all in one
+//! submission. Equals [`vehicle_vision_cpu::flow`] bit for bit; see there for the fixed
+//! point and how it follows OpenCV's `calcOpticalFlowPyrLK`.
+//!
+//! The defaults ([`FlowParams::default`]) are OpenCV's: a 21x21 window, `maxLevel` 3, 30
+//! iterations or a step of at most 0.01 px, `minEigThreshold` 1e-4.
+//!
+//! # Example
+//! ```
+//! use vehicle_vision::flow::{track, FlowParams};
+//! use vehicle_vision::{Backend, Context, Image};
+//! # fn main() -> vehicle_vision::Result<()> {
+//! let ctx = Context::new(Backend::Auto)?;
+//! let f = |x: f64, y: f64| (128.0 + 60.0 * (x / 6.0).sin() * (y / 8.0).cos()) as u8;
+//! let a = Image::<u8>::from_fn(120, 90, |x, y| f(x as f64, y as f64))?;
+//! let b = Image::<u8>::from_fn(120, 90, |x, y| f(x as f64 + 2.5, y as f64))?; // moved 2.5 px left
+//! let out = track(&ctx, &a, &b, &[[60.0, 45.0], [30.0, 40.0]], &FlowParams::default())?;
+//! for t in &out.tracks {
+//!     assert!(t.status && (t.x2 - (t.x - 2.5)).abs() < 0.1 && (t.y2 - t.y).abs() < 0.1, "{t:?}");
+//! }
+//! # Ok(()) }
+//! ```
+
+use crate::buffers::{DeviceImage, Recorder, SliceReadback};
+use crate::dispatch::{linear_groups, Kernel};
+use crate::{Context, Image, PixelFormat, Result};
+use vehicle_vision_cpu::flow as cpu;
+pub use vehicle_vision_cpu::flow::{
+    levels_used, FlowParams, FlowResult, RawTrack, Track, MAX_LEVEL, MAX_WIN,
+};
+
+const SCHARR: Kernel = Kernel {
+    family: "flow",
+    entry: "scharr",
+};
+const PATCH: Kernel = Kernel {
+    family: "flow",
+    entry: "patch_values",
+};
+const TRACK: Kernel = Kernel {
+    family: "flow",
+    entry: "track",
+};
+
+crate::dispatch::uniform!(
+    "flow",
+    /// The uniform of `shaders/flow.wgsl`.
+    Params {
+        width: u32,
+        height: u32,
+        stride8: u32,
+        stride16: u32,
+        npts: u32,
+        win: u32,
+        level: u32,
+        top: u32,
+        half: i32,
+        iters: u32,
+        eps2: u32,
+        min_eig_lo: u32,
+        min_eig_hi: u32,
+        j0: u32,
+        j1: u32,
+        _p0: u32,
+    }
+);
+
+/// Words of per-point state in the shader.
+const STATE_WORDS: usize = 12;
+
+/// Iterations one `track` dispatch runs at most: llvmpipe (lavapipe, GL) stops the loops
+/// nested in one outer loop of an invocation after 65535 iterations in all, and an
+/// iteration is `win^2 + win` of them.
+fn chunk_iters(win: u32) -> u32 {
+    (32768 / (win * win + win)).max(1)
+}
+
+fn uniforms(size: (u32, u32), npts: usize, c: &cpu::FlowConsts, level: u32, top: u32) -> Params {
+    Params {
+        width: size.0,
+        height: size.1,
+        stride8: PixelFormat::U8.stride_words(size.0),
+        stride16: PixelFormat::I16.stride_words(size.0),
+        npts: npts as u32,
+        win: c.win,
+        level,
+        top,
+        half: c.half,
+        iters: c.iters,
+        eps2: c.eps2,
+        min_eig_lo: c.min_eig as u32,
+        min_eig_hi: (c.min_eig >> 32) as u32,
+        j0: 0,
+        j1: c.iters,
+        _p0: 0,
+    }
+}
+
+/// Tracks on their way back from a submission.
+pub struct PendingFlow {
+    inner: Inner,
+    points: Vec<[f32; 2]>,
+    win: u32,
+    levels_used: u32,
+}
+
+enum Inner {
+    Cpu(Vec<RawTrack>),
+    Gpu(SliceReadback<u32>),
+}
+
+impl PendingFlow {
+    /// The fixed-point results, one per point in order (after the submission).
+    pub fn wait_raw(self) -> Result<Vec<RawTrack>> {
+        Ok(match self.inner {
+            Inner::Cpu(r) => r,
+            Inner::Gpu(rb) => rb
+                .wait()?
+                .chunks_exact(STATE_WORDS)
+                .take(self.points.len())
+                .map(|s| RawTrack {
+                    x2: s[0] as i32,
+                    y2: s[1] as i32,
+                    status: s[2],
+                    err_sum: s[3],
+                })
+                .collect(),
+        })
+    }
+
+    /// The tracks, one per point in order (after the submission).
+    pub fn wait(self) -> Result<FlowResult> {
+        let (points, win, levels_used) = (self.points.clone(), self.win, self.levels_used);
+        let raw = self.wait_raw()?;
+        Ok(FlowResult {
+            tracks: cpu::finish(&points, &raw, win),
+            levels_used,
+        })
+    }
+}
+
+impl Recorder<'_> {
+    /// OpenCV's LK derivatives `(Ix, Iy)` (`i16`) of an 8-bit image; see [`cpu::scharr`].
+    pub fn flow_scharr(&mut self, img: &DeviceImage) -> Result<(DeviceImage, DeviceImage)> {
+        self.check_inputs(PixelFormat::U8, &[("img", img)])?;
+        if let Some(c) = img.cpu::<u8>() {
+            let (a, b) = self.ctx.install(|| cpu::scharr(c))?;
+            return Ok((DeviceImage::from_cpu(a), DeviceImage::from_cpu(b)));
+        }
+        let (w, h) = img.dimensions();
+        let dx = self.alloc_image(w, h, PixelFormat::I16)?;
+        let dy = self.alloc_image(w, h, PixelFormat::I16)?;
+        let c = FlowParams::default().consts()?;
+        let u = uniforms((w, h), 0, &c, 0, 0);
+        self.dispatch(
+            SCHARR,
+            &u,
+            &[
+                (1, img.buffer().unwrap()),
+                (7, dx.buffer().unwrap()),
+                (8, dy.buffer().unwrap()),
+            ],
+            linear_groups(u.stride16 as u64 * h as u64),
+        )?;
+        Ok((dx, dy))
+    }
+
+    /// Tracks `points` (px) from `prev` into `next` (8-bit, one size); the results come back
+    /// after the submission, one per point in order.
+    pub fn flow_track(
+        &mut self,
+        prev: &DeviceImage,
+        next: &DeviceImage,
+        points: &[[f32; 2]],
+        p: &FlowParams,
+    ) -> Result<PendingFlow> {
+        self.check_inputs(PixelFormat::U8, &[("prev", prev), ("next", next)])?;
+        let c = p.consts()?;
+        cpu::check_frames(prev.dimensions(), next.dimensions(), p.win)?;
+        let pts = cpu::to_fixed(points)?;
+        let (w, h) = prev.dimensions();
+        let top = levels_used(w, h, p.win, p.max_level);
+        let pending = |inner| PendingFlow {
+            inner,
+            points: points.to_vec(),
+            win: p.win,
+            levels_used: top,
+        };
+        if let (Some(a), Some(b)) = (prev.cpu::<u8>(), next.cpu::<u8>()) {
+            let (raw, _) = self.ctx.install(|| cpu::track_fixed(a, b, &pts, p))?;
+            return Ok(pending(Inner::Cpu(raw)));
+        }
+        let mut init = vec![0u32; STATE_WORDS * pts.len().max(1)];
+        init.chunks_exact_mut(STATE_WORDS).for_each(|s| s[2] = 1);
+        let state = self.upload_slice(&init)?;
+        if pts.is_empty() {
+            return Ok(pending(Inner::Gpu(self.readback_slice(&state)?)));
+        }
+        let flat: Vec<i32> = pts.iter().flatten().copied().collect();
+        let pbuf = self.upload_slice(&flat)?;
+        let area = (p.win * p.win) as usize;
+        let patch = self.alloc_slice::<u32>("flow windows (bytes)", 2 * area * pts.len())?;
+        let pp = self.pyramid(prev, top + 1)?;
+        let np = self.pyramid(next, top + 1)?;
+        for l in (0..=top).rev() {
+            let li = l as usize;
+            let (dx, dy) = self.flow_scharr(&pp[li])?;
+            let u = uniforms(pp[li].dimensions(), pts.len(), &c, l, top);
+            self.dispatch(
+                PATCH,
+                &u,
+                &[
+                    (1, pp[li].buffer().unwrap()),
+                    (2, dx.buffer().unwrap()),
+                    (3, dy.buffer().unwrap()),
+                    (4, pbuf.buffer().unwrap()),
+                    (5, patch.buffer().unwrap()),
+                ],
+                linear_groups((area * pts.len()) as u64),
+            )?;
+            let step = chunk_iters(p.win);
+            for j0 in (0..c.iters).step_by(step as usize) {
+                let uj = Params {
+                    j0,
+                    j1: (j0 + step).min(c.iters),
+                    ..u
+                };
+                self.dispatch(
+                    TRACK,
+                    &uj,
+                    &[
+                        (1, np[li].buffer().unwrap()),
+                        (4, pbuf.buffer().unwrap()),
+                        (5, patch.buffer().unwrap()),
+                        (6, state.buffer().unwrap()),
+                    ],
+                    linear_groups(pts.len() as u64),
+                )?;
+            }
+        }
+        Ok(pending(Inner::Gpu(self.readback_slice(&state)?)))
+    }
+}
+
+/// Tracks `points` (px) from `prev` into `next` on `ctx`: one entry per point, in order, and
+/// the coarsest level used; one submission.
+pub fn track(
+    ctx: &Context,
+    prev: &Image<u8>,
+    next: &Image<u8>,
+    points: &[[f32; 2]],
+    p: &FlowParams,
+) -> Result<FlowResult> {
+    track_pending(ctx, prev, next, points, p)?.wait()
+}
+
+/// [`track`]'s fixed-point results (what parity compares).
+pub fn track_raw(
+    ctx: &Context,
+    prev: &Image<u8>,
+    next: &Image<u8>,
+    points: &[[f32; 2]],
+    p: &FlowParams,
+) -> Result<Vec<RawTrack>> {
+    track_pending(ctx, prev, next, points, p)?.wait_raw()
+}
+
+fn track_pending(
+    ctx: &Context,
+    prev: &Image<u8>,
+    next: &Image<u8>,
+    points: &[[f32; 2]],
+    p: &FlowParams,
+) -> Result<PendingFlow> {
+    p.validate()?;
+    cpu::check_frames(prev.dimensions(), next.dimensions(), p.win)?;
+    let mut rec = ctx.recorder();
+    let (a, b) = (rec.upload(prev)?, rec.upload(next)?);
+    let pending = rec.flow_track(&a, &b, points, p)?;
+    rec.submit()?;
+    Ok(pending)
+}
