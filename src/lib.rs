@@ -78,6 +78,7 @@ pub use context::{
 };
 pub use vehicle_vision_cpu as cpu;
 pub use vehicle_vision_cpu::camera;
+pub use vehicle_vision_cpu::epipolar;
 pub use vehicle_vision_cpu::{
     image, Border, Error, Image, Pixel, PixelFormat, Result, RgbImage, MAX_SIDE,
 };

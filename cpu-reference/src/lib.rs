@@ -16,6 +16,7 @@ pub mod corners;
 pub mod correlation;
 pub mod distance;
 pub mod energy;
+pub mod epipolar;
 pub mod error;
 pub mod filter;
 pub mod flow;
