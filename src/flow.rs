@@ -24,6 +24,7 @@
 //! ```
 
 use crate::buffers::{DeviceImage, Recorder, SliceReadback};
+use crate::corners::{good_features, CornerParams, SelectParams};
 use crate::dispatch::{linear_groups, Kernel};
 use crate::{Context, Image, PixelFormat, Result};
 use vehicle_vision_cpu::flow as cpu;
@@ -281,4 +282,66 @@ fn track_pending(
     let pending = rec.flow_track(&a, &b, points, p)?;
     rec.submit()?;
     Ok(pending)
+}
+
+/// Point matches between two frames, in pixels: `a[i]` in the first, `b[i]` in the second.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Matches {
+    /// Points of the first frame.
+    pub a: Vec<[f64; 2]>,
+    /// The same points tracked into the second frame.
+    pub b: Vec<[f64; 2]>,
+    /// Corners found in the first frame (before tracking).
+    pub corners: usize,
+}
+
+/// Matches of two frames as the motion-stereo branch makes them: goodFeaturesToTrack corners
+/// of `a`, tracked into `b`, and, with `fb_max_px`, tracked back into `a`: a match is kept
+/// where both tracks succeed and the backward track returns within `fb_max_px` of its corner
+/// (the forward-backward check, a documented addition to the paper's steps; 0.5 px in the
+/// CLI). Three submissions (the corner list and the forward tracks are needed on the host).
+pub fn matches(
+    ctx: &Context,
+    a: &Image<u8>,
+    b: &Image<u8>,
+    corner: &CornerParams,
+    sel: &SelectParams,
+    p: &FlowParams,
+    fb_max_px: Option<f32>,
+) -> Result<Matches> {
+    if let Some(m) = fb_max_px {
+        if !(m.is_finite() && m > 0.0) {
+            return Err(crate::Error::invalid(
+                "fb_max_px",
+                format!("{m} is not a positive distance"),
+            ));
+        }
+    }
+    cpu::check_frames(a.dimensions(), b.dimensions(), p.win)?;
+    let c = good_features(ctx, a, corner, sel)?;
+    let pts: Vec<[f32; 2]> = c.iter().map(|c| [c.x as f32, c.y as f32]).collect();
+    let fwd = track(ctx, a, b, &pts, p)?.tracks;
+    let back = match fb_max_px {
+        Some(_) => {
+            let ends: Vec<[f32; 2]> = fwd.iter().map(|t| [t.x2, t.y2]).collect();
+            Some(track(ctx, b, a, &ends, p)?.tracks)
+        }
+        None => None,
+    };
+    let mut out = Matches {
+        corners: c.len(),
+        ..Matches::default()
+    };
+    for (i, f) in fwd.iter().enumerate() {
+        let ok = f.status
+            && match (&back, fb_max_px) {
+                (Some(bk), Some(m)) => bk[i].status && (bk[i].x2 - f.x).hypot(bk[i].y2 - f.y) <= m,
+                _ => true,
+            };
+        if ok {
+            out.a.push([f.x as f64, f.y as f64]);
+            out.b.push([f.x2 as f64, f.y2 as f64]);
+        }
+    }
+    Ok(out)
 }

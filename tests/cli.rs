@@ -327,3 +327,111 @@ fn lanes_detect_warns_of_a_rendered_departure() {
     assert!(err.contains("--indicator"), "{err}");
     std::fs::remove_dir_all(dir).ok();
 }
+
+fn fixture(name: &str) -> String {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/motion")
+        .join(name)
+        .to_str()
+        .unwrap()
+        .to_string()
+}
+
+#[test]
+fn corners_and_flow_print_what_the_library_computes() {
+    let (a, b) = (fixture("venus_a.png"), fixture("venus_b.png"));
+    let dir = scratch("motion");
+    let cj = ok(&["corners", &a, "--json", "--backend", "cpu"]);
+    let corners: serde_json::Value = serde_json::from_str(&cj).unwrap();
+    let img = Image::<u8>::open(&a).unwrap();
+    let want = cpu::corners::good_features(
+        &img,
+        &cpu::corners::CornerParams::default(),
+        &cpu::corners::SelectParams::default(),
+    )
+    .unwrap();
+    let list = corners.as_array().unwrap();
+    assert_eq!(list.len(), want.len());
+    for (g, w) in list.iter().zip(&want) {
+        assert_eq!(g["x"], w.x);
+        assert_eq!(g["y"], w.y);
+        assert_eq!(g["score"], w.score);
+    }
+    // The corners' JSON is a points file for `vv flow`: one entry per point, in order.
+    let pts = dir.join("pts.json");
+    std::fs::write(&pts, &cj).unwrap();
+    let fj = ok(&[
+        "flow",
+        &a,
+        &b,
+        "--points",
+        pts.to_str().unwrap(),
+        "--json",
+        "--backend",
+        "cpu",
+    ]);
+    let tracks: serde_json::Value = serde_json::from_str(&fj).unwrap();
+    let tracks = tracks.as_array().unwrap();
+    assert_eq!(tracks.len(), want.len());
+    let tracked = tracks.iter().filter(|t| t["status"] == true).count();
+    assert!(
+        tracked * 10 >= want.len() * 9,
+        "{tracked} of {}",
+        want.len()
+    );
+    for (t, w) in tracks.iter().zip(&want) {
+        assert_eq!(t["x"].as_f64().unwrap(), w.x as f64);
+        assert!(t.get("x2").is_some() && t.get("y2").is_some() && t.get("error").is_some());
+    }
+    let fund = ok(&["fundamental", &a, &b, "--json", "--backend", "cpu"]);
+    let f: serde_json::Value = serde_json::from_str(&fund).unwrap();
+    assert_eq!(f["F"].as_array().unwrap().len(), 3);
+    assert!(f["inliers"].as_u64().unwrap() * 10 >= f["points"].as_u64().unwrap() * 9);
+    let (l, r) = (dir.join("l.png"), dir.join("r.png"));
+    let rect = ok(&[
+        "rectify",
+        &a,
+        &b,
+        "-o",
+        l.to_str().unwrap(),
+        r.to_str().unwrap(),
+        "--json",
+        "--backend",
+        "cpu",
+    ]);
+    let rj: serde_json::Value = serde_json::from_str(&rect).unwrap();
+    assert!(rj["vertical_disparity_median_px"].as_f64().unwrap() <= 0.5);
+    assert_eq!(
+        Image::<u8>::open(&l).unwrap().dimensions(),
+        img.dimensions()
+    );
+}
+
+#[test]
+fn motion_commands_name_bad_input() {
+    let (a, t) = (fixture("venus_a.png"), fixture("tsukuba_b.png"));
+    let dir = scratch("motion-bad");
+    let bad = dir.join("bad.json");
+    std::fs::write(&bad, r#"[{"x": 3, "y": null}]"#).unwrap();
+    for (args, arg) in [
+        (vec!["flow", &a, &t], "next"),
+        (
+            vec!["flow", &a, &a, "--points", bad.to_str().unwrap()],
+            "points",
+        ),
+        (vec!["corners", &a, "--block", "9"], "block"),
+        (vec!["corners", &a, "--quality", "0"], "quality"),
+    ] {
+        let mut v = args.clone();
+        v.extend(["--backend", "cpu"]);
+        let out = vv(&v);
+        assert!(!out.status.success(), "{v:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(&format!("`{arg}`")), "{v:?}: {err}");
+    }
+    // A flat pair: no corners, so no fundamental matrix (a clear error, not a wrong F).
+    let flat = save(&Image::filled(64, 48, 90u8).unwrap(), &dir, "flat.png");
+    let out = vv(&["fundamental", &flat, &flat, "--backend", "cpu"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("at least 8"));
+}

@@ -9,12 +9,12 @@ use common::*;
 use glam::{DMat3, DQuat, DVec3};
 use rand::Rng;
 use rand_pcg::Pcg64;
-use vehicle_vision::corners::{good_features, CornerParams, SelectParams};
+use vehicle_vision::corners::{CornerParams, SelectParams};
 use vehicle_vision::epipolar::{
     eight_point, epipolar_error, ransac, rectify_uncalibrated, seven_point, vertical_disparities,
     RansacParams,
 };
-use vehicle_vision::flow::{track, FlowParams};
+use vehicle_vision::flow::FlowParams;
 use vehicle_vision::{Context, Error, Image};
 
 /// A random pair of cameras (f = 500 to 900 px, 640x480) and `n` points in front of both:
@@ -216,23 +216,19 @@ fn bad_input_is_named() {
     assert!(rectify_uncalibrated(&a8, &a8, &DMat3::ZERO, (640, 480), 5.0).is_err());
 }
 
-/// Corners of the left frame tracked into the right and back: the pairs whose backward
-/// track returns within 0.5 px (forward-backward check).
+/// Corners of the left frame tracked into the right and back (0.5 px check).
 fn matches(ctx: &Context, l: &Image<u8>, r: &Image<u8>) -> (Vec<[f64; 2]>, Vec<[f64; 2]>) {
-    let c = good_features(ctx, l, &CornerParams::default(), &SelectParams::default()).unwrap();
-    let pts: Vec<[f32; 2]> = c.iter().map(|c| [c.x as f32, c.y as f32]).collect();
-    let fwd = track(ctx, l, r, &pts, &FlowParams::default())
-        .unwrap()
-        .tracks;
-    let ends: Vec<[f32; 2]> = fwd.iter().map(|t| [t.x2, t.y2]).collect();
-    let back = track(ctx, r, l, &ends, &FlowParams::default())
-        .unwrap()
-        .tracks;
-    fwd.iter()
-        .zip(&back)
-        .filter(|(f, b)| f.status && b.status && (b.x2 - f.x).hypot(b.y2 - f.y) <= 0.5)
-        .map(|(f, _)| ([f.x as f64, f.y as f64], [f.x2 as f64, f.y2 as f64]))
-        .unzip()
+    let m = vehicle_vision::flow::matches(
+        ctx,
+        l,
+        r,
+        &CornerParams::default(),
+        &SelectParams::default(),
+        &FlowParams::default(),
+        Some(0.5),
+    )
+    .unwrap();
+    (m.a, m.b)
 }
 
 fn median(mut v: Vec<f64>) -> f64 {

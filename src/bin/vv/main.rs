@@ -13,6 +13,7 @@ mod lanes;
 mod lanes_eval;
 mod matching;
 mod morph;
+mod motion;
 mod pisala;
 mod pisala_eval;
 mod remap;
@@ -99,6 +100,21 @@ enum Cmd {
     /// Template matching (cv2.matchTemplate's six methods; exact integer sums, Q15 scores).
     Match(matching::MatchArgs),
 
+    /// Shi-Tomasi (or Harris) corners as cv2.goodFeaturesToTrack selects them.
+    Corners(motion::CornersArgs),
+
+    /// Pyramidal Lucas-Kanade tracking of points (or of the first frame's corners) from one
+    /// frame into the next, as cv2.calcOpticalFlowPyrLK.
+    Flow(motion::FlowArgs),
+
+    /// The fundamental matrix of two frames: corners, flow (forward-backward checked),
+    /// RANSAC.
+    Fundamental(motion::FundamentalArgs),
+
+    /// Hartley's uncalibrated rectification of two frames (as stereoRectifyUncalibrated):
+    /// writes both frames warped so that matching points share a row.
+    Rectify(motion::RectifyArgs),
+
     /// IVVI traffic signs: detect and classify in frames, evaluate on labelled scenes
     /// (GTSDB), build a database from labelled scenes.
     Signs {
@@ -165,6 +181,10 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Distance(a) => a.run(),
         Cmd::Stereo(a) => a.run(),
         Cmd::Match(a) => a.run(),
+        Cmd::Corners(a) => a.run(),
+        Cmd::Flow(a) => a.run(),
+        Cmd::Fundamental(a) => a.run(),
+        Cmd::Rectify(a) => a.run(),
         Cmd::Signs { cmd } => cmd.run(),
         Cmd::Vehicles { cmd } => cmd.run(),
         Cmd::Lanes { cmd } => cmd.run(),
