@@ -7,7 +7,7 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use std::time::Duration;
 use vehicle_vision::corners::{good_features, CornerParams, Measure, SelectParams};
-use vehicle_vision::Image;
+use vehicle_vision::{Backend, Context, Image};
 
 mod common;
 
@@ -20,7 +20,11 @@ fn frame() -> Image<u8> {
 }
 
 fn corners(c: &mut Criterion) {
-    let ctxs = common::contexts();
+    let mut ctxs = common::contexts();
+    ctxs.push((
+        "cpu-ref 1 thread".into(),
+        Context::with_threads(Backend::Cpu, 1).expect("one thread"),
+    ));
     let img = frame();
     let size = format!("{}x{}", img.width(), img.height());
     for (name, measure) in [

@@ -7,8 +7,9 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use std::time::Duration;
+use vehicle_vision::epipolar::{ransac, RansacParams};
 use vehicle_vision::flow::{track, FlowParams};
-use vehicle_vision::Image;
+use vehicle_vision::{Backend, Context, Image};
 
 mod common;
 
@@ -36,8 +37,44 @@ pub fn grid(n: usize, w: u32, h: u32) -> Vec<[f32; 2]> {
         .collect()
 }
 
+/// `n` matches of a two-camera scene (f = 700 px, 0.8 m baseline, depths 3 to 15 m),
+/// noise 0.5 px, 30% of them random: the recipe `scripts/opencv_bench.py` times OpenCV on.
+pub fn two_view(n: usize) -> (Vec<[f64; 2]>, Vec<[f64; 2]>) {
+    use glam::{DQuat, DVec3};
+    let mut s = 0x2545_f491_4f6c_dd1du64;
+    let mut u = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let rot = DQuat::from_scaled_axis(DVec3::new(0.03, -0.05, 0.02));
+    let t = DVec3::new(0.8, 0.1, 0.1);
+    let k = |p: DVec3| [320.0 + 700.0 * p.x / p.z, 240.0 + 700.0 * p.y / p.z];
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    for i in 0..n {
+        let p = DVec3::new(8.0 * u() - 4.0, 6.0 * u() - 3.0, 3.0 + 12.0 * u());
+        let mut pa = k(p);
+        let mut pb = k(rot * p + t);
+        for v in pa.iter_mut().chain(pb.iter_mut()) {
+            // A triangular approximation of Gaussian noise, sigma 0.5 px.
+            *v += (u() + u() + u() - 1.5) * 0.5 * 2.0;
+        }
+        if i < n * 3 / 10 {
+            pb = [640.0 * u(), 480.0 * u()];
+        }
+        a.push(pa);
+        b.push(pb);
+    }
+    (a, b)
+}
+
 fn flow(c: &mut Criterion) {
-    let ctxs = common::contexts();
+    let mut ctxs = common::contexts();
+    ctxs.push((
+        "cpu-ref 1 thread".into(),
+        Context::with_threads(Backend::Cpu, 1).expect("one thread"),
+    ));
     let (a, b) = (frame("chess01_a.png"), frame("chess01_b.png"));
     let size = format!("{}x{}", a.width(), a.height());
     for n in [500usize, 2000] {
@@ -54,6 +91,15 @@ fn flow(c: &mut Criterion) {
         }
         g.finish();
     }
+    let (ma, mb) = two_view(500);
+    let mut g = c.benchmark_group("flow/RANSAC F, 500 matches (30% outliers)");
+    g.sample_size(10);
+    g.warm_up_time(Duration::from_millis(300));
+    g.measurement_time(Duration::from_millis(1500));
+    g.bench_function(BenchmarkId::new("host", "500"), |bch| {
+        bch.iter(|| ransac(&ma, &mb, &RansacParams::default()).unwrap())
+    });
+    g.finish();
 }
 
 criterion_group!(benches, flow);

@@ -182,17 +182,14 @@ pub struct Corner {
 /// `ceil(sqrt(d))`, exactly, for `d < 2^60` (a float estimate corrected in integers).
 #[inline]
 pub fn ceil_sqrt(d: u64) -> u64 {
-    let mut s = (d as f64).sqrt() as u64;
-    while s * s > d {
-        s -= 1;
-    }
-    while (s + 1) * (s + 1) <= d {
-        s += 1;
-    }
-    if s * s < d {
-        s + 1
+    // The correctly rounded f64 root is within one of the true root for d < 2^60.
+    let t = (d as f64).sqrt().ceil() as u64;
+    if t * t < d {
+        t + 1
+    } else if t > 0 && (t - 1) * (t - 1) >= d {
+        t - 1
     } else {
-        s
+        t
     }
 }
 
@@ -236,47 +233,95 @@ pub fn response_from_gradients(
     p.validate()?;
     let (w, h) = (dx.width() as usize, dx.height() as usize);
     let (gx, gy) = (dx.as_slice(), dy.as_slice());
-    if let Some(v) = gx.iter().chain(gy).find(|v| v.unsigned_abs() > 1020) {
+    let big = gx
+        .iter()
+        .chain(gy)
+        .map(|v| v.unsigned_abs())
+        .max()
+        .unwrap_or(0);
+    if big > 1020 {
         return Err(Error::invalid(
             "dx",
-            format!("gradient {v} exceeds 1020 (not a 3x3 Sobel of 8-bit pixels)"),
+            format!("gradient magnitude {big} exceeds 1020 (not a 3x3 Sobel of 8-bit pixels)"),
         ));
     }
     let anchor = (p.block / 2) as i64;
     let offs: Vec<i64> = (0..p.block as i64).map(|k| k - anchor).collect();
-    let xs: Vec<Vec<usize>> = (0..w as i64)
-        .map(|x| {
-            offs.iter()
-                .map(|&o| Border::Reflect101.index(x + o, w))
-                .collect()
-        })
-        .collect();
-    let mut out = Image::<u32>::new(w as u32, h as u32)?;
-    let cost = (p.block * p.block) as usize * 3;
-    par::row_bands_costing(out.as_mut_slice(), w, cost, |y0, band| {
-        // Per row of the window: the products summed across the window's columns.
-        let mut rows_a = vec![0i32; w];
-        let mut rows_b = vec![0i32; w];
-        let mut rows_c = vec![0i32; w];
-        for (r, row) in band.chunks_exact_mut(w).enumerate() {
-            let y = (y0 + r) as i64;
-            rows_a.fill(0);
-            rows_b.fill(0);
-            rows_c.fill(0);
-            for &o in &offs {
-                let yy = Border::Reflect101.index(y + o, h) * w;
-                let (rx, ry) = (&gx[yy..yy + w], &gy[yy..yy + w]);
-                for x in 0..w {
-                    for &xx in &xs[x] {
-                        let (u, v) = (rx[xx] as i32, ry[xx] as i32);
-                        rows_a[x] += u * u;
-                        rows_b[x] += u * v;
-                        rows_c[x] += v * v;
+    // Horizontal window sums of the three products, every row, as three planes (reflect-101
+    // columns; the interior as plain slices, which vectorise).
+    let blk = p.block as usize;
+    let lo = anchor as usize;
+    let hi = blk - 1 - lo;
+    let mut hs = vec![0i32; 3 * w * h];
+    par::row_bands_costing(&mut hs, 3 * w, 3 * blk, |y0, band| {
+        let mut prod = vec![0i32; 3 * w];
+        for (r, out) in band.chunks_exact_mut(3 * w).enumerate() {
+            let y = y0 + r;
+            let (rx, ry) = (&gx[y * w..][..w], &gy[y * w..][..w]);
+            let (pa, rest) = prod.split_at_mut(w);
+            let (pb, pc) = rest.split_at_mut(w);
+            for x in 0..w {
+                let (u, v) = (rx[x] as i32, ry[x] as i32);
+                pa[x] = u * u;
+                pb[x] = u * v;
+                pc[x] = v * v;
+            }
+            for k in 0..3 {
+                let src = &prod[k * w..(k + 1) * w];
+                let dst = &mut out[k * w..(k + 1) * w];
+                // The interior: the block's shifted rows added as whole slices.
+                if w >= blk {
+                    let n = w - blk + 1;
+                    let inner = &mut dst[lo..lo + n];
+                    inner.copy_from_slice(&src[..n]);
+                    for j in 1..blk {
+                        for (d, s) in inner.iter_mut().zip(&src[j..j + n]) {
+                            *d += s;
+                        }
                     }
                 }
+                let right = w.saturating_sub(hi).max(lo.min(w));
+                for x in (0..lo.min(w)).chain(right..w) {
+                    dst[x] = offs
+                        .iter()
+                        .map(|&o| src[Border::Reflect101.index(x as i64 + o, w)])
+                        .sum();
+                }
             }
-            for (x, o) in row.iter_mut().enumerate() {
-                *o = response_of(rows_a[x], rows_b[x], rows_c[x], p.measure);
+        }
+    });
+    // Blocks up to 5 keep (A - C)^2 + 4 B^2 below 2^53: the minimum eigenvalue is exact in
+    // f64 (integers, a correctly rounded square root, an exact check), which vectorises.
+    let fast = p.measure == Measure::MinEigen && p.block <= 5;
+    let mut out = Image::<u32>::new(w as u32, h as u32)?;
+    par::row_bands_costing(out.as_mut_slice(), w, 3 * blk + 8, |y0, band| {
+        let mut acc = vec![0i32; 3 * w];
+        for (r, row) in band.chunks_exact_mut(w).enumerate() {
+            let y = (y0 + r) as i64;
+            acc.fill(0);
+            for &o in &offs {
+                let yy = Border::Reflect101.index(y + o, h) * 3 * w;
+                for (a, q) in acc.iter_mut().zip(&hs[yy..yy + 3 * w]) {
+                    *a += q;
+                }
+            }
+            let (sa, rest) = acc.split_at(w);
+            let (sb, sc) = rest.split_at(w);
+            if fast {
+                for (x, o) in row.iter_mut().enumerate() {
+                    let (a, b, c) = (sa[x] as f64, sb[x] as f64, sc[x] as f64);
+                    let d = (a - c) * (a - c) + 4.0 * b * b;
+                    // floor(sqrt(d)) from the truncated root (within one), then ceil.
+                    let mut t = d.sqrt() as i64 as f64;
+                    t += ((t + 1.0) * (t + 1.0) <= d) as u8 as f64;
+                    t -= (t * t > d) as u8 as f64;
+                    t += (t * t < d) as u8 as f64;
+                    *o = (a + c - t).max(0.0) as u32;
+                }
+            } else {
+                for x in 0..w {
+                    row[x] = response_of(sa[x], sb[x], sc[x], p.measure);
+                }
             }
         }
     });
@@ -296,6 +341,8 @@ pub fn candidates(resp: &Image<u32>, quality_q16: u32) -> (u32, Vec<Corner>) {
     let (w, h) = (resp.width() as usize, resp.height() as usize);
     let s = resp.as_slice();
     let max = s.iter().copied().max().unwrap_or(0);
+    // c * 65536 > max * q  <=>  c > floor(max * q / 65536), in integers.
+    let thr = ((max as u64 * quality_q16 as u64) >> 16) as u32;
     let mut out = Vec::new();
     if w < 3 || h < 3 {
         return (max, out);
@@ -303,14 +350,25 @@ pub fn candidates(resp: &Image<u32>, quality_q16: u32) -> (u32, Vec<Corner>) {
     let rows: Vec<usize> = (1..h - 1).collect();
     let per_row = par::map_items(&rows, 16, |&y| {
         let mut v = Vec::new();
+        let (up, mid, down) = (
+            &s[(y - 1) * w..y * w],
+            &s[y * w..(y + 1) * w],
+            &s[(y + 1) * w..(y + 2) * w],
+        );
         for x in 1..w - 1 {
-            let c = s[y * w + x];
-            if c == 0 || !above_quality(c, max, quality_q16) {
+            let c = mid[x];
+            if c == 0 || c <= thr {
                 continue;
             }
-            let ok = (y - 1..=y + 1)
-                .all(|yy| s[yy * w + x - 1..=yy * w + x + 1].iter().all(|&n| n <= c));
-            if ok {
+            let n = up[x - 1]
+                .max(up[x])
+                .max(up[x + 1])
+                .max(mid[x - 1])
+                .max(mid[x + 1])
+                .max(down[x - 1])
+                .max(down[x])
+                .max(down[x + 1]);
+            if n <= c {
                 v.push(Corner {
                     x: x as u32,
                     y: y as u32,
@@ -401,6 +459,20 @@ mod tests {
             let (af, bf, cf) = (a as f64, b as f64, c as f64);
             let l = (af + cf) - ((af - cf).powi(2) + 4.0 * bf * bf).sqrt();
             assert_eq!(response_of(a, b, c, Measure::MinEigen), l.floor() as u32);
+        }
+    }
+
+    #[test]
+    fn ceil_sqrt_is_exact() {
+        let mut v: Vec<u64> = (0..5000).collect();
+        for k in [1u64 << 26, (1 << 27) - 3, 94_906_265, (1 << 30) + 7] {
+            for d in [-1i64, 0, 1] {
+                v.push((k * k) as u64 + d as u64);
+            }
+        }
+        for d in v {
+            let s = ceil_sqrt(d);
+            assert!(s * s >= d && (s == 0 || (s - 1) * (s - 1) < d), "{d}: {s}");
         }
     }
 

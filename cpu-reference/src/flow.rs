@@ -393,6 +393,7 @@ fn outside(ix: i32, iy: i32, win: u32, w: usize, h: usize) -> bool {
 }
 
 /// Samples the second frame's window at top-left `tl` into `out` (1/32 grey levels).
+#[inline(always)]
 fn sample_next(next: &Image<u8>, tl: [i32; 2], win: usize, out: &mut [i32]) {
     let (w, h) = (next.width() as usize, next.height() as usize);
     let (ix, iy) = (tl[0] >> FRAC_BITS, tl[1] >> FRAC_BITS);
@@ -404,11 +405,9 @@ fn sample_next(next: &Image<u8>, tl: [i32; 2], win: usize, out: &mut [i32]) {
         if inside {
             let r0 = &s[(iy as usize + yy) * w + ix as usize..][..win + 1];
             let r1 = &s[(iy as usize + yy + 1) * w + ix as usize..][..win + 1];
-            for (x, o) in row.iter_mut().enumerate() {
-                let v = wt[0] * r0[x] as i32
-                    + wt[1] * r0[x + 1] as i32
-                    + wt[2] * r1[x] as i32
-                    + wt[3] * r1[x + 1] as i32;
+            let taps = r0.iter().zip(&r0[1..]).zip(r1.iter().zip(&r1[1..]));
+            for (o, ((&a, &b), (&c, &d))) in row.iter_mut().zip(taps) {
+                let v = wt[0] * a as i32 + wt[1] * b as i32 + wt[2] * c as i32 + wt[3] * d as i32;
                 *o = (v + (1 << 8)) >> 9;
             }
         } else {
@@ -420,7 +419,25 @@ fn sample_next(next: &Image<u8>, tl: [i32; 2], win: usize, out: &mut [i32]) {
 }
 
 /// Tracks one point through the levels (`levels[0]` is the finest); `prev` in 1/16384 px.
+/// Integer arithmetic only, so the AVX2 build (chosen at run time where present) gives the
+/// same result.
 pub fn track_point(levels: &[Level<'_>], prev: [i32; 2], c: &FlowConsts) -> RawTrack {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 is present, checked just above.
+        return unsafe { track_point_avx2(levels, prev, c) };
+    }
+    track_point_impl(levels, prev, c)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn track_point_avx2(levels: &[Level<'_>], prev: [i32; 2], c: &FlowConsts) -> RawTrack {
+    track_point_impl(levels, prev, c)
+}
+
+#[inline(always)]
+fn track_point_impl(levels: &[Level<'_>], prev: [i32; 2], c: &FlowConsts) -> RawTrack {
     let win = c.win as usize;
     let area = win * win;
     let mut ipatch = vec![0i32; area];
@@ -447,20 +464,56 @@ pub fn track_point(levels: &[Level<'_>], prev: [i32; 2], c: &FlowConsts) -> RawT
         let wt = weights(tl[0] & (ONE - 1), tl[1] & (ONE - 1));
         let (mut a11, mut a12, mut a22) = (0i64, 0i64, 0i64);
         let (ps, xs, ys) = (lv.prev.as_slice(), lv.dx.as_slice(), lv.dy.as_slice());
+        // Windows (and their one extra column and row) inside the level read plain slices.
+        let inside = ix >= 0 && iy >= 0 && ix as usize + win < w && iy as usize + win < h;
         for yy in 0..win {
             let (sy, row) = (iy + yy as i32, yy * win);
             let (mut r11, mut r12, mut r22) = (0i32, 0i32, 0i32);
-            for xx in 0..win {
-                let sx = ix + xx as i32;
-                let iv = bilinear_u8(ps, w, h, sx, sy, &wt);
-                let gx = bilinear_i16(xs, w, h, sx, sy, &wt);
-                let gy = bilinear_i16(ys, w, h, sx, sy, &wt);
-                ipatch[row + xx] = iv;
-                dxp[row + xx] = gx;
-                dyp[row + xx] = gy;
-                r11 += gx * gx;
-                r12 += gx * gy;
-                r22 += gy * gy;
+            if inside {
+                let o0 = sy as usize * w + ix as usize;
+                let o1 = o0 + w;
+                let (p0, p1) = (&ps[o0..o0 + win + 1], &ps[o1..o1 + win + 1]);
+                let (x0, x1) = (&xs[o0..o0 + win + 1], &xs[o1..o1 + win + 1]);
+                let (y0, y1) = (&ys[o0..o0 + win + 1], &ys[o1..o1 + win + 1]);
+                let (ir, xr, yr) = (
+                    &mut ipatch[row..row + win],
+                    &mut dxp[row..row + win],
+                    &mut dyp[row..row + win],
+                );
+                let pix = p0.iter().zip(&p0[1..]).zip(p1.iter().zip(&p1[1..]));
+                for (o, ((&a, &b), (&c, &d))) in ir.iter_mut().zip(pix) {
+                    let v =
+                        wt[0] * a as i32 + wt[1] * b as i32 + wt[2] * c as i32 + wt[3] * d as i32;
+                    *o = (v + (1 << 8)) >> 9;
+                }
+                for (out, (r0, r1)) in [(&mut *xr, (x0, x1)), (&mut *yr, (y0, y1))] {
+                    let taps = r0.iter().zip(&r0[1..]).zip(r1.iter().zip(&r1[1..]));
+                    for (o, ((&a, &b), (&c, &d))) in out.iter_mut().zip(taps) {
+                        let v = wt[0] * a as i32
+                            + wt[1] * b as i32
+                            + wt[2] * c as i32
+                            + wt[3] * d as i32;
+                        *o = (v + (1 << 13)) >> 14;
+                    }
+                }
+                for (&gx, &gy) in xr.iter().zip(yr.iter()) {
+                    r11 += gx * gx;
+                    r12 += gx * gy;
+                    r22 += gy * gy;
+                }
+            } else {
+                for xx in 0..win {
+                    let sx = ix + xx as i32;
+                    let iv = bilinear_u8(ps, w, h, sx, sy, &wt);
+                    let gx = bilinear_i16(xs, w, h, sx, sy, &wt);
+                    let gy = bilinear_i16(ys, w, h, sx, sy, &wt);
+                    ipatch[row + xx] = iv;
+                    dxp[row + xx] = gx;
+                    dyp[row + xx] = gy;
+                    r11 += gx * gx;
+                    r12 += gx * gy;
+                    r22 += gy * gy;
+                }
             }
             a11 += r11 as i64;
             a12 += r12 as i64;
@@ -490,13 +543,17 @@ pub fn track_point(levels: &[Level<'_>], prev: [i32; 2], c: &FlowConsts) -> RawT
             }
             sample_next(lv.next, n, win, &mut jpatch);
             let (mut b1, mut b2) = (0i64, 0i64);
-            for yy in 0..win {
-                let row = yy * win;
+            // Row sums stay within i32 (|d Ix| < 2^25, at most 63 a row).
+            let rows = jpatch
+                .chunks_exact(win)
+                .zip(ipatch.chunks_exact(win))
+                .zip(dxp.chunks_exact(win).zip(dyp.chunks_exact(win)));
+            for ((jr, ir), (xr, yr)) in rows {
                 let (mut r1, mut r2) = (0i32, 0i32);
-                for xx in row..row + win {
-                    let d = jpatch[xx] - ipatch[xx];
-                    r1 += d * dxp[xx];
-                    r2 += d * dyp[xx];
+                for ((&j, &i), (&gx, &gy)) in jr.iter().zip(ir).zip(xr.iter().zip(yr)) {
+                    let d = j - i;
+                    r1 += d * gx;
+                    r2 += d * gy;
                 }
                 b1 += r1 as i64;
                 b2 += r2 as i64;
