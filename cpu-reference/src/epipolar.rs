@@ -541,7 +541,8 @@ fn transfer_error(hm: &DMat3, a: [f64; 2], b: [f64; 2]) -> f64 {
 }
 
 /// Whether one homography explains at least 95% of the given matches within `t2` px^2:
-/// RANSAC over 4-point samples (seeded).
+/// RANSAC over 4-point samples (seeded). If one does, a sample is all within it with
+/// probability at least 0.95^4 = 0.81, so 24 samples miss it with probability below 1e-17.
 fn planar(a: &[[f64; 2]], b: &[[f64; 2]], t2: f64, seed: u64) -> bool {
     let n = a.len();
     if n < 8 {
@@ -549,7 +550,7 @@ fn planar(a: &[[f64; 2]], b: &[[f64; 2]], t2: f64, seed: u64) -> bool {
     }
     let mut rng = Pcg64::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15);
     let need = (0.95 * n as f64).ceil() as usize;
-    for _ in 0..300 {
+    for _ in 0..24 {
         let idx = sample(&mut rng, n, 4);
         let sa: Vec<[f64; 2]> = idx.iter().map(|&i| a[i]).collect();
         let sb: Vec<[f64; 2]> = idx.iter().map(|&i| b[i]).collect();
