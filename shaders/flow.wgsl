@@ -1,6 +1,7 @@
 // Pyramidal Lucas-Kanade in integers: the Scharr derivatives of a level, the first frame's
-// window of every point (a dispatch a level), and the iterations of every point (one
-// invocation a point). The GPU side of src/flow.rs, mirrored by cpu-reference/src/flow.rs:
+// window of every point (a dispatch a level), and the iterations of every point: a workgroup
+// a point (track_group: its 64 invocations share the window's pixels, lane 0 adds their
+// exact integer partials), or one invocation a point (track_lanes). Both give the same bits. The GPU side of src/flow.rs, mirrored by cpu-reference/src/flow.rs:
 // positions in 1/16384 px, 64-bit sums as (lo, hi) pairs of u32 in two's complement, the
 // 2x2 solve by exact integer long division. Results equal the CPU reference bit for bit.
 
@@ -18,7 +19,7 @@ struct Params {
     eps2: u32,       // round(eps * 16384)^2
     min_eig_lo: u32, // the minimum-eigenvalue threshold T (u64)
     min_eig_hi: u32,
-    j0: u32,         // the iterations this dispatch runs: j0 .. j1
+    j0: u32,         // the iterations a track_lanes dispatch runs: j0 .. j1
     j1: u32,
     _p0: u32,
 }
@@ -31,9 +32,9 @@ struct Params {
 @group(0) @binding(4) var<storage, read> pts: array<i32>;
 // Per point and window pixel: (I | Ix << 16, Iy).
 @group(0) @binding(5) var<storage, read_write> patches: array<u32>;
-// Per point (12 words): (x, y) in 1/16384 px at the last level done, status, error sum, then
-// between the dispatches of one level: the window's top-left (x, y), the previous step
-// (x, y), and 1 while the point is still iterating.
+// Per point (12 words): (x, y) in 1/16384 px at the last level done, status, error sum;
+// track_lanes keeps between its dispatches of one level the window's top-left (x, y), the
+// previous step (x, y), and 1 while the point is still iterating.
 @group(0) @binding(6) var<storage, read_write> state: array<u32>;
 @group(0) @binding(7) var<storage, read_write> out_dx: array<u32>;
 @group(0) @binding(8) var<storage, read_write> out_dy: array<u32>;
@@ -140,6 +141,10 @@ fn sar64(a: vec2<u32>, s: u32) -> vec2<u32> {
         return vec2<u32>(bitcast<u32>(hi >> (s - 32u)), bitcast<u32>(hi >> 31u));
     }
     return vec2<u32>((a.x >> s) | (a.y << (32u - s)), bitcast<u32>(hi >> s));
+}
+
+fn shl16(a: vec2<u32>) -> vec2<u32> {
+    return vec2<u32>(a.x << 16u, (a.y << 16u) | (a.x >> 16u));
 }
 
 fn bitlen64(a: vec2<u32>) -> u32 {
@@ -284,6 +289,178 @@ fn textured(a11: vec2<u32>, a12: vec2<u32>, a22: vec2<u32>) -> bool {
     return !lt64(mul32(b11 - tt.x, b22 - tt.x), mul32(uabs(b12), uabs(b12)));
 }
 
+// ---- the tracker: a workgroup a point ----
+
+const LANES: u32 = 64u;
+
+// Exact workgroup sums of i32 partials: every lane writes its partial of a slot, and lane 0
+// adds the 64 of them into an i64 (`total`) after a barrier. Slots: 0-2 A11 A12 A22, 3-4 b1
+// b2, 5 the error.
+var<workgroup> part: array<array<i32, 64>, 6>;
+var<workgroup> s_n: vec2<i32>;
+var<workgroup> s_run: u32;
+
+fn total(k: u32) -> vec2<u32> {
+    var t = vec2<u32>(0u, 0u);
+    for (var m = 0u; m < LANES; m = m + 1u) {
+        t = add64(t, i64_of(part[k][m]));
+    }
+    return t;
+}
+
+// The large-window kernel, one workgroup a point (for hardware GPUs): this level's iterations (img = the second frame at this level).
+// Lane 0 decides (the solve, the stops, the state); the others read its decisions through
+// workgroupUniformLoad, so every barrier is in uniform control flow.
+@compute @workgroup_size(64, 1, 1)
+fn track_group(
+    @builtin(workgroup_id) wg: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) l: u32,
+) {
+    let i = wg.x + wg.y * nwg.x;
+    if (i >= P.npts) {
+        return;
+    }
+    let st = 12u * i;
+    let area = P.win * P.win;
+    let base = i * area;
+    let tl = prev_tl(i);
+    // The window sums of this lane's pixels (pixel k = l, l + 64, ...).
+    var r11 = 0i;
+    var r12 = 0i;
+    var r22 = 0i;
+    for (var k = l; k < area; k = k + LANES) {
+        let ux = patch_dx(patches[2u * (base + k)]);
+        let uy = bitcast<i32>(patches[2u * (base + k) + 1u]);
+        r11 = r11 + ux * ux;
+        r12 = r12 + ux * uy;
+        r22 = r22 + uy * uy;
+    }
+    part[0][l] = r11;
+    part[1][l] = r12;
+    part[2][l] = r22;
+    workgroupBarrier();
+    // Lane 0's bookkeeping (meaningful in lane 0 only).
+    var status = 0u;
+    var center = vec2<i32>(0, 0);
+    var live = false;
+    var prev_d = vec2<i32>(0, 0);
+    var a11 = vec2<u32>(0u, 0u);
+    var a12 = vec2<u32>(0u, 0u);
+    var a22 = vec2<u32>(0u, 0u);
+    if (l == 0u) {
+        status = state[st + 2u];
+        if (P.level == P.top) {
+            center = vec2<i32>(pts[2u * i] >> P.level, pts[2u * i + 1u] >> P.level);
+        } else {
+            center = vec2<i32>(bitcast<i32>(state[st]) << 1u, bitcast<i32>(state[st + 1u]) << 1u);
+        }
+        a11 = total(0u);
+        a12 = total(1u);
+        a22 = total(2u);
+        live = !outside(tl.x >> FRAC, tl.y >> FRAC) && textured(a11, a12, a22);
+        if (!live && P.level == 0u) {
+            status = 0u;
+        }
+        s_n = center - vec2<i32>(P.half, P.half);
+        s_run = select(0u, 1u, live);
+    }
+    var n = workgroupUniformLoad(&s_n);
+    var running = workgroupUniformLoad(&s_run);
+    for (var j = 0u; j < P.iters; j = j + 1u) {
+        if (running == 0u) {
+            break;
+        }
+        let nx = n.x >> FRAC;
+        let ny = n.y >> FRAC;
+        if (outside(nx, ny)) {
+            if (l == 0u && P.level == 0u) {
+                status = 0u;
+            }
+            break;
+        }
+        let w = weights(n.x & (ONE - 1), n.y & (ONE - 1));
+        var r1 = 0i;
+        var r2 = 0i;
+        for (var k = l; k < area; k = k + LANES) {
+            let w0 = patches[2u * (base + k)];
+            let d = sample_u8(nx + i32(k % P.win), ny + i32(k / P.win), w) - patch_i(w0);
+            r1 = r1 + d * patch_dx(w0);
+            r2 = r2 + d * bitcast<i32>(patches[2u * (base + k) + 1u]);
+        }
+        part[3][l] = r1;
+        part[4][l] = r2;
+        workgroupBarrier();
+        if (l == 0u) {
+            let b1 = total(3u);
+            let b2 = total(4u);
+            // The 2x2 solve on the five sums shifted below 2^30.
+            let big = max64(max64(max64(a11, a22), abs64(a12)), max64(abs64(b1), abs64(b2)));
+            let s = max(bitlen64(big), 30u) - 30u;
+            let c11 = bitcast<i32>(sar64(a11, s).x);
+            let c12 = bitcast<i32>(sar64(a12, s).x);
+            let c22 = bitcast<i32>(sar64(a22, s).x);
+            let c1 = bitcast<i32>(sar64(b1, s).x);
+            let c2 = bitcast<i32>(sar64(b2, s).x);
+            let det = sub64(muls(c11, c22), muls(c12, c12));
+            var run = 1u;
+            var m = n;
+            if (is_neg(det) || (det.x == 0u && det.y == 0u)) {
+                run = 0u;
+            } else {
+                let d = vec2<i32>(
+                    div_q14(sub64(muls(c12, c2), muls(c22, c1)), det),
+                    div_q14(sub64(muls(c12, c1), muls(c11, c2)), det),
+                );
+                m = m + d;
+                if (abs(d.x) <= ONE && abs(d.y) <= ONE && u32(d.x * d.x) + u32(d.y * d.y) <= P.eps2) {
+                    run = 0u;
+                } else if (j > 0u && abs(d.x + prev_d.x) < OSCILLATION && abs(d.y + prev_d.y) < OSCILLATION) {
+                    m = m - vec2<i32>(d.x >> 1u, d.y >> 1u);
+                    run = 0u;
+                }
+                prev_d = d;
+            }
+            s_n = m;
+            s_run = run;
+        }
+        n = workgroupUniformLoad(&s_n);
+        running = workgroupUniformLoad(&s_run);
+    }
+    // Level 0: the error of the final windows (every lane its pixels).
+    if (l == 0u) {
+        if (live) {
+            center = n + vec2<i32>(P.half, P.half);
+        }
+        // At level 0 a tracked point was live; its final window must lie inside.
+        if (P.level == 0u && status == 1u && outside(n.x >> FRAC, n.y >> FRAC)) {
+            status = 0u;
+        }
+        let go = select(0u, status, P.level == 0u);
+        s_n = center - vec2<i32>(P.half, P.half);
+        s_run = go;
+    }
+    let m = workgroupUniformLoad(&s_n);
+    var e = 0i;
+    if (workgroupUniformLoad(&s_run) == 1u) {
+        let w = weights(m.x & (ONE - 1), m.y & (ONE - 1));
+        let ix = m.x >> FRAC;
+        let iy = m.y >> FRAC;
+        for (var k = l; k < area; k = k + LANES) {
+            let j = sample_u8(ix + i32(k % P.win), iy + i32(k / P.win), w);
+            e = e + abs(j - patch_i(patches[2u * (base + k)]));
+        }
+    }
+    part[5][l] = e;
+    workgroupBarrier();
+    if (l == 0u) {
+        state[st] = bitcast<u32>(center.x);
+        state[st + 1u] = bitcast<u32>(center.y);
+        state[st + 2u] = status;
+        state[st + 3u] = total(5u).x;
+    }
+}
+
 // Sum over the window of |J - I| (level 0's error) at top-left n.
 fn error_sum(base: u32, n: vec2<i32>) -> u32 {
     let w = weights(n.x & (ONE - 1), n.y & (ONE - 1));
@@ -300,12 +477,13 @@ fn error_sum(base: u32, n: vec2<i32>) -> u32 {
     return e;
 }
 
-// One invocation a point: iterations j0 .. j1 of this level (img = the second frame at this
+// The small-window kernel, one invocation a point (fastest on CPU adapters: llvmpipe runs
+// barriers as coroutine switches): iterations j0 .. j1 of this level (img = the second frame at this
 // level). llvmpipe stops the loops nested in one outer loop of an invocation after 65535
 // iterations in all, so the host splits a level's iterations over dispatches of at most
 // 32768 / (win^2 + win) iterations each; the state carries them over.
 @compute @workgroup_size(64, 1, 1)
-fn track(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+fn track_lanes(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = linear(gid, nwg);
     if (i >= P.npts) {
         return;

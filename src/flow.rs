@@ -1,7 +1,8 @@
 //! Pyramidal Lucas-Kanade tracking on the GPU (`shaders/flow.wgsl`): both pyramids, the
 //! Scharr derivatives of every level and, a level at a time, the first frame's windows (one
-//! invocation a point and pixel) and the iterations (one invocation a point), all in one
-//! submission. Equals [`vehicle_vision_cpu::flow`] bit for bit; see there for the fixed
+//! invocation a point and pixel) and the iterations (a workgroup of 64 invocations a point,
+//! sharing the window's pixels; lane 0 adds their exact integer partial sums),
+//! all in one submission. Equals [`vehicle_vision_cpu::flow`] bit for bit; see there for the fixed
 //! point and how it follows OpenCV's `calcOpticalFlowPyrLK`.
 //!
 //! The defaults ([`FlowParams::default`]) are OpenCV's: a 21x21 window, `maxLevel` 3, 30
@@ -40,10 +41,29 @@ const PATCH: Kernel = Kernel {
     family: "flow",
     entry: "patch_values",
 };
-const TRACK: Kernel = Kernel {
+const TRACK_GROUP: Kernel = Kernel {
     family: "flow",
-    entry: "track",
+    entry: "track_group",
 };
+const TRACK_LANES: Kernel = Kernel {
+    family: "flow",
+    entry: "track_lanes",
+};
+
+/// How the GPU runs the iterations. Both give the same bits; only the speed differs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TrackKernel {
+    /// [`TrackKernel::Lanes`] on software adapters (lavapipe, llvmpipe), else
+    /// [`TrackKernel::Group`].
+    #[default]
+    Auto,
+    /// A workgroup of 64 invocations a point, sharing its window's pixels: the parallelism
+    /// a hardware GPU needs (2000 points are 128,000 invocations).
+    Group,
+    /// One invocation a point: fastest on a software adapter, where barriers are coroutine
+    /// switches (measured on lavapipe: 0.59 s against 1.02 s for 2000 points at 640x480).
+    Lanes,
+}
 
 crate::dispatch::uniform!(
     "flow",
@@ -71,8 +91,8 @@ crate::dispatch::uniform!(
 /// Words of per-point state in the shader.
 const STATE_WORDS: usize = 12;
 
-/// Iterations one `track` dispatch runs at most: llvmpipe (lavapipe, GL) stops the loops
-/// nested in one outer loop of an invocation after 65535 iterations in all, and an
+/// Iterations one `track_lanes` dispatch runs at most: llvmpipe (lavapipe, GL) stops the
+/// loops nested in one outer loop of an invocation after 65535 iterations in all, and an
 /// iteration is `win^2 + win` of them.
 fn chunk_iters(win: u32) -> u32 {
     (32768 / (win * win + win)).max(1)
@@ -177,6 +197,18 @@ impl Recorder<'_> {
         points: &[[f32; 2]],
         p: &FlowParams,
     ) -> Result<PendingFlow> {
+        self.flow_track_with(prev, next, points, p, TrackKernel::Auto)
+    }
+
+    /// [`Recorder::flow_track`] with the GPU kernel chosen (the same results either way).
+    pub fn flow_track_with(
+        &mut self,
+        prev: &DeviceImage,
+        next: &DeviceImage,
+        points: &[[f32; 2]],
+        p: &FlowParams,
+        kernel: TrackKernel,
+    ) -> Result<PendingFlow> {
         self.check_inputs(PixelFormat::U8, &[("prev", prev), ("next", next)])?;
         let c = p.consts()?;
         cpu::check_frames(prev.dimensions(), next.dimensions(), p.win)?;
@@ -193,6 +225,13 @@ impl Recorder<'_> {
             let (raw, _) = self.ctx.install(|| cpu::track_fixed(a, b, &pts, p))?;
             return Ok(pending(Inner::Cpu(raw)));
         }
+        let group = match kernel {
+            TrackKernel::Group => true,
+            TrackKernel::Lanes => false,
+            TrackKernel::Auto => {
+                self.ctx.adapter_info().kind != crate::context::DeviceKind::SoftwareGpu
+            }
+        };
         let mut init = vec![0u32; STATE_WORDS * pts.len().max(1)];
         init.chunks_exact_mut(STATE_WORDS).for_each(|s| s[2] = 1);
         let state = self.upload_slice(&init)?;
@@ -221,24 +260,25 @@ impl Recorder<'_> {
                 ],
                 linear_groups((area * pts.len()) as u64),
             )?;
-            let step = chunk_iters(p.win);
-            for j0 in (0..c.iters).step_by(step as usize) {
-                let uj = Params {
-                    j0,
-                    j1: (j0 + step).min(c.iters),
-                    ..u
-                };
-                self.dispatch(
-                    TRACK,
-                    &uj,
-                    &[
-                        (1, np[li].buffer().unwrap()),
-                        (4, pbuf.buffer().unwrap()),
-                        (5, patch.buffer().unwrap()),
-                        (6, state.buffer().unwrap()),
-                    ],
-                    linear_groups(pts.len() as u64),
-                )?;
+            let bind = [
+                (1, np[li].buffer().unwrap()),
+                (4, pbuf.buffer().unwrap()),
+                (5, patch.buffer().unwrap()),
+                (6, state.buffer().unwrap()),
+            ];
+            if group {
+                // A workgroup (64 invocations) a point.
+                self.dispatch(TRACK_GROUP, &u, &bind, linear_groups(64 * pts.len() as u64))?;
+            } else {
+                let step = chunk_iters(p.win);
+                for j0 in (0..c.iters).step_by(step as usize) {
+                    let uj = Params {
+                        j0,
+                        j1: (j0 + step).min(c.iters),
+                        ..u
+                    };
+                    self.dispatch(TRACK_LANES, &uj, &bind, linear_groups(pts.len() as u64))?;
+                }
             }
         }
         Ok(pending(Inner::Gpu(self.readback_slice(&state)?)))
@@ -254,18 +294,19 @@ pub fn track(
     points: &[[f32; 2]],
     p: &FlowParams,
 ) -> Result<FlowResult> {
-    track_pending(ctx, prev, next, points, p)?.wait()
+    track_pending(ctx, prev, next, points, p, TrackKernel::Auto)?.wait()
 }
 
-/// [`track`]'s fixed-point results (what parity compares).
+/// [`track`]'s fixed-point results (what parity compares), with the GPU kernel chosen.
 pub fn track_raw(
     ctx: &Context,
     prev: &Image<u8>,
     next: &Image<u8>,
     points: &[[f32; 2]],
     p: &FlowParams,
+    kernel: TrackKernel,
 ) -> Result<Vec<RawTrack>> {
-    track_pending(ctx, prev, next, points, p)?.wait_raw()
+    track_pending(ctx, prev, next, points, p, kernel)?.wait_raw()
 }
 
 fn track_pending(
@@ -274,12 +315,13 @@ fn track_pending(
     next: &Image<u8>,
     points: &[[f32; 2]],
     p: &FlowParams,
+    kernel: TrackKernel,
 ) -> Result<PendingFlow> {
     p.validate()?;
     cpu::check_frames(prev.dimensions(), next.dimensions(), p.win)?;
     let mut rec = ctx.recorder();
     let (a, b) = (rec.upload(prev)?, rec.upload(next)?);
-    let pending = rec.flow_track(&a, &b, points, p)?;
+    let pending = rec.flow_track_with(&a, &b, points, p, kernel)?;
     rec.submit()?;
     Ok(pending)
 }

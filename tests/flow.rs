@@ -8,7 +8,7 @@ use common::*;
 use rand::Rng;
 use vehicle_vision::corners::{good_features, CornerParams, SelectParams};
 use vehicle_vision::cpu::flow as cpu;
-use vehicle_vision::flow::{self as gpu, FlowParams};
+use vehicle_vision::flow::{self as gpu, FlowParams, TrackKernel};
 use vehicle_vision::remap::{perspective_map, remap, Interp, RemapBorder};
 use vehicle_vision::{Context, Error, Image};
 
@@ -153,15 +153,17 @@ fn check_parity(label: &str, a: &Image<u8>, b: &Image<u8>, pts: &[[f32; 2]], p: 
         .unwrap()
         .0;
     for ctx in gpu_contexts() {
-        let got = gpu::track_raw(ctx, a, b, pts, p).unwrap();
-        if let Some(i) = (0..want.len()).find(|&i| got[i] != want[i]) {
-            panic!(
-                "{label} {:?}: point {i} {:?}: got {:?}, want {:?}",
-                ctx.backend(),
-                pts[i],
-                got[i],
-                want[i]
-            );
+        for kernel in [TrackKernel::Group, TrackKernel::Lanes] {
+            let got = gpu::track_raw(ctx, a, b, pts, p, kernel).unwrap();
+            if let Some(i) = (0..want.len()).find(|&i| got[i] != want[i]) {
+                panic!(
+                    "{label} {:?} {kernel:?}: point {i} {:?}: got {:?}, want {:?}",
+                    ctx.backend(),
+                    pts[i],
+                    got[i],
+                    want[i]
+                );
+            }
         }
     }
 }
@@ -195,7 +197,7 @@ fn gpu_equals_cpu_on_random_motion_and_points() {
             })
             .collect();
         let p = FlowParams {
-            win: rng.random_range(3..=31u32.min(w).min(h)),
+            win: rng.random_range(3..=63u32.min(w).min(h)),
             max_level: rng.random_range(0..=4),
             iters: rng.random_range(1..=40),
             eps: rng.random_range(0.0..0.1),

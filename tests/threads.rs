@@ -136,7 +136,14 @@ fn run_all(ctx: &Context, img: &Image<u8>) -> Result<Vec<(&'static str, Vec<u8>)
     let shifted = Image::from_fn(w, h, |x, y| img.get(x.saturating_sub(2), y).unwrap())?;
     let pts: Vec<[f32; 2]> = corners.iter().map(|c| [c.x as f32, c.y as f32]).collect();
     let p = vehicle_vision::flow::FlowParams::default();
-    let tracks = vehicle_vision::flow::track_raw(ctx, img, &shifted, &pts, &p)?;
+    let tracks = vehicle_vision::flow::track_raw(
+        ctx,
+        img,
+        &shifted,
+        &pts,
+        &p,
+        vehicle_vision::flow::TrackKernel::Auto,
+    )?;
     out.push(("flow", format!("{tracks:?}").into_bytes()));
     Ok(out)
 }
