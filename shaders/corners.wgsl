@@ -47,15 +47,6 @@ fn lane16(w: u32, x: u32) -> i32 {
     return i32(((w >> ((x & 1u) * 16u)) & 0xffffu) << 16u) >> 16u;
 }
 
-// |v| of a signed 32-bit value as u32.
-fn uabs(v: i32) -> u32 {
-    return u32(select(v, -v, v < 0));
-}
-
-fn le64(a: vec2<u32>, b: vec2<u32>) -> bool {
-    return a.y < b.y || (a.y == b.y && a.x <= b.x);
-}
-
 // ceil(sqrt(d)) for d < 2^62: the floor root bit by bit, then one correction.
 fn ceil_sqrt64(d: vec2<u32>) -> u32 {
     var r = 0u;
@@ -70,16 +61,6 @@ fn ceil_sqrt64(d: vec2<u32>) -> u32 {
         r = r + 1u;
     }
     return r;
-}
-
-fn shr64(a: vec2<u32>, s: u32) -> vec2<u32> {
-    if (s == 0u) {
-        return a;
-    }
-    if (s >= 32u) {
-        return vec2<u32>(a.y >> (s - 32u), 0u);
-    }
-    return vec2<u32>((a.x >> s) | (a.y << (32u - s)), a.y >> s);
 }
 
 fn response_of(a: i32, b: i32, c: i32) -> u32 {

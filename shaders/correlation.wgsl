@@ -60,19 +60,6 @@ fn shl64(a: vec2<u32>, s: u32) -> vec2<u32> {
     return vec2<u32>(a.x << s, (a.y << s) | (a.x >> (32u - s)));
 }
 
-fn shr64(a: vec2<u32>, s: u32) -> vec2<u32> {
-    if (s == 0u) {
-        return a;
-    }
-    if (s >= 64u) {
-        return vec2<u32>(0u, 0u);
-    }
-    if (s >= 32u) {
-        return vec2<u32>(a.y >> (s - 32u), 0u);
-    }
-    return vec2<u32>((a.x >> s) | (a.y << (32u - s)), a.y >> s);
-}
-
 fn bit_len(a: vec2<u32>) -> u32 {
     if (a.y != 0u) {
         return 64u - countLeadingZeros(a.y);

@@ -107,28 +107,10 @@ fn abs64(a: vec2<u32>) -> vec2<u32> {
     return select(a, neg64(a), is_neg(a));
 }
 
-fn uabs(v: i32) -> u32 {
-    return u32(select(v, -v, v < 0));
-}
-
 // The product of two i32 as i64.
 fn muls(a: i32, b: i32) -> vec2<u32> {
     let m = mul32(uabs(a), uabs(b));
     return select(m, neg64(m), (a < 0) != (b < 0) && (m.x != 0u || m.y != 0u));
-}
-
-fn lt64(a: vec2<u32>, b: vec2<u32>) -> bool {
-    return a.y < b.y || (a.y == b.y && a.x < b.x);
-}
-
-fn shr64(a: vec2<u32>, s: u32) -> vec2<u32> {
-    if (s == 0u) {
-        return a;
-    }
-    if (s >= 32u) {
-        return vec2<u32>(a.y >> (s - 32u), 0u);
-    }
-    return vec2<u32>((a.x >> s) | (a.y << (32u - s)), a.y >> s);
 }
 
 // Arithmetic shift right (floor) of a signed value, s < 64.
@@ -276,6 +258,27 @@ fn patch_dx(w0: u32) -> i32 {
     return bitcast<i32>(w0) >> 16u;
 }
 
+// One step A^-1 b in 1/16384 px, (dx, dy, 1), or (0, 0, 0) when the system shifted below
+// 2^30 is singular (see cpu-reference/src/flow.rs `solve_step`).
+fn solve(a11: vec2<u32>, a12: vec2<u32>, a22: vec2<u32>, b1: vec2<u32>, b2: vec2<u32>) -> vec3<i32> {
+    let big = max64(max64(max64(a11, a22), abs64(a12)), max64(abs64(b1), abs64(b2)));
+    let s = max(bitlen64(big), 30u) - 30u;
+    let c11 = bitcast<i32>(sar64(a11, s).x);
+    let c12 = bitcast<i32>(sar64(a12, s).x);
+    let c22 = bitcast<i32>(sar64(a22, s).x);
+    let c1 = bitcast<i32>(sar64(b1, s).x);
+    let c2 = bitcast<i32>(sar64(b2, s).x);
+    let det = sub64(muls(c11, c22), muls(c12, c12));
+    if (is_neg(det) || (det.x == 0u && det.y == 0u)) {
+        return vec3<i32>(0, 0, 0);
+    }
+    return vec3<i32>(
+        div_q14(sub64(muls(c12, c2), muls(c22, c1)), det),
+        div_q14(sub64(muls(c12, c1), muls(c11, c2)), det),
+        1,
+    );
+}
+
 // Whether lambda_min(A) >= T, on A shifted below 2^30.
 fn textured(a11: vec2<u32>, a12: vec2<u32>, a22: vec2<u32>) -> bool {
     let s = max(bitlen64(max64(max64(a11, a22), abs64(a12))), 30u) - 30u;
@@ -394,24 +397,13 @@ fn track_group(
         if (l == 0u) {
             let b1 = total(3u);
             let b2 = total(4u);
-            // The 2x2 solve on the five sums shifted below 2^30.
-            let big = max64(max64(max64(a11, a22), abs64(a12)), max64(abs64(b1), abs64(b2)));
-            let s = max(bitlen64(big), 30u) - 30u;
-            let c11 = bitcast<i32>(sar64(a11, s).x);
-            let c12 = bitcast<i32>(sar64(a12, s).x);
-            let c22 = bitcast<i32>(sar64(a22, s).x);
-            let c1 = bitcast<i32>(sar64(b1, s).x);
-            let c2 = bitcast<i32>(sar64(b2, s).x);
-            let det = sub64(muls(c11, c22), muls(c12, c12));
+            let sol = solve(a11, a12, a22, b1, b2);
             var run = 1u;
             var m = n;
-            if (is_neg(det) || (det.x == 0u && det.y == 0u)) {
+            if (sol.z == 0) {
                 run = 0u;
             } else {
-                let d = vec2<i32>(
-                    div_q14(sub64(muls(c12, c2), muls(c22, c1)), det),
-                    div_q14(sub64(muls(c12, c1), muls(c11, c2)), det),
-                );
+                let d = sol.xy;
                 m = m + d;
                 if (abs(d.x) <= ONE && abs(d.y) <= ONE && u32(d.x * d.x) + u32(d.y * d.y) <= P.eps2) {
                     run = 0u;
@@ -560,23 +552,12 @@ fn track_lanes(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
                 b1 = add64(b1, i64_of(r1));
                 b2 = add64(b2, i64_of(r2));
             }
-            // The 2x2 solve on the five sums shifted below 2^30.
-            let big = max64(max64(max64(a11, a22), abs64(a12)), max64(abs64(b1), abs64(b2)));
-            let s = max(bitlen64(big), 30u) - 30u;
-            let c11 = bitcast<i32>(sar64(a11, s).x);
-            let c12 = bitcast<i32>(sar64(a12, s).x);
-            let c22 = bitcast<i32>(sar64(a22, s).x);
-            let c1 = bitcast<i32>(sar64(b1, s).x);
-            let c2 = bitcast<i32>(sar64(b2, s).x);
-            let det = sub64(muls(c11, c22), muls(c12, c12));
-            if (is_neg(det) || (det.x == 0u && det.y == 0u)) {
+            let sol = solve(a11, a12, a22, b1, b2);
+            if (sol.z == 0) {
                 running = 0u;
                 break;
             }
-            let d = vec2<i32>(
-                div_q14(sub64(muls(c12, c2), muls(c22, c1)), det),
-                div_q14(sub64(muls(c12, c1), muls(c11, c2)), det),
-            );
+            let d = sol.xy;
             n = n + d;
             if (abs(d.x) <= ONE && abs(d.y) <= ONE && u32(d.x * d.x) + u32(d.y * d.y) <= P.eps2) {
                 running = 0u;

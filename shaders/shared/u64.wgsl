@@ -28,3 +28,32 @@ fn add64(a: vec2<u32>, b: vec2<u32>) -> vec2<u32> {
 fn sub64(a: vec2<u32>, b: vec2<u32>) -> vec2<u32> {
     return vec2<u32>(a.x - b.x, a.y - b.y - select(0u, 1u, a.x < b.x));
 }
+
+// a < b, unsigned.
+fn lt64(a: vec2<u32>, b: vec2<u32>) -> bool {
+    return a.y < b.y || (a.y == b.y && a.x < b.x);
+}
+
+// a <= b, unsigned.
+fn le64(a: vec2<u32>, b: vec2<u32>) -> bool {
+    return a.y < b.y || (a.y == b.y && a.x <= b.x);
+}
+
+// a >> s (logical); 0 for s >= 64.
+fn shr64(a: vec2<u32>, s: u32) -> vec2<u32> {
+    if (s == 0u) {
+        return a;
+    }
+    if (s >= 64u) {
+        return vec2<u32>(0u, 0u);
+    }
+    if (s >= 32u) {
+        return vec2<u32>(a.y >> (s - 32u), 0u);
+    }
+    return vec2<u32>((a.x >> s) | (a.y << (32u - s)), a.y >> s);
+}
+
+// |v| of a signed 32-bit value, as u32.
+fn uabs(v: i32) -> u32 {
+    return u32(select(v, -v, v < 0));
+}
