@@ -467,7 +467,7 @@ mod tests {
         let mut v: Vec<u64> = (0..5000).collect();
         for k in [1u64 << 26, (1 << 27) - 3, 94_906_265, (1 << 30) + 7] {
             for d in [-1i64, 0, 1] {
-                v.push((k * k) as u64 + d as u64);
+                v.push((k * k).wrapping_add_signed(d));
             }
         }
         for d in v {
