@@ -14,8 +14,8 @@ use vehicle_vision::{Context, Error, Image};
 
 const PAIRS: [&str; 4] = ["tsukuba", "venus", "chess01", "aloe4"];
 
-/// OpenCV's tracks of a fixture pair: (x, y, x2, y2, status).
-fn opencv_tracks(pair: &str) -> Vec<(f32, f32, f32, f32, bool)> {
+/// OpenCV's tracks of a fixture pair: (x, y, x2, y2, status, error).
+fn opencv_tracks(pair: &str) -> Vec<(f32, f32, f32, f32, bool, f32)> {
     let text = std::fs::read_to_string(fixture_dir("motion").join("flow.tsv")).unwrap();
     text.lines()
         .filter(|l| !l.starts_with('#'))
@@ -28,6 +28,7 @@ fn opencv_tracks(pair: &str) -> Vec<(f32, f32, f32, f32, bool)> {
                 c[3].parse().unwrap(),
                 c[4].parse().unwrap(),
                 c[5] == "1",
+                c[6].parse().unwrap(),
             )
         })
         .collect()
@@ -49,21 +50,29 @@ fn agrees_with_opencv_lk_on_real_pairs() {
         let got = gpu::track(&ctx, &a, &b, &pts, &FlowParams::default()).unwrap();
         assert_eq!(got.levels_used, 3);
         let mut d: Vec<f64> = Vec::new();
+        let mut de: Vec<f64> = Vec::new();
         let mut same_status = 0;
         for (g, w) in got.tracks.iter().zip(&want) {
             same_status += (g.status == w.4) as usize;
             if g.status && w.4 {
                 d.push(((g.x2 - w.2) as f64).hypot((g.y2 - w.3) as f64));
+                de.push((g.error - w.5).abs() as f64);
             }
         }
         let n = d.len();
         let (med, p95) = (percentile(&mut d, 0.5), percentile(&mut d, 0.95));
+        let (emed, e95) = (percentile(&mut de, 0.5), percentile(&mut de, 0.95));
         let status_share = same_status as f64 / want.len() as f64;
         eprintln!(
             "{pair}: {n} tracked by both of {}, status agrees on {:.1}%, endpoint difference \
-             median {med:.4} px, 95th percentile {p95:.4} px",
+             median {med:.4} px, 95th percentile {p95:.4} px; error difference median \
+             {emed:.4}, 95th {e95:.4} grey levels",
             want.len(),
             100.0 * status_share
+        );
+        assert!(
+            e95 <= 0.05,
+            "{pair}: error differs by {e95} (95th percentile)"
         );
         assert!(med <= 0.05, "{pair}: median {med}");
         assert!(p95 <= 0.5, "{pair}: 95th percentile {p95}");
