@@ -311,11 +311,14 @@ pub fn response_from_gradients(
                 for (x, o) in row.iter_mut().enumerate() {
                     let (a, b, c) = (sa[x] as f64, sb[x] as f64, sc[x] as f64);
                     let d = (a - c) * (a - c) + 4.0 * b * b;
-                    // floor(sqrt(d)) from the truncated root (within one), then ceil.
-                    let mut t = d.sqrt() as i64 as f64;
-                    t += ((t + 1.0) * (t + 1.0) <= d) as u8 as f64;
-                    t -= (t * t > d) as u8 as f64;
-                    t += (t * t < d) as u8 as f64;
+                    // The root rounded to an integer (adding and taking away 2^52 rounds to
+                    // nearest; the root is below 2^27), within one of ceil(sqrt(d)); then
+                    // corrected exactly. No float-to-integer conversion until the end, so the
+                    // loop vectorises.
+                    const MAGIC: f64 = 4_503_599_627_370_496.0; // 2^52
+                    let mut t = (d.sqrt() + MAGIC) - MAGIC;
+                    t += ((t * t) < d) as u8 as f64;
+                    t -= (t >= 1.0 && (t - 1.0) * (t - 1.0) >= d) as u8 as f64;
                     *o = (a + c - t).max(0.0) as u32;
                 }
             } else {

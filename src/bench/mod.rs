@@ -59,6 +59,9 @@ pub enum Op {
     /// Lane marks of the frame (read as a bird's-eye view): Sobel x, then bands of 2-8 px
     /// between borders of |gx| >= 120.
     LaneMarks,
+    /// The corner response (Sobel 3x3, block 3) with this measure; the selection is not
+    /// included (it ends on the host).
+    Corners(crate::corners::Measure),
 }
 
 impl Op {
@@ -144,6 +147,17 @@ const DISTANCE: CaseList = &[("distance transform (exact EDT)", Op::Distance)];
 
 const SYMMETRY: CaseList = &[("symmetry accumulator (Dmax - Dmin = 100)", Op::Symmetry)];
 
+const CORNERS: CaseList = &[
+    (
+        "corner response (min eigenvalue, block 3)",
+        Op::Corners(crate::corners::Measure::MinEigen),
+    ),
+    (
+        "corner response (Harris k = 0.04, block 3)",
+        Op::Corners(crate::corners::Measure::Harris { k_q16: 2621 }),
+    ),
+];
+
 const COLOR: CaseList = &[
     ("rgb to gray", Op::Gray),
     ("rgb to hsv", Op::Hsv),
@@ -167,6 +181,7 @@ pub const FAMILIES: &[(&str, CaseList)] = &[
     ("symmetry", SYMMETRY),
     ("line_edges", LINE_EDGES),
     ("lane_marks", LANE_MARKS),
+    ("corners", CORNERS),
 ];
 
 /// The frame sizes of the remap cases: 640x480 for the 400x600 view, 1280x720 for 800x1000.
@@ -406,6 +421,9 @@ impl Case {
                     max_width: 8,
                 };
                 rec.lane_marks(&gx, &p)
+            }
+            Op::Corners(measure) => {
+                rec.corner_response(img, &crate::corners::CornerParams { block: 3, measure })
             }
             Op::Birdseye(..) => {
                 let map = prep
