@@ -45,6 +45,9 @@ struct Params {
     band_lo: i32,      // band_mask window, 1/16 px
     band_hi: i32,
     mask_stride: u32,  // words per row of the u8 mask
+    plane_a: i32,      // above_plane: threshold a x + b y + c, 1/4096 px
+    plane_b: i32,
+    plane_c: i32,
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -445,6 +448,31 @@ fn band_mask(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
             let bits = (disp16[y * P.out_stride + (x >> 1u)] >> ((x & 1u) * 16u)) & 0xffffu;
             let d = (i32(bits) << 16u) >> 16u;
             if (d >= P.band_lo && d <= P.band_hi) {
+                word |= 255u << (k * 8u);
+            }
+        }
+    }
+    mask[i] = word;
+}
+
+// A disparity above a plane: 255 where d >= band_lo and 256 d > plane_a x + plane_b y +
+// plane_c (the host bounds the coefficients so no sum overflows).
+@compute @workgroup_size(64, 1, 1)
+fn above_plane(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear(gid, nwg);
+    if (i >= P.mask_stride * P.height) {
+        return;
+    }
+    let y = i / P.mask_stride;
+    let x0 = (i % P.mask_stride) * 4u;
+    var word = 0u;
+    for (var k = 0u; k < 4u; k++) {
+        let x = x0 + k;
+        if (x < P.width) {
+            let bits = (disp16[y * P.out_stride + (x >> 1u)] >> ((x & 1u) * 16u)) & 0xffffu;
+            let d = (i32(bits) << 16u) >> 16u;
+            let t = P.plane_a * i32(x) + P.plane_b * i32(y) + P.plane_c;
+            if (d >= P.band_lo && d * 256 > t) {
                 word |= 255u << (k * 8u);
             }
         }

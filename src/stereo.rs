@@ -29,7 +29,7 @@ use crate::{Context, Image, PixelFormat, Result};
 use vehicle_vision_cpu::stereo as cpu;
 pub use vehicle_vision_cpu::stereo::{
     band_window, check_pair, disparity_errors, disparity_to_depth, false_colour, DisparityErrors,
-    Geometry, PreFilter, StereoBmParams, DISP_SCALE,
+    DisparityPlane, Geometry, PreFilter, StereoBmParams, DISP_SCALE,
 };
 
 const fn k(entry: &'static str) -> Kernel {
@@ -52,6 +52,7 @@ const CC_COUNT: Kernel = k("cc_count");
 const CC_APPLY: Kernel = k("cc_apply");
 const PACK: Kernel = k("pack");
 const BAND_MASK: Kernel = k("band_mask");
+const ABOVE_PLANE: Kernel = k("above_plane");
 
 /// The most bytes one band of the cost volume takes (less where the device allows less).
 pub const MAX_BAND_BYTES: u64 = 32 << 20;
@@ -92,6 +93,9 @@ crate::dispatch::uniform!(
         band_lo: i32,
         band_hi: i32,
         mask_stride: u32,
+        plane_a: i32,
+        plane_b: i32,
+        plane_c: i32,
     }
 );
 
@@ -145,6 +149,9 @@ impl Words {
                 band_lo: 0,
                 band_hi: 0,
                 mask_stride: PixelFormat::U8.stride_words(w),
+                plane_a: 0,
+                plane_b: 0,
+                plane_c: 0,
             },
         }
     }
@@ -325,6 +332,57 @@ impl Recorder<'_> {
         )?;
         Ok(out)
     }
+
+    /// A `u8` mask, 255 where the `i16` disparity (1/16 px) is at least `min_valid` and lies
+    /// above `plane` (see [`cpu::disparity_above_plane`]): what is nearer than the ground.
+    pub fn disparity_above_plane(
+        &mut self,
+        disp: &DeviceImage,
+        plane: &DisparityPlane,
+        min_valid: i32,
+    ) -> Result<DeviceImage> {
+        self.check_inputs(PixelFormat::I16, &[("disp", disp)])?;
+        plane.validate()?;
+        if let Some(d) = disp.cpu::<i16>() {
+            return Ok(DeviceImage::from_cpu(self.ctx.install(|| {
+                cpu::disparity_above_plane(d, plane, min_valid)
+            })?));
+        }
+        let (w, h) = disp.dimensions();
+        let out = self.alloc_image(w, h, PixelFormat::U8)?;
+        let words = Params {
+            width: w,
+            height: h,
+            out_stride: PixelFormat::I16.stride_words(w),
+            band_lo: min_valid,
+            mask_stride: PixelFormat::U8.stride_words(w),
+            plane_a: plane.a,
+            plane_b: plane.b,
+            plane_c: plane.c,
+            ..Default::default()
+        };
+        self.dispatch(
+            ABOVE_PLANE,
+            &words,
+            &[(13, disp.buffer().unwrap()), (14, out.buffer().unwrap())],
+            linear_groups(out.stride_words() as u64 * h as u64),
+        )?;
+        Ok(out)
+    }
+}
+
+/// Pixels nearer than a plane of disparities on `ctx` (see [`Recorder::disparity_above_plane`]).
+pub fn disparity_above_plane(
+    ctx: &Context,
+    disp: &Image<i16>,
+    plane: &DisparityPlane,
+    min_valid: i32,
+) -> Result<Image<u8>> {
+    if !ctx.is_gpu() {
+        return ctx.install(|| cpu::disparity_above_plane(disp, plane, min_valid));
+    }
+    crate::image::ensure_not_empty("disp", disp)?;
+    ctx.run(disp, |rec, d| rec.disparity_above_plane(d, plane, min_valid))
 }
 
 /// Block matching of a host pair on `ctx` (see [`Recorder::stereo_bm`]).

@@ -432,6 +432,53 @@ fn depth_and_band_mask() {
 }
 
 #[test]
+fn above_plane_mask_matches_and_follows_the_plane() {
+    let mut rng = rng("stereo::plane");
+    for case in 0..12 {
+        let (w, h) = (rng.random_range(1..140u32), rng.random_range(1..60u32));
+        let d = Image::from_fn(w, h, |_, _| rng.random_range(-40..1600i16)).unwrap();
+        let plane = cpu::DisparityPlane::from_px(
+            rng.random_range(-0.5..0.5),
+            rng.random_range(-0.5..0.5),
+            rng.random_range(0.0..60.0),
+        )
+        .unwrap();
+        let min_valid = rng.random_range(-16..32);
+        let want = cpu::disparity_above_plane(&d, &plane, min_valid).unwrap();
+        for (i, &v) in d.as_slice().iter().enumerate() {
+            let (x, y) = ((i as u32) % w, (i as u32) / w);
+            // The plane in px, in floating point: the mask must agree away from ties.
+            let t = plane.at(x, y) as f64 / 4096.0;
+            let dv = v as f64 / 16.0;
+            if (dv - t).abs() > 1e-6 {
+                assert_eq!(want.as_slice()[i] == 255, v as i32 >= min_valid && dv > t);
+            }
+        }
+        for ctx in all_contexts() {
+            let got = gpu::disparity_above_plane(ctx, &d, &plane, min_valid).unwrap();
+            assert_same(&format!("above plane {case}"), &got, &want);
+        }
+    }
+    let d = Image::from_fn(8, 8, |x, _| x as i16).unwrap();
+    for bad in [
+        cpu::DisparityPlane::from_px(f64::NAN, 0.0, 0.0).map(|_| ()),
+        cpu::DisparityPlane::from_px(0.0, 5.0, 0.0).map(|_| ()),
+        cpu::disparity_above_plane(
+            &d,
+            &cpu::DisparityPlane {
+                a: 1 << 20,
+                b: 0,
+                c: 0,
+            },
+            0,
+        )
+        .map(|_| ()),
+    ] {
+        assert!(matches!(bad, Err(Error::InvalidInput { .. })), "{bad:?}");
+    }
+}
+
+#[test]
 fn false_colour_marks_invalid_black_and_orders_hues() {
     let p = StereoBmParams::default();
     let d = Image::from_vec(3, 1, vec![p.invalid_value(), 0, 63 * 16]).unwrap();

@@ -818,6 +818,99 @@ pub fn disparity_band_mask(disp: &Image<i16>, window: (i32, i32)) -> Image<u8> {
     .unwrap()
 }
 
+/// A plane of disparities over the image, `t(x, y) = (a x + b y + c) / 256` in 1/16 px
+/// ([`DISP_SCALE`]): the disparity a surface such as the ground would have at each pixel.
+/// [`disparity_above_plane`] keeps what is nearer than it. Built on the host (for example by a
+/// robust fit to matched points); the kernels compare integers only.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct DisparityPlane {
+    /// Change of the threshold a column, 1/4096 px a pixel; `|a| <= 2^14`.
+    pub a: i32,
+    /// Change a row, 1/4096 px a pixel; `|b| <= 2^14`.
+    pub b: i32,
+    /// The threshold at pixel (0, 0), 1/4096 px; `|c| <= 2^29`.
+    pub c: i32,
+}
+
+impl DisparityPlane {
+    /// Largest `|a|` and `|b|` (4 px of disparity a pixel).
+    pub const MAX_SLOPE: i32 = 1 << 14;
+    /// Largest `|c|`.
+    pub const MAX_OFFSET: i32 = 1 << 29;
+
+    /// The plane `d(x, y) = ax x + by y + c0` (px of disparity; `ax`, `by` px a pixel),
+    /// rounded to the fixed point. Errors name the coefficient that is not finite or too large.
+    pub fn from_px(ax: f64, by: f64, c0: f64) -> Result<Self> {
+        let q = 256.0 * DISP_SCALE as f64;
+        let fix = |name: &'static str, v: f64, max: i32| -> Result<i32> {
+            let r = (v * q).round();
+            if !(r.is_finite() && r.abs() <= max as f64) {
+                return Err(Error::invalid(
+                    name,
+                    format!("{v} px is not finite or beyond {} px", max as f64 / q),
+                ));
+            }
+            Ok(r as i32)
+        };
+        Ok(DisparityPlane {
+            a: fix("ax", ax, Self::MAX_SLOPE)?,
+            b: fix("by", by, Self::MAX_SLOPE)?,
+            c: fix("c0", c0, Self::MAX_OFFSET)?,
+        })
+    }
+
+    /// Checks the coefficients' bounds (so no sum overflows `i32` on images up to 32768 px).
+    pub fn validate(&self) -> Result<()> {
+        for (name, v, max) in [
+            ("a", self.a, Self::MAX_SLOPE),
+            ("b", self.b, Self::MAX_SLOPE),
+            ("c", self.c, Self::MAX_OFFSET),
+        ] {
+            if v.unsigned_abs() > max as u32 {
+                return Err(Error::invalid(name, format!("{v} is beyond +-{max}")));
+            }
+        }
+        Ok(())
+    }
+
+    /// The threshold at `(x, y)` in 1/4096 px.
+    #[inline]
+    pub fn at(&self, x: u32, y: u32) -> i32 {
+        self.a * x as i32 + self.b * y as i32 + self.c
+    }
+}
+
+/// 255 where a valid disparity (at least `min_valid`, 1/16 px) lies above `plane`
+/// (`256 d > t(x, y)`), else 0: the structure nearer than a surface, such as a line hanging
+/// above the ground. Errors on an empty image or a plane out of bounds.
+pub fn disparity_above_plane(
+    disp: &Image<i16>,
+    plane: &DisparityPlane,
+    min_valid: i32,
+) -> Result<Image<u8>> {
+    ensure_not_empty("disp", disp)?;
+    plane.validate()?;
+    let w = disp.width() as usize;
+    let mut out = Image::<u8>::new(disp.width(), disp.height())?;
+    for (y, (row, o)) in disp
+        .as_slice()
+        .chunks_exact(w)
+        .zip(out.as_mut_slice().chunks_exact_mut(w))
+        .enumerate()
+    {
+        let t0 = plane.at(0, y as u32);
+        for (x, (&d, o)) in row.iter().zip(o.iter_mut()).enumerate() {
+            let d = d as i32;
+            *o = if d >= min_valid && d * 256 > t0 + plane.a * x as i32 {
+                255
+            } else {
+                0
+            };
+        }
+    }
+    Ok(out)
+}
+
 /// A false-colour rendering: valid disparities from `min_disparity` (blue, far) to
 /// `min_disparity + num_disparities` (red, near) on a jet-like ramp, invalid pixels black.
 pub fn false_colour(disp: &Image<i16>, params: &StereoBmParams) -> RgbImage {
