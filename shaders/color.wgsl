@@ -8,6 +8,7 @@ struct Params {
     in_stride: u32,  // words per row of the input
     out_stride: u32, // words per row of the output
     lo: u32,         // in_range: lower bounds, packed like a pixel; red: hue window;
+                     // channel: its index;
                      // to_hsx: 1 for HSI; mask_logic: the operation
     hi: u32,         // in_range: upper bounds; red: saturation floor; achromatic: 3 t²
     _p0: u32,
@@ -86,6 +87,9 @@ fn mask_value(kind: u32, x: u32, y: u32) -> u32 {
             let d = min(h, 180u - min(h, 180u));
             return select(0u, u32(q.y), d <= P.lo && u32(q.y) >= P.hi);
         }
+        case 4u: {
+            return u32(p[P.lo]);
+        }
         default: {
             let u = vec3<u32>(p);
             let sum = u.x + u.y + u.z;
@@ -125,6 +129,11 @@ fn in_range(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
 @compute @workgroup_size(64, 1, 1)
 fn red_enhance(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     to_u8(2u, gid, nwg);
+}
+
+@compute @workgroup_size(64, 1, 1)
+fn channel(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    to_u8(4u, gid, nwg);
 }
 
 @compute @workgroup_size(64, 1, 1)

@@ -47,6 +47,7 @@ const TO_GRAY: Kernel = k("to_gray");
 const IN_RANGE: Kernel = k("in_range");
 const RED: Kernel = k("red_enhance");
 const ACHROMATIC: Kernel = k("achromatic");
+const CHANNEL: Kernel = k("channel");
 const TO_HSX: Kernel = k("to_hsx");
 const IN_RANGE_GRAY: Kernel = k("in_range_gray");
 const MASK_LOGIC: Kernel = k("mask_logic");
@@ -94,6 +95,19 @@ impl Recorder<'_> {
             linear_groups(out.stride_words() as u64 * h as u64),
         )?;
         Ok(out)
+    }
+
+    /// Channel `c` (0, 1 or 2) of a 3-channel image, such as the saturation of an HSV image
+    /// (see [`cpu::channel`]).
+    pub fn channel(&mut self, img: &DeviceImage, c: usize) -> Result<DeviceImage> {
+        self.check_inputs(PixelFormat::Rgb8, &[("img", img)])?;
+        if let Some(x) = img.cpu::<[u8; 3]>() {
+            return Ok(DeviceImage::from_cpu(self.ctx.install(|| cpu::channel(x, c))?));
+        }
+        if c > 2 {
+            return Err(crate::Error::invalid("c", format!("{c} is not a channel (0, 1 or 2)")));
+        }
+        self.rgb_to_u8(img, CHANNEL, c as u32, 0)
     }
 
     /// Grey image, BT.601 fixed point (see [`cpu::to_gray`]).
@@ -256,6 +270,14 @@ impl Recorder<'_> {
         )?;
         Ok(out)
     }
+}
+
+/// Channel `c` of a host 3-channel image (see [`Recorder::channel`]).
+pub fn channel(ctx: &Context, img: &Image<[u8; 3]>, c: usize) -> Result<Image<u8>> {
+    if !ctx.is_gpu() {
+        return ctx.install(|| cpu::channel(img, c));
+    }
+    ctx.run(img, |rec, d| rec.channel(d, c))
 }
 
 /// Grey image of a host RGB image.

@@ -143,6 +143,21 @@ fn check(rng: &mut rand_pcg::Pcg64, label: &str, img: &Image<[u8; 3]>, ctxs: &[C
             &gpu::achromatic_mask(ctx, img, t).unwrap(),
             &achro,
         );
+        for c in 0..3 {
+            // The channel, written out independently of either side.
+            let want = Image::from_vec(
+                hsv.width(),
+                hsv.height(),
+                hsv.as_slice().iter().map(|p| p[c]).collect(),
+            )
+            .unwrap();
+            assert_same(&format!("cpu channel {c}"), &cpu::channel(&hsv, c).unwrap(), &want);
+            assert_same(
+                &format!("{who} channel {c}"),
+                &gpu::channel(ctx, &hsv, c).unwrap(),
+                &want,
+            );
+        }
         let gr = ctx.run(&gray, |r, i| r.in_range_gray(i, glo, ghi)).unwrap();
         assert_same(&format!("{who} in_range_gray"), &gr, &gray_range);
         for op in [MaskOp::And, MaskOp::Or, MaskOp::Not] {
@@ -199,6 +214,10 @@ fn bad_input() {
     let img = random_rgb(&mut rng("color::bad_input"), 30, 300);
     for ctx in all_contexts() {
         let who = ctx.adapter_info().to_string();
+        assert!(
+            matches!(gpu::channel(ctx, &img, 3), Err(Error::InvalidInput { arg: "c", .. })),
+            "{who}"
+        );
         assert!(
             matches!(
                 gpu::red_enhance(

@@ -100,6 +100,15 @@ fn map_rgb<T: crate::Pixel>(
     Ok(out)
 }
 
+/// Channel `c` (0, 1 or 2) of a 3-channel image (R, G, B of RGB; H, S, V of HSV), as
+/// `cv2.split(img)[c]`. Errors on `c > 2` or an empty image.
+pub fn channel(img: &Image<[u8; 3]>, c: usize) -> Result<Image<u8>> {
+    if c > 2 {
+        return Err(crate::error::Error::invalid("c", format!("{c} is not a channel (0, 1 or 2)")));
+    }
+    map_rgb(img, |p| p[c])
+}
+
 /// Grey image (BT.601 fixed point), as `cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)`.
 pub fn to_gray(img: &Image<[u8; 3]>) -> Result<Image<u8>> {
     map_rgb(img, gray_of)
