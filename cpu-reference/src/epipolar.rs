@@ -540,6 +540,177 @@ fn transfer_error(hm: &DMat3, a: [f64; 2], b: [f64; 2]) -> f64 {
     (DVec2::new(p.x / p.z, p.y / p.z) - DVec2::from(b)).length_squared()
 }
 
+/// A homography `b ~ H a` by RANSAC over 4-point samples (seeded): the model with the most
+/// matches within `threshold` px (transfer error in `b`), refitted by the DLT on them.
+/// `None` with fewer than 8 matches or no model.
+pub fn ransac_homography(
+    a: &[[f64; 2]],
+    b: &[[f64; 2]],
+    threshold: f64,
+    iterations: u32,
+    seed: u64,
+) -> Option<(DMat3, Vec<bool>)> {
+    let n = a.len();
+    if n < 8 || b.len() != n || !(threshold > 0.0) {
+        return None;
+    }
+    let t2 = threshold * threshold;
+    let mut rng = Pcg64::seed_from_u64(seed ^ 0x4855_4d47);
+    let mut best: Option<(usize, DMat3)> = None;
+    let score = |hm: &DMat3| {
+        (0..n)
+            .filter(|&i| transfer_error(hm, a[i], b[i]) <= t2)
+            .count()
+    };
+    for _ in 0..iterations {
+        let idx = sample(&mut rng, n, 4);
+        let sa: Vec<[f64; 2]> = idx.iter().map(|&i| a[i]).collect();
+        let sb: Vec<[f64; 2]> = idx.iter().map(|&i| b[i]).collect();
+        let Some(hm) = homography_dlt(&sa, &sb) else {
+            continue;
+        };
+        let c = score(&hm);
+        if best.as_ref().is_none_or(|(k, _)| c > *k) {
+            best = Some((c, hm));
+        }
+    }
+    let (_, mut hm) = best?;
+    for _ in 0..2 {
+        let keep: Vec<usize> = (0..n)
+            .filter(|&i| transfer_error(&hm, a[i], b[i]) <= t2)
+            .collect();
+        let ka: Vec<[f64; 2]> = keep.iter().map(|&i| a[i]).collect();
+        let kb: Vec<[f64; 2]> = keep.iter().map(|&i| b[i]).collect();
+        match homography_dlt(&ka, &kb) {
+            Some(r) if score(&r) >= keep.len() => hm = r,
+            _ => break,
+        }
+    }
+    let inl = (0..n)
+        .map(|i| transfer_error(&hm, a[i], b[i]) <= t2)
+        .collect();
+    Some((hm, inl))
+}
+
+/// `F` of a scene that is mostly one plane (a floor, with a few things above it), by plane
+/// and parallax: the plane's homography `H` ([`ransac_homography`], within `p.threshold`),
+/// then the epipole `e'` in `b` from the off-plane matches (each lies on the line through
+/// `H a` and `b`; two lines meet at a candidate, RANSAC over pairs, seeded), and
+/// `F = [e']x H` with the most support (clipped squared epipolar errors). Matches count as
+/// off the plane at a transfer error of at least `parallax_px` (`>= p.threshold`). Where RANSAC on 7-point
+/// samples rarely draws two off-plane points, this needs two. Errors: fewer than 8 matches,
+/// no homography, or fewer than `min_parallax` matches off the plane (the scene is planar,
+/// `F` is not determined).
+pub fn plane_parallax(
+    a: &[[f64; 2]],
+    b: &[[f64; 2]],
+    p: &RansacParams,
+    min_parallax: usize,
+    parallax_px: f64,
+) -> Result<(Fundamental, DMat3)> {
+    if !(parallax_px.is_finite() && parallax_px >= p.threshold) {
+        return Err(Error::invalid(
+            "parallax_px",
+            format!(
+                "{parallax_px} must be finite and at least the threshold {}",
+                p.threshold
+            ),
+        ));
+    }
+    p.validate()?;
+    check_matches(a, b, 8)?;
+    let n = a.len();
+    let (hm, on_plane) = ransac_homography(a, b, p.threshold, 200, p.seed)
+        .ok_or_else(|| Error::invalid("a", "no homography fits the matches".to_string()))?;
+    // Off the plane: a transfer error of at least `parallax_px` (above the tracking noise).
+    let t4 = parallax_px * parallax_px;
+    let off: Vec<usize> = (0..n)
+        .filter(|&i| !on_plane[i] && transfer_error(&hm, a[i], b[i]) >= t4)
+        .collect();
+    if off.len() < min_parallax.max(2) {
+        return Err(Error::invalid(
+            "a",
+            format!(
+                "{} of {n} matches lie off the dominant plane, fewer than {}: no parallax, F is not determined",
+                off.len(),
+                min_parallax.max(2)
+            ),
+        ));
+    }
+    // Each off-plane match: the line through H a and b, unit normal.
+    let lines: Vec<DVec3> = off
+        .iter()
+        .filter_map(|&i| {
+            let ha = hm * h(a[i]);
+            let l = ha.cross(h(b[i]));
+            let s = l.x.hypot(l.y);
+            (s > 1e-12 && ha.z.abs() > 1e-12).then(|| l / s)
+        })
+        .collect();
+    if lines.len() < 2 {
+        return Err(Error::invalid(
+            "a",
+            "the parallax lines are degenerate".to_string(),
+        ));
+    }
+    let t2 = p.threshold * p.threshold;
+    let f_of = |e: DVec3| -> DMat3 {
+        let ex = DMat3::from_cols(
+            DVec3::new(0.0, e.z, -e.y),
+            DVec3::new(-e.z, 0.0, e.x),
+            DVec3::new(e.y, -e.x, 0.0),
+        );
+        let f = ex * hm;
+        let nrm = f.to_cols_array().iter().map(|v| v * v).sum::<f64>().sqrt();
+        let f = f * (1.0 / nrm);
+        if f.z_axis.z < 0.0 {
+            -f
+        } else {
+            f
+        }
+    };
+    let score = |f: &DMat3| -> f64 { (0..n).map(|i| epipolar_error(f, a[i], b[i]).min(t2)).sum() };
+    let mut rng = Pcg64::seed_from_u64(p.seed ^ 0x5041_5241);
+    let mut best: Option<(f64, DMat3)> = None;
+    let pairs = (lines.len() * (lines.len() - 1) / 2).min(p.max_iters as usize);
+    for _ in 0..pairs {
+        let idx = sample(&mut rng, lines.len(), 2);
+        let e = lines[idx[0]].cross(lines[idx[1]]);
+        if e.length() < 1e-12 {
+            continue;
+        }
+        let f = f_of(e);
+        if !f.is_finite() {
+            continue;
+        }
+        let s = score(&f);
+        if best.as_ref().is_none_or(|(k, _)| s < *k) {
+            best = Some((s, f));
+        }
+    }
+    let (_, f) =
+        best.ok_or_else(|| Error::invalid("a", "no epipole from the parallax".to_string()))?;
+    let inliers: Vec<bool> = (0..n)
+        .map(|i| epipolar_error(&f, a[i], b[i]) <= t2)
+        .collect();
+    let k = inliers.iter().filter(|&&v| v).count().max(1);
+    let rms = ((0..n)
+        .filter(|&i| inliers[i])
+        .map(|i| epipolar_error(&f, a[i], b[i]))
+        .sum::<f64>()
+        / k as f64)
+        .sqrt();
+    Ok((
+        Fundamental {
+            f,
+            inliers,
+            iterations: pairs as u32,
+            rms_error: rms,
+        },
+        hm,
+    ))
+}
+
 /// Whether one homography explains at least 95% of the given matches within `t2` px^2:
 /// RANSAC over 4-point samples (seeded). If one does, a sample is all within it with
 /// probability at least 0.95^4 = 0.81, so 24 samples miss it with probability below 1e-17.

@@ -2,6 +2,7 @@
 //! papers describe. A pipeline holds no shader of its own.
 
 pub mod lanes;
+pub mod mav;
 pub mod pisala;
 pub mod signs;
 pub mod vehicles;

@@ -12,6 +12,7 @@ mod hough;
 mod lanes;
 mod lanes_eval;
 mod matching;
+mod mav;
 mod morph;
 mod motion;
 mod pisala;
@@ -146,6 +147,13 @@ enum Cmd {
         cmd: pisala::PisalaCmd,
     },
 
+    /// MAV line following (seed 001): `follow` a line through frames (edge, motion or fused
+    /// branch), `eval` the paper's two experiments on the rig and the PLDU power-line images.
+    Mav {
+        #[command(subcommand)]
+        cmd: mav::MavCmd,
+    },
+
     /// Benchmark every backend in one run and print a markdown table of MPix/s.
     Bench(bench::BenchArgs),
 }
@@ -190,6 +198,7 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Lanes { cmd } => cmd.run(),
         Cmd::Symmetry(a) => a.run(),
         Cmd::Pisala { cmd } => cmd.run(),
+        Cmd::Mav { cmd } => cmd.run(),
         Cmd::Bench(a) => a.run(),
     }
 }

@@ -1,0 +1,1430 @@
+//! MAV line following (seed 001): a micro aerial vehicle with a camera tilted about 45° down,
+//! 1-2 m up, follows a linear structure. Two branches turn frames into a binary image of the
+//! line, a common tail turns that image into a command, and a fusion of the two branches (the
+//! paper's future work) runs both.
+//!
+//! # The edge branch ([`edge_line`])
+//! The paper's colour filter AND Canny, in one submission:
+//! 1. **Colour filter** ([`ColourFilter`]): an HSV range (OpenCV's HSV, H in 0..180; a range
+//!    whose hue runs from high to low wraps through red), or, for thin grey wires of unknown
+//!    colour, [`ColourFilter::Thin`]: a white top-hat OR black top-hat over a square wider than
+//!    the wire, above a threshold, on pixels of low saturation.
+//! 2. The colour mask is **dilated** by [`EdgeParams::dilate_px`] (a square of side
+//!    `2 r + 1`). Canny puts its edge on the darker or the brighter side of the colour boundary;
+//!    without the dilation half of the line's edges fall just outside the mask. Measured in
+//!    `vv mav eval` (the "no dilation" row).
+//! 3. **Canny** of the Gaussian-smoothed grey image (OR of its smoothed saturation,
+//!    [`EdgeParams::saturation_edges`]), AND the dilated mask.
+//!
+//! # The motion branch ([`motion_line`])
+//! Two frames of the moving camera as a stereo pair:
+//! 1. Shi-Tomasi corners, pyramidal LK forward and back ([`crate::flow::matches`]).
+//! 2. Too little motion (median flow under [`MotionParams::min_flow_px`]) gives no line and a
+//!    status that says so.
+//! 3. `F` by plane and parallax ([`crate::epipolar::plane_parallax`]): a floor fills most of
+//!    the view, so RANSAC over 7-point samples rarely draws the two off-floor points `F`
+//!    needs and returns a model fitted to the floor alone (measured: on the hanging rig,
+//!    OpenCV-style RANSAC gave rectifications with disparity spreads of hundreds of pixels
+//!    on most pairs). The floor's homography by RANSAC, then the epipole from the matches
+//!    off it. Hartley's rectification ([`crate::epipolar`]). The current frame is the
+//!    left image; where its rectified matches lie left of the previous frame's, both
+//!    homographies are mirrored so that disparities are positive, and both are scaled and
+//!    shifted by one similarity that fits the middle 96% of the rectified matches into the
+//!    frame (rows stay aligned; Hartley's warp alone can leave most of the view outside).
+//! 4. Both frames remapped, StereoBM (its disparity range from the matches' rectified
+//!    disparities), and the threshold that keeps the nearest structure: the ground is the
+//!    plane of disparities fitted robustly to the matches (most corners lie on the ground),
+//!    and a pixel is kept when its disparity exceeds that plane by
+//!    [`MotionParams::height_margin_px`] ([`crate::stereo::disparity_above_plane`]).
+//!    Pixels whose block reaches outside either rectified frame's source are dropped.
+//! 5. Hough on that mask, in the rectified frame; the segments' ends go back through the
+//!    inverse of the left homography to the frame's own pixels.
+//!
+//! # The common tail ([`tail`])
+//! Probabilistic Hough ([`crate::hough`]: a seeded random half of the edge pixels votes, as
+//! Kiryati's PHT, and the strongest lines are walked into segments), then [`merge_segments`]
+//! (similar direction and short distance: the merged line is the length-weighted orthogonal
+//! fit to the members' ends, and keeps their count), then [`best_line`] (the largest
+//! `votes + count_weight * count`: the paper's "longest with most confidence" as the edge
+//! pixels along the merged segments, which a dense wire or tape has and a chance alignment
+//! in texture lacks, plus the count), and the command ([`command`]): the angle from the image's
+//! vertical axis and the offset at a reference row. Lines are kept as end points and fitted
+//! in normal form, never as `y = m x + b`, so vertical lines are as good as any.
+//!
+//! # Fusion ([`Branch::Fused`])
+//! Both branches run, and a third candidate joins their evidence before Hough (what the paper
+//! recommends and did not build): Canny edges of the current frame inside the motion mask
+//! brought back to that frame and dilated. [`fuse`] picks among the three lines; see there.
+//!
+//! # Navigation ([`Navigator`])
+//! The paper's strategy as a state machine: translate over the line, rotate parallel to it,
+//! fly forward keeping it centred, and translate again when it drifts too far.
+
+pub mod baseline;
+pub mod eval;
+pub mod rig;
+
+use crate::color::MaskOp;
+use crate::corners::{CornerParams, SelectParams};
+use crate::epipolar::{plane_parallax, rectify_uncalibrated, RansacParams};
+use crate::flow::FlowParams;
+use crate::hough::{HoughParams, Segment, SegmentParams, Subset};
+use crate::morphology::{MorphOp, StructuringElement};
+use crate::remap::{Interp, RemapBorder};
+use crate::stereo::{DisparityPlane, StereoBmParams, DISP_SCALE};
+use crate::{Context, DeviceImage, Error, Image, Recorder, Result};
+use glam::{DMat3, DVec2, DVec3};
+
+/// An RGB frame.
+pub type Frame = Image<[u8; 3]>;
+
+/// The colour filter of the edge branch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ColourFilter {
+    /// Pixels whose HSV (H 0..180, S and V 0..255) lies in `lo ..= hi` per channel; where
+    /// `lo[0] > hi[0]` the hue range wraps (`h >= lo[0] || h <= hi[0]`).
+    Hsv {
+        /// Lowest H, S, V.
+        lo: [u8; 3],
+        /// Highest H, S, V.
+        hi: [u8; 3],
+    },
+    /// Thin structures of any brightness: `tophat >= threshold OR blackhat >= threshold`
+    /// over a `size` x `size` square on the grey image, on pixels with saturation at most
+    /// `max_saturation`.
+    Thin {
+        /// Side of the square, px (wider than the structure).
+        size: u32,
+        /// Least top-hat response, grey levels.
+        threshold: u8,
+        /// Highest saturation kept (255: any colour).
+        max_saturation: u8,
+    },
+}
+
+impl ColourFilter {
+    /// Parses `H1,S1,V1:H2,S2,V2` (the CLI's `--colour`); errors name `colour`.
+    pub fn parse_hsv(s: &str) -> Result<Self> {
+        let bad = |why: String| Error::invalid("colour", why);
+        let (a, b) = s
+            .split_once(':')
+            .ok_or_else(|| bad(format!("`{s}` is not H1,S1,V1:H2,S2,V2")))?;
+        let three = |t: &str| -> Result<[u8; 3]> {
+            let v: Vec<&str> = t.split(',').collect();
+            if v.len() != 3 {
+                return Err(bad(format!("`{t}` needs three numbers H,S,V")));
+            }
+            let mut out = [0u8; 3];
+            for (i, x) in v.iter().enumerate() {
+                let n: u32 = x
+                    .trim()
+                    .parse()
+                    .map_err(|_| bad(format!("`{x}` is not a whole number")))?;
+                let max = if i == 0 { 179 } else { 255 };
+                if n > max {
+                    return Err(bad(format!(
+                        "{} = {n} is out of range 0..={max}",
+                        ["H", "S", "V"][i]
+                    )));
+                }
+                out[i] = n as u8;
+            }
+            Ok(out)
+        };
+        let (lo, hi) = (three(a)?, three(b)?);
+        let f = ColourFilter::Hsv { lo, hi };
+        f.validate()?;
+        Ok(f)
+    }
+
+    /// Checks the ranges: H at most 179, S and V ranges not empty.
+    pub fn validate(&self) -> Result<()> {
+        match *self {
+            ColourFilter::Hsv { lo, hi } => {
+                if lo[0] > 179 || hi[0] > 179 {
+                    return Err(Error::invalid("colour", "H lies in 0..=179"));
+                }
+                if lo[1] > hi[1] || lo[2] > hi[2] {
+                    return Err(Error::invalid(
+                        "colour",
+                        format!("the S or V range {lo:?}..{hi:?} is empty"),
+                    ));
+                }
+            }
+            ColourFilter::Thin { size, .. } => {
+                if !(3..=63).contains(&size) {
+                    return Err(Error::invalid("size", format!("{size} is not in 3..=63")));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Parameters of the edge branch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EdgeParams {
+    /// The line's colour.
+    pub colour: ColourFilter,
+    /// Dilation of the colour mask before the AND, px (a square of side `2 r + 1`; 0: none).
+    /// Our choice: 2.
+    pub dilate_px: u32,
+    /// Gaussian taps before Canny (3, 5 or 7). Our choice: 5.
+    pub blur_ksize: u32,
+    /// Gaussian sigma, px (0: from the size, as OpenCV).
+    pub blur_sigma: f64,
+    /// Canny's low threshold (Sobel units). Our choice: 40.
+    pub canny_low: f64,
+    /// Canny's high threshold. Our choice: 100.
+    pub canny_high: f64,
+    /// Also Canny on the smoothed HSV saturation, OR the grey edges (our addition, on by
+    /// default): a coloured line can have the floor's brightness, and then grey Canny sees
+    /// nothing (measured on the ground rig: the "grey Canny only" row).
+    pub saturation_edges: bool,
+}
+
+impl Default for EdgeParams {
+    /// An orange line (H 5..25, S >= 100, V >= 80), dilation 2, blur 5, Canny 40/100.
+    fn default() -> Self {
+        EdgeParams {
+            colour: ColourFilter::Hsv {
+                lo: [5, 100, 80],
+                hi: [25, 255, 255],
+            },
+            dilate_px: 2,
+            blur_ksize: 5,
+            blur_sigma: 0.0,
+            canny_low: 40.0,
+            canny_high: 100.0,
+            saturation_edges: true,
+        }
+    }
+}
+
+/// Parameters of the common tail.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TailParams {
+    /// The Hough transform and its segments.
+    pub segments: SegmentParams,
+    /// The voting subset (Kiryati's probabilistic Hough); `None`: every pixel votes.
+    pub subset: Option<Subset>,
+    /// Segments merge when their directions differ by at most this, degrees.
+    pub merge_angle_deg: f64,
+    /// ... and both ends of one lie within this of the other's line, px.
+    pub merge_distance_px: f64,
+    /// ... and the gap between them along the line is at most this, px.
+    pub merge_gap_px: f64,
+    /// Weight of the count in the best line's score `votes + count_weight * count` (votes:
+    /// the edge pixels on the merged segments), pixels a segment.
+    pub count_weight: f64,
+    /// The row where the offset is measured, as a fraction of the height from the top.
+    pub reference_row: f64,
+}
+
+impl Default for TailParams {
+    /// Hough at 1 px and 1°, 25 votes of the half that votes, the 20 strongest lines;
+    /// segments of 30 px or more with gaps up to 10 px; merging at 5°, 20 px (the two edges of a tape or rope up to 20 px wide merge into its centre line) and gaps of 40 px;
+    /// count weight 20 px; the reference row at 3/4 of the height (ahead of the vehicle, the
+    /// lower part of a 45° view). Our choices (the paper gives none).
+    fn default() -> Self {
+        TailParams {
+            segments: SegmentParams::new(
+                HoughParams {
+                    threshold: 25,
+                    max_lines: 20,
+                    nms_radius: 2,
+                    ..HoughParams::default()
+                },
+                30,
+                10,
+            ),
+            subset: Some(Subset {
+                seed: 0x4d41_5601,
+                fraction: 0.5,
+            }),
+            merge_angle_deg: 5.0,
+            merge_distance_px: 20.0,
+            merge_gap_px: 40.0,
+            count_weight: 20.0,
+            reference_row: 0.75,
+        }
+    }
+}
+
+/// Parameters of the motion branch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionParams {
+    /// Corner measure.
+    pub corners: CornerParams,
+    /// Corner selection (our choice: 600 corners, quality 0.005, 8 px apart).
+    pub select: SelectParams,
+    /// Lucas-Kanade (OpenCV's defaults).
+    pub flow: FlowParams,
+    /// Forward-backward check, px (1).
+    pub fb_max_px: f32,
+    /// Fewest matches for `F` (30).
+    pub min_matches: usize,
+    /// Least median flow, px: less is "no motion" (1).
+    pub min_flow_px: f64,
+    /// Fewest matches off the ground's homography for `F` (6): fewer, and the scene is
+    /// planar (no height to see).
+    pub min_parallax: usize,
+    /// A match is off the ground at a transfer error of at least this, px (2.25).
+    pub parallax_px: f64,
+    /// RANSAC for the floor's homography and `F` (1.5 px, 0.99, seeded).
+    pub ransac: RansacParams,
+    /// Matches used by the rectification: within this of their epipolar lines, px (5).
+    pub rectify_threshold: f64,
+    /// Block matching (block 11, x-Sobel prefilter, texture 10, uniqueness 10, speckle
+    /// filter 100 px / 2 px); the disparity range is set from the matches.
+    pub stereo: StereoBmParams,
+    /// Widest disparity range searched, px (a multiple of 16; 128).
+    pub max_disparities: i32,
+    /// The flow wanted between the two frames of a pair, px (12): the pair is the current
+    /// frame and the one `k` frames back, `k = ceil(target / flow a frame)` from the last
+    /// pair, at most [`MotionParams::max_gap`]. Our addition: the paper pairs consecutive
+    /// frames and names "not enough distance between frames" as the branch's main failure.
+    pub target_flow_px: f64,
+    /// Most frames between the two of a pair (8; 1 is the paper's consecutive frames). The
+    /// follower keeps this many frames.
+    pub max_gap: usize,
+    /// Read back the rectified pair, the disparity and the mask ([`MotionResult::images`],
+    /// for `--draw`; false).
+    pub keep_images: bool,
+    /// A pixel is "above the ground" when its disparity exceeds the ground plane's by this,
+    /// px (our choice: 2).
+    pub height_margin_px: f64,
+}
+
+impl Default for MotionParams {
+    fn default() -> Self {
+        MotionParams {
+            corners: CornerParams::default(),
+            select: SelectParams {
+                max_corners: 600,
+                quality: 0.005,
+                min_distance: 8.0,
+            },
+            flow: FlowParams {
+                win: 11,
+                ..FlowParams::default()
+            },
+            fb_max_px: 1.0,
+            min_matches: 30,
+            min_flow_px: 1.0,
+            min_parallax: 6,
+            parallax_px: 2.25,
+            ransac: RansacParams {
+                threshold: 1.5,
+                seed: 0x4d41_5602,
+                ..RansacParams::default()
+            },
+            rectify_threshold: 5.0,
+            stereo: StereoBmParams {
+                block_size: 11,
+                uniqueness_ratio: 10,
+                speckle_window_size: 100,
+                speckle_range: 32,
+                ..StereoBmParams::default()
+            },
+            max_disparities: 128,
+            target_flow_px: 12.0,
+            max_gap: 8,
+            keep_images: false,
+            height_margin_px: 2.0,
+        }
+    }
+}
+
+/// Which branch produces the line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Branch {
+    /// Colour filter AND Canny.
+    #[default]
+    Edge,
+    /// Motion stereo of consecutive frames.
+    Motion,
+    /// Both, and their joint evidence ([`fuse`]).
+    Fused,
+}
+
+impl Branch {
+    /// `edge`, `motion` or `fused`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Branch::Edge => "edge",
+            Branch::Motion => "motion",
+            Branch::Fused => "fused",
+        }
+    }
+}
+
+/// All parameters of the follower.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MavParams {
+    /// The edge branch.
+    pub edge: EdgeParams,
+    /// The motion branch.
+    pub motion: MotionParams,
+    /// The common tail.
+    pub tail: TailParams,
+    /// The navigator.
+    pub nav: NavParams,
+    /// Dilation of the motion mask before it gates Canny in the fused candidate, px (3).
+    pub joint_dilate_px: u32,
+    /// Canny's thresholds for the fused candidate (15, 40): the motion mask has already
+    /// removed the floor's texture, so fainter edges can be kept.
+    pub joint_canny: (f64, f64),
+}
+
+impl Default for MavParams {
+    fn default() -> Self {
+        MavParams {
+            edge: EdgeParams::default(),
+            motion: MotionParams::default(),
+            tail: TailParams::default(),
+            nav: NavParams::default(),
+            joint_dilate_px: 3,
+            joint_canny: (15.0, 40.0),
+        }
+    }
+}
+
+/// A line segment in image pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LineSeg {
+    /// First end, x (px).
+    pub x1: f64,
+    /// First end, y (px).
+    pub y1: f64,
+    /// Second end, x (px).
+    pub x2: f64,
+    /// Second end, y (px).
+    pub y2: f64,
+}
+
+impl LineSeg {
+    /// Length, px.
+    pub fn length(&self) -> f64 {
+        (self.x2 - self.x1).hypot(self.y2 - self.y1)
+    }
+
+    /// Unit direction pointing up the image (`y` decreasing; for a horizontal line, `+x`).
+    pub fn direction(&self) -> DVec2 {
+        let d = DVec2::new(self.x2 - self.x1, self.y2 - self.y1);
+        let d = if d.y > 0.0 || (d.y == 0.0 && d.x < 0.0) {
+            -d
+        } else {
+            d
+        };
+        d.normalize_or_zero()
+    }
+
+    /// Angle from the image's vertical axis, degrees in (-90, 90]: positive when the top of
+    /// the line lies right of its bottom.
+    pub fn angle_deg(&self) -> f64 {
+        let u = self.direction();
+        let a = u.x.atan2(-u.y).to_degrees();
+        if a <= -90.0 {
+            a + 180.0
+        } else {
+            a
+        }
+    }
+
+    /// Where the infinite line crosses row `y`, px; for a line within 6° of horizontal, the
+    /// x of the point of the line nearest `(cx, y)`.
+    pub fn x_at_row(&self, y: f64, cx: f64) -> f64 {
+        let u = self.direction();
+        let p = DVec2::new(self.x1, self.y1);
+        if u.y.abs() > 0.1 {
+            p.x + (y - p.y) * u.x / u.y
+        } else {
+            let q = DVec2::new(cx, y);
+            (p + u * (q - p).dot(u)).x
+        }
+    }
+
+    /// Distance of a point from the infinite line, px.
+    pub fn distance(&self, q: DVec2) -> f64 {
+        let u = self.direction();
+        let p = DVec2::new(self.x1, self.y1);
+        let d = q - p;
+        (d.x * u.y - d.y * u.x).abs()
+    }
+
+    fn of(s: &Segment) -> Self {
+        LineSeg {
+            x1: s.x1 as f64,
+            y1: s.y1 as f64,
+            x2: s.x2 as f64,
+            y2: s.y2 as f64,
+        }
+    }
+}
+
+/// Difference of two line directions, degrees in 0..=90.
+pub fn angle_between(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(180.0);
+    d.min(180.0 - d)
+}
+
+/// A merged line: the fit to its members' ends, the members' count and the score.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MergedLine {
+    /// The line, from the extreme projections of its members' ends.
+    pub seg: LineSeg,
+    /// How many Hough segments it stands for.
+    pub count: u32,
+    /// Edge pixels on its members (their Hough votes along the segments).
+    pub support: f64,
+    /// `support + count_weight * count`.
+    pub score: f64,
+}
+
+struct Cluster {
+    members: Vec<LineSeg>,
+    line: LineSeg,
+    votes: f64,
+}
+
+fn fit(members: &[LineSeg]) -> LineSeg {
+    // Length-weighted orthogonal regression on the members' ends (the "average" of lines).
+    let (mut sw, mut c) = (0.0, DVec2::ZERO);
+    for m in members {
+        let w = m.length().max(1.0);
+        sw += 2.0 * w;
+        c += w * (DVec2::new(m.x1, m.y1) + DVec2::new(m.x2, m.y2));
+    }
+    c /= sw;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for m in members {
+        let w = m.length().max(1.0);
+        for p in [DVec2::new(m.x1, m.y1), DVec2::new(m.x2, m.y2)] {
+            let d = p - c;
+            sxx += w * d.x * d.x;
+            sxy += w * d.x * d.y;
+            syy += w * d.y * d.y;
+        }
+    }
+    let phi = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    let u = DVec2::new(phi.cos(), phi.sin());
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for m in members {
+        for p in [DVec2::new(m.x1, m.y1), DVec2::new(m.x2, m.y2)] {
+            let t = (p - c).dot(u);
+            lo = lo.min(t);
+            hi = hi.max(t);
+        }
+    }
+    let (a, b) = (c + u * lo, c + u * hi);
+    LineSeg {
+        x1: a.x,
+        y1: a.y,
+        x2: b.x,
+        y2: b.y,
+    }
+}
+
+fn gap_along(line: &LineSeg, s: &LineSeg) -> f64 {
+    let u = line.direction();
+    let p = DVec2::new(line.x1, line.y1);
+    let t = |q: DVec2| (q - p).dot(u);
+    let (a0, a1) = {
+        let (a, b) = (
+            t(DVec2::new(line.x1, line.y1)),
+            t(DVec2::new(line.x2, line.y2)),
+        );
+        (a.min(b), a.max(b))
+    };
+    let (b0, b1) = {
+        let (a, b) = (t(DVec2::new(s.x1, s.y1)), t(DVec2::new(s.x2, s.y2)));
+        (a.min(b), a.max(b))
+    };
+    (b0 - a1).max(a0 - b1).max(0.0)
+}
+
+/// Merges segments (with their edge-pixel votes) of similar direction and short distance
+/// (longest first, each joining the first line it fits), scored by
+/// `votes + count_weight * count`; strongest first.
+pub fn merge_segments(segs: &[(LineSeg, u32)], p: &TailParams) -> Vec<MergedLine> {
+    let mut order: Vec<(LineSeg, u32)> = segs
+        .iter()
+        .copied()
+        .filter(|s| s.0.length() > 0.0)
+        .collect();
+    order.sort_by(|(a, va), (b, vb)| {
+        b.length()
+            .total_cmp(&a.length())
+            .then(a.x1.total_cmp(&b.x1))
+            .then(a.y1.total_cmp(&b.y1))
+            .then(a.x2.total_cmp(&b.x2))
+            .then(a.y2.total_cmp(&b.y2))
+            .then(vb.cmp(va))
+    });
+    let mut clusters: Vec<Cluster> = Vec::new();
+    for (s, votes) in order {
+        let fits = |c: &Cluster| {
+            angle_between(c.line.angle_deg(), s.angle_deg()) <= p.merge_angle_deg
+                && c.line.distance(DVec2::new(s.x1, s.y1)) <= p.merge_distance_px
+                && c.line.distance(DVec2::new(s.x2, s.y2)) <= p.merge_distance_px
+                && gap_along(&c.line, &s) <= p.merge_gap_px
+        };
+        match clusters.iter_mut().find(|c| fits(c)) {
+            Some(c) => {
+                c.members.push(s);
+                c.votes += votes as f64;
+                c.line = fit(&c.members);
+            }
+            None => clusters.push(Cluster {
+                members: vec![s],
+                line: s,
+                votes: votes as f64,
+            }),
+        }
+    }
+    let mut out: Vec<MergedLine> = clusters
+        .into_iter()
+        .map(|c| MergedLine {
+            seg: c.line,
+            count: c.members.len() as u32,
+            support: c.votes,
+            score: c.votes + p.count_weight * c.members.len() as f64,
+        })
+        .collect();
+    out.sort_by(|a, b| b.score.total_cmp(&a.score));
+    out
+}
+
+/// The best merged line (the largest score), if any.
+pub fn best_line(merged: &[MergedLine]) -> Option<MergedLine> {
+    merged.first().copied()
+}
+
+/// The command of a line in a `width` x `height` frame: the angle from the vertical axis,
+/// degrees, and the offset of the line at the reference row from the image centre, as a
+/// fraction of half the width (negative: left of centre).
+pub fn command(line: &LineSeg, width: u32, height: u32, reference_row: f64) -> (f64, f64) {
+    let cx = (width as f64 - 1.0) / 2.0;
+    let y = reference_row * (height as f64 - 1.0);
+    let x = line.x_at_row(y, cx);
+    (line.angle_deg(), (x - cx) / (width as f64 / 2.0))
+}
+
+/// A branch's result for one frame.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct BranchResult {
+    /// The best merged line, if any.
+    pub best: Option<MergedLine>,
+    /// Every merged line, strongest first (the PLDU eval scores how many true lines they
+    /// recover).
+    pub merged: Vec<MergedLine>,
+    /// Hough segments found.
+    pub segments: usize,
+    /// Why there is no line, when there is none.
+    pub status: Option<String>,
+}
+
+fn finish(
+    segs: &[Segment],
+    map: impl Fn(LineSeg) -> Option<LineSeg>,
+    p: &TailParams,
+) -> BranchResult {
+    let lines: Vec<(LineSeg, u32)> = segs
+        .iter()
+        .filter_map(|s| Some((map(LineSeg::of(s))?, s.votes)))
+        .collect();
+    let merged = merge_segments(&lines, p);
+    BranchResult {
+        best: best_line(&merged),
+        status: if merged.is_empty() {
+            Some("no Hough segment".into())
+        } else {
+            None
+        },
+        segments: segs.len(),
+        merged,
+    }
+}
+
+/// The common tail on a binary image (Hough segments, merge, best line), one submission.
+pub fn tail(ctx: &Context, mask: &Image<u8>, p: &TailParams) -> Result<BranchResult> {
+    let mut rec = ctx.recorder();
+    let m = rec.upload(mask)?;
+    let pend = rec.hough_segments(&m, &p.segments, p.subset.as_ref())?;
+    rec.submit()?;
+    Ok(finish(&pend.wait()?, Some, p))
+}
+
+fn square(r: u32) -> StructuringElement {
+    StructuringElement::rect(2 * r + 1, 2 * r + 1)
+}
+
+/// Records the colour mask of `rgb` (before dilation).
+pub fn record_colour(
+    rec: &mut Recorder<'_>,
+    rgb: &DeviceImage,
+    f: &ColourFilter,
+) -> Result<DeviceImage> {
+    f.validate()?;
+    match *f {
+        ColourFilter::Hsv { lo, hi } => {
+            let hsv = rec.to_hsv(rgb)?;
+            if lo[0] <= hi[0] {
+                rec.in_range(&hsv, lo, hi)
+            } else {
+                let a = rec.in_range(&hsv, lo, [179, hi[1], hi[2]])?;
+                let b = rec.in_range(&hsv, [0, lo[1], lo[2]], hi)?;
+                rec.mask_logic(MaskOp::Or, &a, &b)
+            }
+        }
+        ColourFilter::Thin {
+            size,
+            threshold,
+            max_saturation,
+        } => {
+            let grey = rec.to_gray(rgb)?;
+            let se = StructuringElement::rect(size, size);
+            let top = rec.morphology(&grey, MorphOp::TopHat, se, 1)?;
+            let black = rec.morphology(&grey, MorphOp::BlackHat, se, 1)?;
+            let a = rec.in_range_gray(&top, threshold, 255)?;
+            let b = rec.in_range_gray(&black, threshold, 255)?;
+            let thin = rec.mask_logic(MaskOp::Or, &a, &b)?;
+            if max_saturation == 255 {
+                return Ok(thin);
+            }
+            let hsv = rec.to_hsv(rgb)?;
+            let grey_px = rec.in_range(&hsv, [0, 0, 0], [179, max_saturation, 255])?;
+            rec.mask_logic(MaskOp::And, &thin, &grey_px)
+        }
+    }
+}
+
+/// Records Canny of the smoothed grey image of `rgb`, OR Canny of its smoothed saturation
+/// with [`EdgeParams::saturation_edges`].
+fn record_canny(rec: &mut Recorder<'_>, rgb: &DeviceImage, p: &EdgeParams) -> Result<DeviceImage> {
+    let grey = rec.to_gray(rgb)?;
+    let blur = rec.gaussian_blur(&grey, p.blur_ksize, p.blur_sigma)?;
+    let edges = rec.canny(&blur, p.canny_low, p.canny_high, false)?;
+    if !p.saturation_edges {
+        return Ok(edges);
+    }
+    let hsv = rec.to_hsv(rgb)?;
+    let sat = rec.channel(&hsv, 1)?;
+    let sblur = rec.gaussian_blur(&sat, p.blur_ksize, p.blur_sigma)?;
+    let sedges = rec.canny(&sblur, p.canny_low, p.canny_high, false)?;
+    rec.mask_logic(MaskOp::Or, &edges, &sedges)
+}
+
+/// Records the edge branch's binary image: Canny AND the dilated colour mask.
+pub fn record_edge_mask(
+    rec: &mut Recorder<'_>,
+    rgb: &DeviceImage,
+    p: &EdgeParams,
+) -> Result<DeviceImage> {
+    let colour = record_colour(rec, rgb, &p.colour)?;
+    let colour = if p.dilate_px > 0 {
+        rec.dilate(&colour, square(p.dilate_px), 1)?
+    } else {
+        colour
+    };
+    let edges = record_canny(rec, rgb, p)?;
+    rec.mask_logic(MaskOp::And, &edges, &colour)
+}
+
+/// The edge branch on one frame: one submission, only the segments come back.
+pub fn edge_line(
+    ctx: &Context,
+    frame: &Frame,
+    p: &EdgeParams,
+    t: &TailParams,
+) -> Result<BranchResult> {
+    crate::image::ensure_not_empty("frame", frame)?;
+    let mut rec = ctx.recorder();
+    let rgb = rec.upload(frame)?;
+    let mask = record_edge_mask(&mut rec, &rgb, p)?;
+    let pend = rec.hough_segments(&mask, &t.segments, t.subset.as_ref())?;
+    rec.submit()?;
+    Ok(finish(&pend.wait()?, Some, t))
+}
+
+/// The edge branch's binary image of one frame (for `--draw` and tests).
+pub fn edge_mask(ctx: &Context, frame: &Frame, p: &EdgeParams) -> Result<Image<u8>> {
+    ctx.run(frame, |rec, rgb| record_edge_mask(rec, rgb, p))
+}
+
+/// The motion branch's result: its line, and the joint candidate when asked for.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct MotionResult {
+    /// The line of the disparity mask.
+    pub motion: BranchResult,
+    /// Canny of the current frame inside the dilated motion mask (fusion only).
+    pub joint: Option<BranchResult>,
+    /// Matches after the forward-backward check.
+    pub matches: usize,
+    /// RANSAC inliers.
+    pub inliers: usize,
+    /// Median flow of the matches, px.
+    pub median_flow_px: f64,
+    /// The ground plane's disparity at the image centre, px (rectified frame).
+    pub ground_disparity_px: f64,
+    /// Share of the rectified frame above the ground.
+    pub above_share: f64,
+    /// With [`MotionParams::keep_images`]: the rectified current (left) and previous
+    /// (right) frames, the disparity (1/16 px) and the mask above the ground.
+    pub images: Option<(Image<u8>, Image<u8>, Image<i16>, Image<u8>)>,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn apply(h: &DMat3, p: [f64; 2]) -> Option<DVec2> {
+    let q = *h * DVec3::new(p[0], p[1], 1.0);
+    (q.z.abs() > 1e-12).then(|| DVec2::new(q.x / q.z, q.y / q.z))
+}
+
+/// A robust plane `d = a x + b y + c` through `(x, y, d)` samples: least squares, then three
+/// refits on the samples within 2.5 robust standard deviations (MAD) of the last fit.
+pub fn fit_plane(pts: &[(f64, f64, f64)]) -> Option<[f64; 3]> {
+    let solve = |keep: &dyn Fn(&(f64, f64, f64)) -> bool| -> Option<[f64; 3]> {
+        let mut m = DMat3::ZERO;
+        let mut r = DVec3::ZERO;
+        let mut n = 0;
+        for p in pts.iter().filter(|p| keep(p)) {
+            let v = DVec3::new(p.0, p.1, 1.0);
+            m += DMat3::from_cols(v * v.x, v * v.y, v * v.z);
+            r += v * p.2;
+            n += 1;
+        }
+        if n < 6 || m.determinant().abs() < 1e-9 {
+            return None;
+        }
+        let s = m.inverse() * r;
+        Some([s.x, s.y, s.z])
+    };
+    let mut cur = solve(&|_| true)?;
+    for _ in 0..3 {
+        let res = |p: &(f64, f64, f64), c: &[f64; 3]| p.2 - (c[0] * p.0 + c[1] * p.1 + c[2]);
+        let mut r: Vec<f64> = pts.iter().map(|p| res(p, &cur).abs()).collect();
+        let sigma = (1.4826 * median(&mut r)).max(0.25);
+        let c0 = cur;
+        match solve(&|p| res(p, &c0).abs() <= 2.5 * sigma) {
+            Some(c) => cur = c,
+            None => break,
+        }
+    }
+    Some(cur)
+}
+
+fn none_result(status: impl Into<String>) -> MotionResult {
+    MotionResult {
+        motion: BranchResult {
+            status: Some(status.into()),
+            ..BranchResult::default()
+        },
+        ..MotionResult::default()
+    }
+}
+
+/// The motion branch on the pair (`prev`, `cur`), the line in `cur`'s pixels; with `joint`,
+/// also the fused candidate. A pair without enough motion, matches or a valid `F` gives no
+/// line and a status that says why (not an error); frames of different sizes are an error.
+pub fn motion_line(
+    ctx: &Context,
+    prev: &Frame,
+    cur: &Frame,
+    p: &MavParams,
+    joint: bool,
+) -> Result<MotionResult> {
+    crate::image::ensure_not_empty("prev", prev)?;
+    crate::image::ensure_not_empty("cur", cur)?;
+    crate::image::ensure_same_size("cur", cur.dimensions(), "prev", prev.dimensions())?;
+    let mp = &p.motion;
+    let (w, h) = cur.dimensions();
+    let gc = crate::color::to_gray(ctx, cur)?;
+    let gp = crate::color::to_gray(ctx, prev)?;
+    // Matches from the current frame into the previous one: `a` in cur, `b` in prev.
+    let m = crate::flow::matches(
+        ctx,
+        &gc,
+        &gp,
+        &mp.corners,
+        &mp.select,
+        &mp.flow,
+        Some(mp.fb_max_px),
+    )?;
+    let mut flows: Vec<f64> =
+        m.a.iter()
+            .zip(&m.b)
+            .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
+            .collect();
+    let med = median(&mut flows);
+    let base = |status: String| MotionResult {
+        matches: m.a.len(),
+        median_flow_px: med,
+        ..none_result(status)
+    };
+    if m.a.len() < mp.min_matches {
+        return Ok(base(format!(
+            "{} matches, fewer than {}",
+            m.a.len(),
+            mp.min_matches
+        )));
+    }
+    if med < mp.min_flow_px {
+        return Ok(base(format!(
+            "no motion: median flow {med:.2} px < {} px",
+            mp.min_flow_px
+        )));
+    }
+    let f = match plane_parallax(&m.a, &m.b, &mp.ransac, mp.min_parallax, mp.parallax_px) {
+        Ok((f, _)) => f,
+        Err(e) => return Ok(base(format!("no fundamental matrix: {e}"))),
+    };
+    // Hartley's rectification needs the epipole outside the frame.
+    let (_, _, v) = crate::epipolar::svd3(f.f);
+    let e = v.z_axis;
+    if e.z.abs() > 1e-12 {
+        let (ex, ey) = (e.x / e.z, e.y / e.z);
+        if (0.0..w as f64).contains(&ex) && (0.0..h as f64).contains(&ey) {
+            return Ok(base(format!(
+                "the epipole ({ex:.0}, {ey:.0}) lies inside the frame: no rectification"
+            )));
+        }
+    }
+    let (h1, h2) = match rectify_uncalibrated(&m.a, &m.b, &f.f, (w, h), mp.rectify_threshold) {
+        Ok(x) => x,
+        Err(e) => return Ok(base(format!("no rectification: {e}"))),
+    };
+    let inl: Vec<usize> = (0..m.a.len()).filter(|&i| f.inliers[i]).collect();
+    let ra: Vec<Option<DVec2>> = inl.iter().map(|&i| apply(&h1, m.a[i])).collect();
+    let rb: Vec<Option<DVec2>> = inl.iter().map(|&i| apply(&h2, m.b[i])).collect();
+    let raw: Vec<(f64, f64, f64)> = ra
+        .iter()
+        .zip(&rb)
+        .filter_map(|(a, b)| {
+            let (a, b) = (a.as_ref()?, b.as_ref()?);
+            Some((a.x, a.y, a.x - b.x))
+        })
+        .collect();
+    if raw.len() < mp.min_matches {
+        return Ok(base("too few rectified inliers".into()));
+    }
+    // Nothing lies below the floor: the matches off its plane of disparities are above it,
+    // so their disparities must exceed the plane's (else mirror both frames).
+    let Some(p0) = fit_plane(&raw) else {
+        return Ok(base("no ground plane".into()));
+    };
+    let mut above: Vec<f64> = raw
+        .iter()
+        .map(|q| q.2 - (p0[0] * q.0 + p0[1] * q.1 + p0[2]))
+        .filter(|r| r.abs() > mp.ransac.threshold)
+        .collect();
+    if above.len() < mp.min_parallax / 2 {
+        return Ok(base(format!(
+            "{} rectified matches off the ground: no height seen",
+            above.len()
+        )));
+    }
+    let flip = median(&mut above) < 0.0;
+    // Mirror (so the current frame is the left image) and centre the matches.
+    let mirror = if flip {
+        DMat3::from_cols(
+            DVec3::new(-1.0, 0.0, 0.0),
+            DVec3::new(0.0, 1.0, 0.0),
+            DVec3::new(w as f64 - 1.0, 0.0, 1.0),
+        )
+    } else {
+        DMat3::IDENTITY
+    };
+    // One scale and shift for both frames (rows stay aligned) that fit the middle 96% of
+    // the rectified matches into the frame: Hartley's warp can magnify or shrink the view.
+    let (mut xs, mut ys) = (Vec::new(), Vec::new());
+    for (a, b) in ra.iter().zip(&rb) {
+        if let (Some(a), Some(b)) = (a, b) {
+            for q in [a, b] {
+                let q = apply(&mirror, [q.x, q.y]).unwrap();
+                xs.push(q.x);
+                ys.push(q.y);
+            }
+        }
+    }
+    xs.sort_by(f64::total_cmp);
+    ys.sort_by(f64::total_cmp);
+    let qv = |v: &[f64], f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
+    let (x0, x1, y0, y1) = (qv(&xs, 0.02), qv(&xs, 0.98), qv(&ys, 0.02), qv(&ys, 0.98));
+    let scale = (0.9 * (w as f64 / (x1 - x0).max(1.0)).min(h as f64 / (y1 - y0).max(1.0))).min(4.0);
+    let shift = DMat3::from_cols(
+        DVec3::new(scale, 0.0, 0.0),
+        DVec3::new(0.0, scale, 0.0),
+        DVec3::new(
+            (w as f64 - 1.0) / 2.0 - scale * (x0 + x1) / 2.0,
+            (h as f64 - 1.0) / 2.0 - scale * (y0 + y1) / 2.0,
+            1.0,
+        ),
+    );
+    let hl = shift * mirror * h1;
+    let hr = shift * mirror * h2;
+    // Rectified disparities of the inliers and the ground plane through them.
+    let mut samples = Vec::new();
+    for &i in &inl {
+        if let (Some(a), Some(b)) = (apply(&hl, m.a[i]), apply(&hr, m.b[i])) {
+            samples.push((a.x, a.y, a.x - b.x));
+        }
+    }
+    let mut ds: Vec<f64> = samples.iter().map(|s| s.2).collect();
+    ds.sort_by(f64::total_cmp);
+    let q = |f: f64| ds[((ds.len() - 1) as f64 * f).round() as usize];
+    // From the floor's low end to beyond the highest match (the line may have few).
+    let (lo, hi) = (q(0.02), q(1.0));
+    let min_d = (lo - 4.0).floor() as i32;
+    let span = ((hi + 8.0).ceil() as i32 - min_d).max(16);
+    let nd = (span + 15) / 16 * 16;
+    if nd > mp.max_disparities {
+        return Ok(base(format!(
+            "disparity range {nd} px wider than {}",
+            mp.max_disparities
+        )));
+    }
+    let plane = match fit_plane(&samples) {
+        Some(c) => c,
+        None => return Ok(base("no ground plane".into())),
+    };
+    let gplane = match DisparityPlane::from_px(plane[0], plane[1], plane[2] + mp.height_margin_px) {
+        Ok(g) => g,
+        Err(_) => return Ok(base("ground plane out of range".into())),
+    };
+    let sp = StereoBmParams {
+        min_disparity: min_d,
+        num_disparities: nd,
+        ..mp.stereo
+    };
+    if sp.geometry(w, h).is_err() {
+        return Ok(base(format!("frame {w}x{h} too small for block matching")));
+    }
+    let map_l = crate::remap::perspective_map(hl, w, h)?;
+    let map_r = crate::remap::perspective_map(hr, w, h)?;
+    let hl_inv = hl.inverse();
+    let back = crate::remap::perspective_map(hl_inv, w, h)?;
+    let mut rec = ctx.recorder();
+    let (dc, dp) = (rec.upload(&gc)?, rec.upload(&gp)?);
+    let (ml, mr) = (rec.upload_map(&map_l)?, rec.upload_map(&map_r)?);
+    let left = rec.remap(&dc, &ml, Interp::Bilinear, RemapBorder::Constant(0))?;
+    let right = rec.remap(&dp, &mr, Interp::Bilinear, RemapBorder::Constant(0))?;
+    let d = rec.stereo_bm(&left, &right, &sp)?;
+    let above = rec.disparity_above_plane(&d, &gplane, min_d * DISP_SCALE)?;
+    // Only where both rectified frames see their source, away from the fill's edges.
+    let ones = rec.upload(&Image::<u8>::from_vec(w, h, vec![255; (w * h) as usize])?)?;
+    let vl = rec.remap(&ones, &ml, Interp::Nearest, RemapBorder::Constant(0))?;
+    let vr = rec.remap(&ones, &mr, Interp::Nearest, RemapBorder::Constant(0))?;
+    let valid = rec.mask_logic(MaskOp::And, &vl, &vr)?;
+    let r = (sp.block_size / 2) as u32 + 1;
+    let valid = rec.erode(&valid, square(r), 1)?;
+    let above = rec.mask_logic(MaskOp::And, &above, &valid)?;
+    let count_rb = rec.readback::<u8>(&above)?;
+    let keep = if mp.keep_images {
+        Some((
+            rec.readback::<u8>(&left)?,
+            rec.readback::<u8>(&right)?,
+            rec.readback::<i16>(&d)?,
+        ))
+    } else {
+        None
+    };
+    let segs = rec.hough_segments(&above, &p.tail.segments, p.tail.subset.as_ref())?;
+    let joint_segs = if joint {
+        let mb = rec.upload_map(&back)?;
+        let in_cur = rec.remap(&above, &mb, Interp::Nearest, RemapBorder::Constant(0))?;
+        let gate = if p.joint_dilate_px > 0 {
+            rec.dilate(&in_cur, square(p.joint_dilate_px), 1)?
+        } else {
+            in_cur
+        };
+        let rgb = rec.upload(cur)?;
+        let jp = EdgeParams {
+            canny_low: p.joint_canny.0,
+            canny_high: p.joint_canny.1,
+            ..p.edge
+        };
+        let edges = record_canny(&mut rec, &rgb, &jp)?;
+        let both = rec.mask_logic(MaskOp::And, &edges, &gate)?;
+        Some(rec.hough_segments(&both, &p.tail.segments, p.tail.subset.as_ref())?)
+    } else {
+        None
+    };
+    rec.submit()?;
+    let mask = count_rb.wait()?;
+    let images = match keep {
+        Some((l, r, d)) => Some((l.wait()?, r.wait()?, d.wait()?, mask.clone())),
+        None => None,
+    };
+    let above_share =
+        mask.as_slice().iter().filter(|&&v| v != 0).count() as f64 / (w as f64 * h as f64);
+    let to_cur = |s: LineSeg| -> Option<LineSeg> {
+        let a = apply(&hl_inv, [s.x1, s.y1])?;
+        let b = apply(&hl_inv, [s.x2, s.y2])?;
+        Some(LineSeg {
+            x1: a.x,
+            y1: a.y,
+            x2: b.x,
+            y2: b.y,
+        })
+    };
+    let mut motion = finish(&segs.wait()?, to_cur, &p.tail);
+    if motion.best.is_none() {
+        motion.status = Some(format!(
+            "no line above the ground ({:.1}% of the frame above it)",
+            100.0 * above_share
+        ));
+    }
+    let joint = match joint_segs {
+        Some(j) => Some(finish(&j.wait()?, Some, &p.tail)),
+        None => None,
+    };
+    let cxy = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
+    Ok(MotionResult {
+        motion,
+        joint,
+        matches: m.a.len(),
+        inliers: inl.len(),
+        median_flow_px: med,
+        ground_disparity_px: plane[0] * cxy.0 + plane[1] * cxy.1 + plane[2],
+        above_share,
+        images,
+    })
+}
+
+/// How many frames back the motion branch pairs the current frame with: `ceil(target /
+/// flow_per_frame)` clamped to `1 ..= min(max_gap, available)`; `max_gap` (or what is
+/// available) before any flow was measured.
+pub fn choose_gap(p: &MotionParams, flow_per_frame: Option<f64>, available: usize) -> usize {
+    let cap = p.max_gap.max(1).min(available.max(1));
+    match flow_per_frame {
+        Some(f) if f > 1e-6 => ((p.target_flow_px / f).ceil() as usize).clamp(1, cap),
+        _ => cap,
+    }
+}
+
+/// How the fused line was chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum FusedFrom {
+    /// The edge and joint lines agree: the edge line.
+    Agreement,
+    /// The joint candidate.
+    Joint,
+    /// The edge line alone.
+    Edge,
+    /// The motion line alone.
+    Motion,
+}
+
+/// Two lines agree when their directions differ by at most 5° and they cross the reference
+/// row within 10 px of each other.
+pub fn agree(a: &LineSeg, b: &LineSeg, width: u32, height: u32, reference_row: f64) -> bool {
+    let y = reference_row * (height as f64 - 1.0);
+    let cx = (width as f64 - 1.0) / 2.0;
+    angle_between(a.angle_deg(), b.angle_deg()) <= 5.0
+        && (a.x_at_row(y, cx) - b.x_at_row(y, cx)).abs() <= 10.0
+}
+
+/// The fusion rule. The joint candidate (edges inside the motion mask) carries both kinds of
+/// evidence, so it is trusted first when the motion mask is plausible, that is, covers at
+/// most [`FUSE_MAX_ABOVE`] of the frame (a flat scene, where the motion branch sees no
+/// height, gives either no mask or noise over much of the frame):
+/// 1. edge and joint lines agree: the edge line;
+/// 2. a joint line from a plausible mask: the joint line;
+/// 3. the edge line;
+/// 4. the motion line from a plausible mask.
+pub fn fuse(
+    edge: &BranchResult,
+    motion: &MotionResult,
+    width: u32,
+    height: u32,
+    t: &TailParams,
+) -> Option<(MergedLine, FusedFrom)> {
+    let plausible = motion.above_share > 0.0 && motion.above_share <= FUSE_MAX_ABOVE;
+    let joint = motion
+        .joint
+        .as_ref()
+        .and_then(|j| j.best)
+        .filter(|_| plausible);
+    if let (Some(e), Some(j)) = (edge.best, joint) {
+        if agree(&e.seg, &j.seg, width, height, t.reference_row) {
+            return Some((e, FusedFrom::Agreement));
+        }
+    }
+    if let Some(j) = joint {
+        return Some((j, FusedFrom::Joint));
+    }
+    if let Some(e) = edge.best {
+        return Some((e, FusedFrom::Edge));
+    }
+    motion
+        .motion
+        .best
+        .filter(|_| plausible)
+        .map(|m| (m, FusedFrom::Motion))
+}
+
+/// Largest share of the frame the motion mask may cover and still be trusted by [`fuse`].
+/// Our choice: 0.25 (a line 1 m below a camera tilted 45° covers under 10%).
+pub const FUSE_MAX_ABOVE: f64 = 0.25;
+
+/// The navigator's states (the paper's control strategy).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum NavState {
+    /// No line seen for a while: hover and look.
+    #[default]
+    Search,
+    /// Move sideways until the line is under the vehicle (centred).
+    Translate,
+    /// Turn until the line is parallel to the vehicle's axis.
+    Rotate,
+    /// Fly forward, correcting the heading and keeping the line centred.
+    Forward,
+}
+
+impl NavState {
+    /// `search`, `translate`, `rotate` or `forward`.
+    pub fn name(self) -> &'static str {
+        match self {
+            NavState::Search => "search",
+            NavState::Translate => "translate",
+            NavState::Rotate => "rotate",
+            NavState::Forward => "forward",
+        }
+    }
+}
+
+/// Thresholds of the navigator (our choices; the paper gives none).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NavParams {
+    /// Centred: |offset| at most this (0.15 of half the width).
+    pub offset_in: f64,
+    /// Drifted too far: |offset| above this sends the vehicle back to translating (0.35).
+    pub offset_out: f64,
+    /// Parallel: |angle| at most this, degrees (8).
+    pub angle_in: f64,
+    /// Frames without a line before searching again (5).
+    pub patience: u32,
+}
+
+impl Default for NavParams {
+    fn default() -> Self {
+        NavParams {
+            offset_in: 0.15,
+            offset_out: 0.35,
+            angle_in: 8.0,
+            patience: 5,
+        }
+    }
+}
+
+/// The state machine over frames.
+#[derive(Debug, Clone, Default)]
+pub struct Navigator {
+    /// The thresholds.
+    pub params: NavParams,
+    state: NavState,
+    missed: u32,
+}
+
+impl Navigator {
+    /// A navigator in [`NavState::Search`].
+    pub fn new(params: NavParams) -> Self {
+        Navigator {
+            params,
+            ..Navigator::default()
+        }
+    }
+
+    /// The current state.
+    pub fn state(&self) -> NavState {
+        self.state
+    }
+
+    /// The next state after a frame's command `(angle_deg, offset)`, or `None` for no line
+    /// (the state holds for [`NavParams::patience`] frames, then the vehicle searches).
+    pub fn update(&mut self, cmd: Option<(f64, f64)>) -> NavState {
+        let p = self.params;
+        let Some((angle, offset)) = cmd else {
+            self.missed += 1;
+            if self.missed > p.patience {
+                self.state = NavState::Search;
+            }
+            return self.state;
+        };
+        self.missed = 0;
+        self.state = match self.state {
+            NavState::Search | NavState::Translate => {
+                if offset.abs() <= p.offset_in {
+                    if angle.abs() <= p.angle_in {
+                        NavState::Forward
+                    } else {
+                        NavState::Rotate
+                    }
+                } else {
+                    NavState::Translate
+                }
+            }
+            NavState::Rotate => {
+                if offset.abs() > p.offset_out {
+                    NavState::Translate
+                } else if angle.abs() <= p.angle_in {
+                    NavState::Forward
+                } else {
+                    NavState::Rotate
+                }
+            }
+            NavState::Forward => {
+                if offset.abs() > p.offset_out {
+                    NavState::Translate
+                } else {
+                    NavState::Forward
+                }
+            }
+        };
+        self.state
+    }
+}
+
+/// One frame's output.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FollowOutput {
+    /// The followed line, if any.
+    pub line: Option<LineSeg>,
+    /// Its angle from the vertical axis, degrees.
+    pub angle_deg: Option<f64>,
+    /// Its offset at the reference row, fraction of half the width.
+    pub offset: Option<f64>,
+    /// The navigator's state after this frame.
+    pub state: NavState,
+    /// Hough segments of the branch that gave the line (of the edge branch when none did).
+    pub segments: usize,
+    /// The branch asked for.
+    pub branch: Branch,
+    /// Why there is no line, or which candidate the fusion took.
+    pub status: Option<String>,
+    /// Every merged line of the branch that gave the line.
+    pub merged: Vec<MergedLine>,
+}
+
+/// Follows a line over a sequence of frames of one size, one [`Follower::push`] a frame.
+/// The motion and fused branches keep the last [`MotionParams::max_gap`] frames (bounded
+/// memory) and pair the current frame with one of them ([`choose_gap`]).
+pub struct Follower<'c> {
+    ctx: &'c Context,
+    params: MavParams,
+    branch: Branch,
+    nav: Navigator,
+    history: std::collections::VecDeque<Frame>,
+    flow_per_frame: Option<f64>,
+}
+
+impl<'c> Follower<'c> {
+    /// A follower on `ctx`; errors name a parameter out of range.
+    pub fn new(ctx: &'c Context, params: MavParams, branch: Branch) -> Result<Self> {
+        params.edge.colour.validate()?;
+        Ok(Follower {
+            ctx,
+            nav: Navigator::new(params.nav),
+            params,
+            branch,
+            history: Default::default(),
+            flow_per_frame: None,
+        })
+    }
+
+    /// Processes the next frame. The motion branch's first frame has no pair: no line, and
+    /// its status says so. A frame of another size than the last is an error (the follower
+    /// is left as it was).
+    pub fn push(&mut self, frame: &Frame) -> Result<FollowOutput> {
+        crate::image::ensure_not_empty("frame", frame)?;
+        if let Some(p) = self.history.back() {
+            crate::image::ensure_same_size(
+                "frame",
+                frame.dimensions(),
+                "previous frame",
+                p.dimensions(),
+            )?;
+        }
+        let (w, h) = frame.dimensions();
+        let p = &self.params;
+        let edge = match self.branch {
+            Branch::Edge | Branch::Fused => Some(edge_line(self.ctx, frame, &p.edge, &p.tail)?),
+            Branch::Motion => None,
+        };
+        let motion = if self.branch == Branch::Edge {
+            None
+        } else if self.history.is_empty() {
+            Some(none_result(
+                "first frame: the motion branch needs a previous frame",
+            ))
+        } else {
+            let k = choose_gap(&p.motion, self.flow_per_frame, self.history.len());
+            let prev = &self.history[self.history.len() - k];
+            let m = motion_line(self.ctx, prev, frame, p, self.branch == Branch::Fused)?;
+            if m.matches > 0 {
+                self.flow_per_frame = Some(m.median_flow_px / k as f64);
+            }
+            Some(m)
+        };
+        let (chosen, status, src): (Option<MergedLine>, Option<String>, Option<&BranchResult>) =
+            match self.branch {
+                Branch::Edge => {
+                    let e = edge.as_ref().unwrap();
+                    (e.best, e.status.clone(), Some(e))
+                }
+                Branch::Motion => {
+                    let m = &motion.as_ref().unwrap().motion;
+                    (m.best, m.status.clone(), Some(m))
+                }
+                Branch::Fused => {
+                    let e = edge.as_ref().unwrap();
+                    let m = motion.as_ref().unwrap();
+                    match fuse(e, m, w, h, &p.tail) {
+                        Some((l, from)) => {
+                            let src = match from {
+                                FusedFrom::Agreement | FusedFrom::Edge => Some(e),
+                                FusedFrom::Joint => m.joint.as_ref(),
+                                FusedFrom::Motion => Some(&m.motion),
+                            };
+                            (Some(l), Some(format!("{from:?}").to_lowercase()), src)
+                        }
+                        None => (
+                            None,
+                            Some(format!(
+                                "edge: {}; motion: {}",
+                                e.status.as_deref().unwrap_or("no line"),
+                                m.motion.status.as_deref().unwrap_or("mask not plausible")
+                            )),
+                            Some(e),
+                        ),
+                    }
+                }
+            };
+        let cmd = chosen.map(|l| command(&l.seg, w, h, p.tail.reference_row));
+        let state = self.nav.update(cmd);
+        if self.branch != Branch::Edge {
+            if self.history.len() >= p.motion.max_gap.max(1) {
+                self.history.pop_front();
+            }
+            self.history.push_back(frame.clone());
+        }
+        Ok(FollowOutput {
+            line: chosen.map(|l| l.seg),
+            angle_deg: cmd.map(|c| c.0),
+            offset: cmd.map(|c| c.1),
+            state,
+            segments: src.map_or(0, |s| s.segments),
+            branch: self.branch,
+            status,
+            merged: src.map(|s| s.merged.clone()).unwrap_or_default(),
+        })
+    }
+}

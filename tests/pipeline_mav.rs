@@ -1,0 +1,288 @@
+//! MAV line following: the paper's two experiments on a short slice of the rig (report seed,
+//! floors just under what it reaches), a slice of the PLDU report half beside the baseline,
+//! the same lines and commands on every backend, the tail's geometry, the navigator, and bad
+//! input.
+
+mod common;
+
+use common::*;
+use vehicle_vision::pipelines::mav::eval::{self, RIG_ROWS};
+use vehicle_vision::pipelines::mav::rig::{self, Experiment, RigParams};
+use vehicle_vision::pipelines::mav::{
+    command, edge_line, merge_segments, motion_line, Branch, ColourFilter, Follower, LineSeg,
+    MavParams, NavParams, NavState, Navigator, TailParams,
+};
+use vehicle_vision::{Context, Error, Image};
+
+const SEED: u64 = 2026;
+
+fn row<'a>(r: &'a eval::ExperimentRun, name: &str) -> &'a eval::Tally {
+    &r.rows[RIG_ROWS.iter().position(|n| *n == name).unwrap()]
+}
+
+#[test]
+fn ground_line_edge_branch_meets_the_target_and_motion_sees_no_height() {
+    let r = eval::run_experiment(
+        &Context::cpu(),
+        Experiment::Ground,
+        SEED,
+        4,
+        &RigParams::default(),
+        &|_| (),
+    )
+    .unwrap();
+    eprintln!("{}", eval::experiment_text(&r));
+    let (edge, motion, fused) = (row(&r, "edge"), row(&r, "motion"), row(&r, "fused"));
+    assert_eq!(edge.frames, 80);
+    // Targets: edge >= 98% detected, >= 95% direction; fused never below the better branch.
+    assert!(edge.detected_pct() >= 98.0, "{edge:?}");
+    assert!(edge.direction_pct() >= 95.0, "{edge:?}");
+    assert!(
+        fused.direction >= edge.direction.max(motion.direction),
+        "{fused:?}"
+    );
+    // A painted line has no height: the motion branch finds (almost) nothing, as the paper's.
+    assert!(motion.detected_pct() <= 15.0, "{motion:?}");
+    assert!(
+        edge.median_angle() <= 1.0 && edge.median_offset() <= 3.0,
+        "{edge:?}"
+    );
+}
+
+#[test]
+fn hanging_line_motion_and_fusion_beat_the_edge_branch() {
+    let r = eval::run_experiment(
+        &Context::cpu(),
+        Experiment::Hanging,
+        SEED,
+        4,
+        &RigParams::default(),
+        &|_| (),
+    )
+    .unwrap();
+    eprintln!("{}", eval::experiment_text(&r));
+    let (edge, motion, fused) = (row(&r, "edge"), row(&r, "motion"), row(&r, "fused"));
+    assert_eq!(edge.frames, 80);
+    // Floors just under this slice's figures (see the note for the whole run).
+    assert!(
+        fused.direction >= edge.direction.max(motion.direction),
+        "{fused:?}"
+    );
+    assert!(motion.direction > edge.direction, "{motion:?} vs {edge:?}");
+    // Measured on this slice: motion 40.0%, fused 50.0% with the right direction.
+    assert!(motion.direction_pct() >= 35.0, "{motion:?}");
+    assert!(fused.direction_pct() >= 45.0, "{fused:?}");
+}
+
+#[test]
+fn pldu_report_slice_follows_true_lines_beside_the_baseline() {
+    let Some(d) = require_data("pldu_report_slice") else {
+        return;
+    };
+    let dir = d.join("powerline_pld_uav/PLDU");
+    let r = eval::run_pldu(&Context::cpu(), &dir, Some(20), &|_| ()).unwrap();
+    eprintln!("{}", eval::pldu_text(&r));
+    let (e, b) = (&r.edge[1], &r.baseline[1]);
+    assert_eq!(e.images, 20);
+    assert!(e.followed_pct() >= 70.0, "{e:?}");
+    assert!(e.followed_on_line >= b.followed_on_line, "{e:?} vs {b:?}");
+    // Measured on this slice: 75.0% followed, 71.4% recovered.
+    assert!(e.recovered_pct() >= 65.0, "{e:?}");
+}
+
+#[test]
+fn the_same_lines_and_commands_on_every_backend() {
+    let frames = rig::sequence(
+        Experiment::Hanging,
+        SEED,
+        1,
+        &RigParams {
+            frames: 5,
+            ..RigParams::default()
+        },
+    )
+    .unwrap();
+    let p = eval::experiment_params(Experiment::Hanging);
+    let want_edge = edge_line(&Context::cpu(), &frames[4].image, &p.edge, &p.tail).unwrap();
+    let want_motion = motion_line(
+        &Context::cpu(),
+        &frames[0].image,
+        &frames[4].image,
+        &p,
+        true,
+    )
+    .unwrap();
+    assert!(want_motion.matches > 100, "{want_motion:?}");
+    for ctx in all_contexts() {
+        let who = ctx.adapter_info().to_string();
+        let e = edge_line(ctx, &frames[4].image, &p.edge, &p.tail).unwrap();
+        assert_eq!(e, want_edge, "{who}: edge branch");
+        let m = motion_line(ctx, &frames[0].image, &frames[4].image, &p, true).unwrap();
+        assert_eq!(m, want_motion, "{who}: motion branch");
+        let mut f = Follower::new(ctx, p, Branch::Fused).unwrap();
+        let outs: Vec<_> = frames.iter().map(|fr| f.push(&fr.image).unwrap()).collect();
+        let cpu = Context::cpu();
+        let mut g = Follower::new(&cpu, p, Branch::Fused).unwrap();
+        for (fr, o) in frames.iter().zip(&outs) {
+            assert_eq!(&g.push(&fr.image).unwrap(), o, "{who}: fused follower");
+        }
+    }
+}
+
+#[test]
+fn the_tail_merges_edges_and_measures_any_direction() {
+    let t = TailParams::default();
+    // The two edges of a vertical tape 10 px wide merge into its centre line.
+    let segs = [
+        (
+            LineSeg {
+                x1: 100.0,
+                y1: 10.0,
+                x2: 100.0,
+                y2: 300.0,
+            },
+            290,
+        ),
+        (
+            LineSeg {
+                x1: 110.0,
+                y1: 20.0,
+                x2: 110.0,
+                y2: 290.0,
+            },
+            270,
+        ),
+        (
+            LineSeg {
+                x1: 0.0,
+                y1: 50.0,
+                x2: 200.0,
+                y2: 60.0,
+            },
+            100,
+        ),
+    ];
+    let m = merge_segments(&segs, &t);
+    assert_eq!(m.len(), 2);
+    assert_eq!(m[0].count, 2);
+    let c = m[0].seg;
+    assert!(
+        (c.x1 - 105.0).abs() < 0.6 && (c.x2 - 105.0).abs() < 0.6,
+        "{c:?}"
+    );
+    // Vertical: angle 0 and the offset from the centre; no slope is involved.
+    let (a, off) = command(&c, 640, 360, 0.75);
+    assert!(
+        a.abs() < 0.1 && (off - (105.0 - 319.5) / 320.0).abs() < 0.01,
+        "{a} {off}"
+    );
+    // Leaning right at the top is positive; horizontal lines are +-90 and keep an offset.
+    let lean = LineSeg {
+        x1: 300.0,
+        y1: 300.0,
+        x2: 400.0,
+        y2: 200.0,
+    };
+    assert!((command(&lean, 640, 360, 0.75).0 - 45.0).abs() < 1e-9);
+    let flat = LineSeg {
+        x1: 0.0,
+        y1: 100.0,
+        x2: 639.0,
+        y2: 100.0,
+    };
+    let (a, off) = command(&flat, 640, 360, 0.75);
+    assert!(
+        (a.abs() - 90.0).abs() < 1e-9 && off.is_finite(),
+        "{a} {off}"
+    );
+}
+
+#[test]
+fn the_navigator_follows_the_papers_strategy() {
+    let mut n = Navigator::new(NavParams::default());
+    assert_eq!(n.state(), NavState::Search);
+    assert_eq!(n.update(Some((30.0, 0.6))), NavState::Translate);
+    assert_eq!(n.update(Some((30.0, 0.1))), NavState::Rotate);
+    assert_eq!(n.update(Some((3.0, 0.2))), NavState::Forward);
+    assert_eq!(n.update(Some((12.0, 0.3))), NavState::Forward);
+    assert_eq!(n.update(Some((2.0, 0.5))), NavState::Translate);
+    for _ in 0..5 {
+        assert_eq!(n.update(None), NavState::Translate);
+    }
+    assert_eq!(n.update(None), NavState::Search);
+}
+
+#[test]
+fn bad_input_is_named_and_leaves_the_follower_as_it_was() {
+    let ctx = Context::cpu();
+    let p = MavParams::default();
+    for bad in [
+        "1,2:3,4,5",
+        "200,0,0:10,255,255",
+        "0,0,0:10,x,255",
+        "0,10,0:10,5,255",
+    ] {
+        assert!(
+            matches!(
+                ColourFilter::parse_hsv(bad),
+                Err(Error::InvalidInput { arg: "colour", .. })
+            ),
+            "{bad}"
+        );
+    }
+    let frames = rig::sequence(
+        Experiment::Ground,
+        SEED,
+        0,
+        &RigParams {
+            frames: 2,
+            ..RigParams::default()
+        },
+    )
+    .unwrap();
+    let f0 = &frames[0].image;
+    // The motion branch's first frame: no line, and the status says why.
+    let mut m = Follower::new(&ctx, p, Branch::Motion).unwrap();
+    let o = m.push(f0).unwrap();
+    assert!(
+        o.line.is_none() && o.status.as_deref().unwrap().contains("first frame"),
+        "{o:?}"
+    );
+    // Two identical frames: no motion.
+    let o = m.push(f0).unwrap();
+    assert!(
+        o.line.is_none() && o.status.as_deref().unwrap().contains("no motion"),
+        "{o:?}"
+    );
+    // A frame of another size is an error naming it, and the follower goes on as before.
+    let small = Image::<[u8; 3]>::new(320, 180).unwrap();
+    assert!(matches!(
+        m.push(&small),
+        Err(Error::InvalidInput { arg: "frame", .. })
+    ));
+    let o = m.push(&frames[1].image).unwrap();
+    assert!(
+        o.status
+            .as_deref()
+            .is_some_and(|s| !s.contains("first frame")),
+        "{o:?}"
+    );
+    // A frame with no line: no line, for every branch.
+    let blank = Image::<[u8; 3]>::from_fn(640, 360, |x, y| {
+        let v = (100 + (x * 7 + y * 13) % 17) as u8;
+        [v, v, v]
+    })
+    .unwrap();
+    for b in [Branch::Edge, Branch::Motion, Branch::Fused] {
+        let mut f = Follower::new(&ctx, p, b).unwrap();
+        for _ in 0..2 {
+            let o = f.push(&blank).unwrap();
+            assert!(o.line.is_none() && o.status.is_some(), "{b:?} {o:?}");
+        }
+    }
+    // Empty frames are errors.
+    let empty = Image::<[u8; 3]>::new(0, 0);
+    if let Ok(e) = empty {
+        assert!(edge_line(&ctx, &e, &p.edge, &p.tail).is_err());
+    }
+}
