@@ -102,10 +102,15 @@ impl Recorder<'_> {
     pub fn channel(&mut self, img: &DeviceImage, c: usize) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::Rgb8, &[("img", img)])?;
         if let Some(x) = img.cpu::<[u8; 3]>() {
-            return Ok(DeviceImage::from_cpu(self.ctx.install(|| cpu::channel(x, c))?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::channel(x, c))?,
+            ));
         }
         if c > 2 {
-            return Err(crate::Error::invalid("c", format!("{c} is not a channel (0, 1 or 2)")));
+            return Err(crate::Error::invalid(
+                "c",
+                format!("{c} is not a channel (0, 1 or 2)"),
+            ));
         }
         self.rgb_to_u8(img, CHANNEL, c as u32, 0)
     }

@@ -344,9 +344,10 @@ impl Recorder<'_> {
         self.check_inputs(PixelFormat::I16, &[("disp", disp)])?;
         plane.validate()?;
         if let Some(d) = disp.cpu::<i16>() {
-            return Ok(DeviceImage::from_cpu(self.ctx.install(|| {
-                cpu::disparity_above_plane(d, plane, min_valid)
-            })?));
+            return Ok(DeviceImage::from_cpu(
+                self.ctx
+                    .install(|| cpu::disparity_above_plane(d, plane, min_valid))?,
+            ));
         }
         let (w, h) = disp.dimensions();
         let out = self.alloc_image(w, h, PixelFormat::U8)?;
@@ -382,7 +383,9 @@ pub fn disparity_above_plane(
         return ctx.install(|| cpu::disparity_above_plane(disp, plane, min_valid));
     }
     crate::image::ensure_not_empty("disp", disp)?;
-    ctx.run(disp, |rec, d| rec.disparity_above_plane(d, plane, min_valid))
+    ctx.run(disp, |rec, d| {
+        rec.disparity_above_plane(d, plane, min_valid)
+    })
 }
 
 /// Block matching of a host pair on `ctx` (see [`Recorder::stereo_bm`]).

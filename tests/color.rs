@@ -151,7 +151,11 @@ fn check(rng: &mut rand_pcg::Pcg64, label: &str, img: &Image<[u8; 3]>, ctxs: &[C
                 hsv.as_slice().iter().map(|p| p[c]).collect(),
             )
             .unwrap();
-            assert_same(&format!("cpu channel {c}"), &cpu::channel(&hsv, c).unwrap(), &want);
+            assert_same(
+                &format!("cpu channel {c}"),
+                &cpu::channel(&hsv, c).unwrap(),
+                &want,
+            );
             assert_same(
                 &format!("{who} channel {c}"),
                 &gpu::channel(ctx, &hsv, c).unwrap(),
@@ -215,7 +219,10 @@ fn bad_input() {
     for ctx in all_contexts() {
         let who = ctx.adapter_info().to_string();
         assert!(
-            matches!(gpu::channel(ctx, &img, 3), Err(Error::InvalidInput { arg: "c", .. })),
+            matches!(
+                gpu::channel(ctx, &img, 3),
+                Err(Error::InvalidInput { arg: "c", .. })
+            ),
             "{who}"
         );
         assert!(

@@ -104,7 +104,10 @@ fn map_rgb<T: crate::Pixel>(
 /// `cv2.split(img)[c]`. Errors on `c > 2` or an empty image.
 pub fn channel(img: &Image<[u8; 3]>, c: usize) -> Result<Image<u8>> {
     if c > 2 {
-        return Err(crate::error::Error::invalid("c", format!("{c} is not a channel (0, 1 or 2)")));
+        return Err(crate::error::Error::invalid(
+            "c",
+            format!("{c} is not a channel (0, 1 or 2)"),
+        ));
     }
     map_rgb(img, |p| p[c])
 }
