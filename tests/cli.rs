@@ -57,6 +57,8 @@ fn save(img: &Image<u8>, dir: &Path, name: &str) -> String {
 fn every_subcommand_has_help() {
     let top = ok(&["--help"]);
     let groups = ["signs", "vehicles", "pisala"];
+    ok(&["mav", "follow", "--help"]);
+    ok(&["mav", "eval", "--help"]);
     let mut names = Vec::new();
     // The "Commands:" block lists `name  about`.
     for line in top
@@ -434,4 +436,96 @@ fn motion_commands_name_bad_input() {
     let out = vv(&["fundamental", &flat, &flat, "--backend", "cpu"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("at least 8"));
+}
+
+#[test]
+fn mav_follow_prints_a_json_object_a_frame_and_names_bad_input() {
+    use vehicle_vision::pipelines::mav::rig::{sequence, Experiment, RigParams};
+    let dir = scratch("mav");
+    let frames = sequence(
+        Experiment::Ground,
+        7,
+        0,
+        &RigParams {
+            frames: 3,
+            ..RigParams::default()
+        },
+    )
+    .unwrap();
+    let paths: Vec<String> = frames
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let p = dir.join(format!("f{i}.png"));
+            f.image.save(&p).unwrap();
+            p.to_str().unwrap().to_string()
+        })
+        .collect();
+    let draw = dir.join("draw");
+    let mut args = vec!["mav", "follow"];
+    args.extend(paths.iter().map(|s| s.as_str()));
+    args.extend(["--branch", "fused", "--json", "--backend", "cpu"]);
+    args.extend(["--draw", draw.to_str().unwrap()]);
+    let out = ok(&args);
+    let lines: Vec<serde_json::Value> = out
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 3);
+    for (v, t) in lines.iter().zip(&frames) {
+        for k in [
+            "file",
+            "line",
+            "angle_deg",
+            "offset",
+            "state",
+            "segments",
+            "branch",
+        ] {
+            assert!(v.get(k).is_some(), "{k} missing: {v}");
+        }
+        assert_eq!(v["branch"], "fused");
+        // The orange tape is found, within 5 degrees of the truth.
+        let a = v["angle_deg"].as_f64().unwrap();
+        let truth = t.truth.unwrap().angle_deg();
+        assert!((a - truth).abs() < 5.0, "{v} vs {truth}");
+    }
+    assert!(draw.join("f0_mav.png").is_file());
+    // The motion branch needs two frames; colours out of range and frames of another size
+    // are named.
+    let small = save(&frame(64, 48), &dir, "small.png");
+    for (args, arg) in [
+        (
+            vec!["mav", "follow", paths[0].as_str(), "--branch", "motion"],
+            "inputs",
+        ),
+        (
+            vec![
+                "mav",
+                "follow",
+                paths[0].as_str(),
+                "--colour",
+                "0,0,0:200,255,255",
+            ],
+            "colour",
+        ),
+        (
+            vec![
+                "mav",
+                "follow",
+                paths[0].as_str(),
+                small.as_str(),
+                "--branch",
+                "motion",
+            ],
+            "inputs",
+        ),
+    ] {
+        let mut v = args.clone();
+        v.extend(["--backend", "cpu"]);
+        let out = vv(&v);
+        assert!(!out.status.success(), "{v:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(&format!("`{arg}`")), "{v:?}: {err}");
+    }
 }

@@ -541,8 +541,9 @@ fn transfer_error(hm: &DMat3, a: [f64; 2], b: [f64; 2]) -> f64 {
 }
 
 /// A homography `b ~ H a` by RANSAC over 4-point samples (seeded): the model with the most
-/// matches within `threshold` px (transfer error in `b`), refitted by the DLT on them.
-/// `None` with fewer than 8 matches or no model.
+/// matches within `threshold` px (transfer error in `b`), refitted by the DLT on them. At
+/// most `iterations` samples, fewer as the best inlier share grows (OpenCV's adaptive count
+/// at confidence 0.995). `None` with fewer than 8 matches or no model.
 pub fn ransac_homography(
     a: &[[f64; 2]],
     b: &[[f64; 2]],
@@ -562,7 +563,10 @@ pub fn ransac_homography(
             .filter(|&i| transfer_error(hm, a[i], b[i]) <= t2)
             .count()
     };
-    for _ in 0..iterations {
+    let mut limit = iterations;
+    let mut k = 0;
+    while k < limit {
+        k += 1;
         let idx = sample(&mut rng, n, 4);
         let sa: Vec<[f64; 2]> = idx.iter().map(|&i| a[i]).collect();
         let sb: Vec<[f64; 2]> = idx.iter().map(|&i| b[i]).collect();
@@ -572,6 +576,12 @@ pub fn ransac_homography(
         let c = score(&hm);
         if best.as_ref().is_none_or(|(k, _)| c > *k) {
             best = Some((c, hm));
+            limit = limit.min(update_iters(
+                0.995,
+                1.0 - c as f64 / n as f64,
+                4,
+                iterations,
+            ));
         }
     }
     let (_, mut hm) = best?;
@@ -592,6 +602,20 @@ pub fn ransac_homography(
     Some((hm, inl))
 }
 
+/// The settings of [`plane_parallax`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParallaxParams {
+    /// Fewest matches off the plane (at least 2).
+    pub min_parallax: usize,
+    /// A match is off the plane at a transfer error of at least this, px (at least the
+    /// RANSAC threshold).
+    pub parallax_px: f64,
+    /// Only epipoles (in `b`) outside a frame of this size, px: rectification by
+    /// homographies needs one there, and parallax along a single line (a rope seen along the
+    /// flight) leaves the epipole's place on that line undetermined. `None`: anywhere.
+    pub outside: Option<(u32, u32)>,
+}
+
 /// `F` of a scene that is mostly one plane (a floor, with a few things above it), by plane
 /// and parallax: the plane's homography `H` ([`ransac_homography`], within `p.threshold`),
 /// then the epipole `e'` in `b` from the off-plane matches (each lies on the line through
@@ -605,9 +629,9 @@ pub fn plane_parallax(
     a: &[[f64; 2]],
     b: &[[f64; 2]],
     p: &RansacParams,
-    min_parallax: usize,
-    parallax_px: f64,
+    pp: &ParallaxParams,
 ) -> Result<(Fundamental, DMat3)> {
+    let (min_parallax, parallax_px) = (pp.min_parallax, pp.parallax_px);
     if !(parallax_px.is_finite() && parallax_px >= p.threshold) {
         return Err(Error::invalid(
             "parallax_px",
@@ -669,7 +693,13 @@ pub fn plane_parallax(
             f
         }
     };
-    let score = |f: &DMat3| -> f64 { (0..n).map(|i| epipolar_error(f, a[i], b[i]).min(t2)).sum() };
+    // Plane points fit every `[e']x H` alike: only the matches off the plane tell
+    // epipoles apart.
+    let score = |f: &DMat3| -> f64 {
+        off.iter()
+            .map(|&i| epipolar_error(f, a[i], b[i]).min(t2))
+            .sum()
+    };
     let mut rng = Pcg64::seed_from_u64(p.seed ^ 0x5041_5241);
     let mut best: Option<(f64, DMat3)> = None;
     let pairs = (lines.len() * (lines.len() - 1) / 2).min(p.max_iters as usize);
@@ -678,6 +708,14 @@ pub fn plane_parallax(
         let e = lines[idx[0]].cross(lines[idx[1]]);
         if e.length() < 1e-12 {
             continue;
+        }
+        if let Some((w, h)) = pp.outside {
+            if e.z.abs() > 1e-12 {
+                let (x, y) = (e.x / e.z, e.y / e.z);
+                if (0.0..w as f64).contains(&x) && (0.0..h as f64).contains(&y) {
+                    continue;
+                }
+            }
         }
         let f = f_of(e);
         if !f.is_finite() {

@@ -399,10 +399,22 @@ pub fn perspective_map(h: DMat3, width: u32, height: u32) -> Result<RemapMap> {
         ));
     }
     let inv = h.inverse();
-    RemapMap::from_fn(width, height, |x, y| {
-        let p = inv * DVec3::new(x as f64, y as f64, 1.0);
-        (p.z.abs() > 1e-300).then(|| DVec2::new(p.x / p.z, p.y / p.z))
-    })
+    // Rows in parallel (each pixel is computed alone, so any schedule gives the same map).
+    let mut xy = vec![[0i32; 2]; width as usize * height as usize];
+    crate::par::row_bands_costing(&mut xy, width as usize, 8, |y0, band| {
+        for (k, row) in band.chunks_exact_mut(width as usize).enumerate() {
+            let y = (y0 + k) as f64;
+            for (x, o) in row.iter_mut().enumerate() {
+                let p = inv * DVec3::new(x as f64, y, 1.0);
+                *o = if p.z.abs() > 1e-300 {
+                    [to_fixed(p.x / p.z), to_fixed(p.y / p.z)]
+                } else {
+                    [COORD_LIMIT as i32, COORD_LIMIT as i32]
+                };
+            }
+        }
+    });
+    Ok(RemapMap { width, height, xy })
 }
 
 #[cfg(test)]

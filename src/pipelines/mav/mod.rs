@@ -66,7 +66,7 @@ pub mod rig;
 
 use crate::color::MaskOp;
 use crate::corners::{CornerParams, SelectParams};
-use crate::epipolar::{plane_parallax, rectify_uncalibrated, RansacParams};
+use crate::epipolar::{plane_parallax, rectify_uncalibrated, ParallaxParams, RansacParams};
 use crate::flow::FlowParams;
 use crate::hough::{HoughParams, Segment, SegmentParams, Subset};
 use crate::morphology::{MorphOp, StructuringElement};
@@ -882,7 +882,16 @@ pub fn motion_line(
             mp.min_flow_px
         )));
     }
-    let f = match plane_parallax(&m.a, &m.b, &mp.ransac, mp.min_parallax, mp.parallax_px) {
+    let f = match plane_parallax(
+        &m.a,
+        &m.b,
+        &mp.ransac,
+        &ParallaxParams {
+            min_parallax: mp.min_parallax,
+            parallax_px: mp.parallax_px,
+            outside: Some((w, h)),
+        },
+    ) {
         Ok((f, _)) => f,
         Err(e) => return Ok(base(format!("no fundamental matrix: {e}"))),
     };
@@ -1010,7 +1019,6 @@ pub fn motion_line(
     let map_l = crate::remap::perspective_map(hl, w, h)?;
     let map_r = crate::remap::perspective_map(hr, w, h)?;
     let hl_inv = hl.inverse();
-    let back = crate::remap::perspective_map(hl_inv, w, h)?;
     let mut rec = ctx.recorder();
     let (dc, dp) = (rec.upload(&gc)?, rec.upload(&gp)?);
     let (ml, mr) = (rec.upload_map(&map_l)?, rec.upload_map(&map_r)?);
@@ -1038,6 +1046,7 @@ pub fn motion_line(
     };
     let segs = rec.hough_segments(&above, &p.tail.segments, p.tail.subset.as_ref())?;
     let joint_segs = if joint {
+        let back = crate::remap::perspective_map(hl_inv, w, h)?;
         let mb = rec.upload_map(&back)?;
         let in_cur = rec.remap(&above, &mb, Interp::Nearest, RemapBorder::Constant(0))?;
         let gate = if p.joint_dilate_px > 0 {
