@@ -28,7 +28,9 @@ use crate::buffers::{DeviceBuffer, DeviceImage, Recorder, SliceReadback};
 use crate::dispatch::{linear_groups, Kernel};
 use crate::{Border, Context, Image, PixelFormat, Result};
 use vehicle_vision_cpu::corners as cpu;
-pub use vehicle_vision_cpu::corners::{Corner, CornerParams, Measure, SelectParams, MAX_BLOCK};
+pub use vehicle_vision_cpu::corners::{
+    space, Corner, CornerParams, Measure, SelectParams, MAX_BLOCK,
+};
 
 const RESPONSE: Kernel = Kernel {
     family: "corners",

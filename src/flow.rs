@@ -25,7 +25,7 @@
 //! ```
 
 use crate::buffers::{DeviceImage, Recorder, SliceReadback};
-use crate::corners::{good_features, CornerParams, SelectParams};
+use crate::corners::{CornerParams, SelectParams};
 use crate::dispatch::{linear_groups, Kernel};
 use crate::{Context, Image, PixelFormat, Result};
 use vehicle_vision_cpu::flow as cpu;
@@ -341,7 +341,9 @@ pub struct Matches {
 /// of `a`, tracked into `b`, and, with `fb_max_px`, tracked back into `a`: a match is kept
 /// where both tracks succeed and the backward track returns within `fb_max_px` of its corner
 /// (the forward-backward check, a documented addition to the paper's steps; 0.5 px in the
-/// CLI). Three submissions (the corner list and the forward tracks are needed on the host).
+/// CLI). Both frames are uploaded once, in the corners' submission; the forward and the
+/// backward tracks take one submission each (the corner list and the forward ends are
+/// needed on the host in between). See [`matches_on`] for frames already on the device.
 pub fn matches(
     ctx: &Context,
     a: &Image<u8>,
@@ -351,6 +353,42 @@ pub fn matches(
     p: &FlowParams,
     fb_max_px: Option<f32>,
 ) -> Result<Matches> {
+    check_fb(fb_max_px)?;
+    cpu::check_frames(a.dimensions(), b.dimensions(), p.win)?;
+    sel.validate()?;
+    corner.validate()?;
+    let mut rec = ctx.recorder();
+    let (da, db) = (rec.upload(a)?, rec.upload(b)?);
+    let resp = rec.corner_response(&da, corner)?;
+    let pending = rec.corner_candidates(&resp, sel)?;
+    rec.submit()?;
+    let c = crate::corners::space(&pending.wait()?, a.width(), a.height(), sel);
+    matches_from(ctx, &da, &db, &c, p, fb_max_px)
+}
+
+/// [`matches`] of two 8-bit frames already on `ctx`'s device (three submissions; nothing
+/// but the corner list and the tracks comes back).
+pub fn matches_on(
+    ctx: &Context,
+    a: &DeviceImage,
+    b: &DeviceImage,
+    corner: &CornerParams,
+    sel: &SelectParams,
+    p: &FlowParams,
+    fb_max_px: Option<f32>,
+) -> Result<Matches> {
+    check_fb(fb_max_px)?;
+    sel.validate()?;
+    corner.validate()?;
+    let mut rec = ctx.recorder();
+    let resp = rec.corner_response(a, corner)?;
+    let pending = rec.corner_candidates(&resp, sel)?;
+    rec.submit()?;
+    let c = crate::corners::space(&pending.wait()?, a.width(), a.height(), sel);
+    matches_from(ctx, a, b, &c, p, fb_max_px)
+}
+
+fn check_fb(fb_max_px: Option<f32>) -> Result<()> {
     if let Some(m) = fb_max_px {
         if !(m.is_finite() && m > 0.0) {
             return Err(crate::Error::invalid(
@@ -359,19 +397,41 @@ pub fn matches(
             ));
         }
     }
+    Ok(())
+}
+
+/// The tracking half of [`matches_on`]: `corners` of `a` (from
+/// [`Recorder::corner_candidates`] and [`crate::corners::space`], for instance recorded
+/// into the frame's own first submission) tracked into `b` and, with `fb_max_px`, back.
+/// One submission a direction.
+pub fn matches_from(
+    ctx: &Context,
+    a: &DeviceImage,
+    b: &DeviceImage,
+    corners: &[crate::corners::Corner],
+    p: &FlowParams,
+    fb_max_px: Option<f32>,
+) -> Result<Matches> {
+    check_fb(fb_max_px)?;
+    p.validate()?;
     cpu::check_frames(a.dimensions(), b.dimensions(), p.win)?;
-    let c = good_features(ctx, a, corner, sel)?;
-    let pts: Vec<[f32; 2]> = c.iter().map(|c| [c.x as f32, c.y as f32]).collect();
-    let fwd = track(ctx, a, b, &pts, p)?.tracks;
+    let pts: Vec<[f32; 2]> = corners.iter().map(|c| [c.x as f32, c.y as f32]).collect();
+    let run = |x: &DeviceImage, y: &DeviceImage, pts: &[[f32; 2]]| -> Result<Vec<Track>> {
+        let mut rec = ctx.recorder();
+        let pending = rec.flow_track(x, y, pts, p)?;
+        rec.submit()?;
+        Ok(pending.wait()?.tracks)
+    };
+    let fwd = run(a, b, &pts)?;
     let back = match fb_max_px {
         Some(_) => {
             let ends: Vec<[f32; 2]> = fwd.iter().map(|t| [t.x2, t.y2]).collect();
-            Some(track(ctx, b, a, &ends, p)?.tracks)
+            Some(run(b, a, &ends)?)
         }
         None => None,
     };
     let mut out = Matches {
-        corners: c.len(),
+        corners: corners.len(),
         ..Matches::default()
     };
     for (i, f) in fwd.iter().enumerate() {

@@ -844,17 +844,99 @@ pub fn motion_line(
     crate::image::ensure_not_empty("prev", prev)?;
     crate::image::ensure_not_empty("cur", cur)?;
     crate::image::ensure_same_size("cur", cur.dimensions(), "prev", prev.dimensions())?;
+    // One submission: both frames up, their grey images, the current frame's corners.
+    let mut rec = ctx.recorder();
+    let prgb = rec.upload(prev)?;
+    let pgrey = rec.to_gray(&prgb)?;
+    let mut cur = record_frame(&mut rec, cur, None, &p.motion)?;
+    rec.submit()?;
+    let corners = cur.corners()?;
+    motion_on(ctx, &pgrey, &cur.rgb, &cur.grey, &corners, p, joint)
+}
+
+// A frame on the device as the follower records it: its RGB and grey images, and its
+// corners and edge segments on their way back.
+struct DeviceFrame<'c> {
+    rgb: DeviceImage,
+    grey: DeviceImage,
+    corners: Option<(crate::corners::PendingCandidates, SelectParams)>,
+    edge: Option<(crate::hough::PendingSegments<'c>, TailParams)>,
+}
+
+impl DeviceFrame<'_> {
+    fn edge(&mut self) -> Result<Option<BranchResult>> {
+        match self.edge.take() {
+            Some((ps, t)) => Ok(Some(finish(&ps.wait()?, Some, &t))),
+            None => Ok(None),
+        }
+    }
+
+    fn corners(&mut self) -> Result<Vec<crate::corners::Corner>> {
+        match self.corners.take() {
+            Some((pc, sel)) => Ok(crate::corners::space(
+                &pc.wait()?,
+                self.rgb.width(),
+                self.rgb.height(),
+                &sel,
+            )),
+            None => Ok(Vec::new()),
+        }
+    }
+}
+
+/// Records a frame's first stage into `rec`: upload, grey, the motion branch's corner
+/// candidates and, with `edge`, the edge branch's segments.
+fn record_frame<'c>(
+    rec: &mut Recorder<'c>,
+    frame: &Frame,
+    edge: Option<(&EdgeParams, &TailParams)>,
+    mp: &MotionParams,
+) -> Result<DeviceFrame<'c>> {
+    mp.corners.validate()?;
+    mp.select.validate()?;
+    let rgb = rec.upload(frame)?;
+    let grey = rec.to_gray(&rgb)?;
+    let resp = rec.corner_response(&grey, &mp.corners)?;
+    let cand = rec.corner_candidates(&resp, &mp.select)?;
+    let edge = match edge {
+        Some((e, t)) => {
+            let mask = record_edge_mask(rec, &rgb, e)?;
+            Some((
+                rec.hough_segments(&mask, &t.segments, t.subset.as_ref())?,
+                *t,
+            ))
+        }
+        None => None,
+    };
+    Ok(DeviceFrame {
+        rgb,
+        grey,
+        corners: Some((cand, mp.select)),
+        edge,
+    })
+}
+
+/// [`motion_line`] of frames already on the device: the previous frame's grey image, the
+/// current frame's RGB and grey images and its corners (three more submissions: the
+/// forward and backward tracks, then rectification, block matching, the mask and Hough).
+pub fn motion_on(
+    ctx: &Context,
+    prev_grey: &DeviceImage,
+    cur_rgb: &DeviceImage,
+    cur_grey: &DeviceImage,
+    corners: &[crate::corners::Corner],
+    p: &MavParams,
+    joint: bool,
+) -> Result<MotionResult> {
+    crate::image::ensure_same_size("cur", cur_grey.dimensions(), "prev", prev_grey.dimensions())?;
     let mp = &p.motion;
-    let (w, h) = cur.dimensions();
-    let gc = crate::color::to_gray(ctx, cur)?;
-    let gp = crate::color::to_gray(ctx, prev)?;
+    let (w, h) = cur_grey.dimensions();
     // Matches from the current frame into the previous one: `a` in cur, `b` in prev.
-    let m = crate::flow::matches(
+    let m = crate::flow::matches_from(
         ctx,
-        &gc,
-        &gp,
-        &mp.corners,
-        &mp.select,
+        cur_grey,
+        prev_grey,
+        corners,
         &mp.flow,
         Some(mp.fb_max_px),
     )?;
@@ -1020,10 +1102,9 @@ pub fn motion_line(
     let map_r = crate::remap::perspective_map(hr, w, h)?;
     let hl_inv = hl.inverse();
     let mut rec = ctx.recorder();
-    let (dc, dp) = (rec.upload(&gc)?, rec.upload(&gp)?);
     let (ml, mr) = (rec.upload_map(&map_l)?, rec.upload_map(&map_r)?);
-    let left = rec.remap(&dc, &ml, Interp::Bilinear, RemapBorder::Constant(0))?;
-    let right = rec.remap(&dp, &mr, Interp::Bilinear, RemapBorder::Constant(0))?;
+    let left = rec.remap(cur_grey, &ml, Interp::Bilinear, RemapBorder::Constant(0))?;
+    let right = rec.remap(prev_grey, &mr, Interp::Bilinear, RemapBorder::Constant(0))?;
     let d = rec.stereo_bm(&left, &right, &sp)?;
     let above = rec.disparity_above_plane(&d, &gplane, min_d * DISP_SCALE)?;
     // Only where both rectified frames see their source, away from the fill's edges.
@@ -1054,13 +1135,12 @@ pub fn motion_line(
         } else {
             in_cur
         };
-        let rgb = rec.upload(cur)?;
         let jp = EdgeParams {
             canny_low: p.joint_canny.0,
             canny_high: p.joint_canny.1,
             ..p.edge
         };
-        let edges = record_canny(&mut rec, &rgb, &jp)?;
+        let edges = record_canny(&mut rec, cur_rgb, &jp)?;
         let both = rec.mask_logic(MaskOp::And, &edges, &gate)?;
         Some(rec.hough_segments(&both, &p.tail.segments, p.tail.subset.as_ref())?)
     } else {
@@ -1324,14 +1404,18 @@ pub struct FollowOutput {
 }
 
 /// Follows a line over a sequence of frames of one size, one [`Follower::push`] a frame.
-/// The motion and fused branches keep the last [`MotionParams::max_gap`] frames (bounded
-/// memory) and pair the current frame with one of them ([`choose_gap`]).
+/// The motion and fused branches keep the grey images of the last
+/// [`MotionParams::max_gap`] frames on the device (bounded memory) and pair the current
+/// frame with one of them ([`choose_gap`]). A frame takes one submission on the edge
+/// branch; four on the others (the upload, grey image, corners and edge branch; the
+/// forward tracks; the backward tracks; rectification, block matching, the masks and
+/// Hough), each frame uploaded once.
 pub struct Follower<'c> {
     ctx: &'c Context,
     params: MavParams,
     branch: Branch,
     nav: Navigator,
-    history: std::collections::VecDeque<Frame>,
+    history: std::collections::VecDeque<DeviceImage>,
     flow_per_frame: Option<f64>,
 }
 
@@ -1364,24 +1448,39 @@ impl<'c> Follower<'c> {
         }
         let (w, h) = frame.dimensions();
         let p = &self.params;
-        let edge = match self.branch {
-            Branch::Edge | Branch::Fused => Some(edge_line(self.ctx, frame, &p.edge, &p.tail)?),
-            Branch::Motion => None,
-        };
-        let motion = if self.branch == Branch::Edge {
-            None
-        } else if self.history.is_empty() {
-            Some(none_result(
-                "first frame: the motion branch needs a previous frame",
-            ))
+        let edge_p = (self.branch != Branch::Motion).then_some((&p.edge, &p.tail));
+        let (edge, mut dev) = if self.branch == Branch::Edge {
+            (Some(edge_line(self.ctx, frame, &p.edge, &p.tail)?), None)
         } else {
-            let k = choose_gap(&p.motion, self.flow_per_frame, self.history.len());
-            let prev = &self.history[self.history.len() - k];
-            let m = motion_line(self.ctx, prev, frame, p, self.branch == Branch::Fused)?;
-            if m.matches > 0 {
-                self.flow_per_frame = Some(m.median_flow_px / k as f64);
+            // One submission: the frame up, its grey image and corners, the edge branch.
+            let mut rec = self.ctx.recorder();
+            let mut dev = record_frame(&mut rec, frame, edge_p, &p.motion)?;
+            rec.submit()?;
+            (dev.edge()?, Some(dev))
+        };
+        let motion = match dev.as_mut() {
+            None => None,
+            Some(_) if self.history.is_empty() => Some(none_result(
+                "first frame: the motion branch needs a previous frame",
+            )),
+            Some(d) => {
+                let k = choose_gap(&p.motion, self.flow_per_frame, self.history.len());
+                let prev = &self.history[self.history.len() - k];
+                let corners = d.corners()?;
+                let m = motion_on(
+                    self.ctx,
+                    prev,
+                    &d.rgb,
+                    &d.grey,
+                    &corners,
+                    p,
+                    self.branch == Branch::Fused,
+                )?;
+                if m.matches > 0 {
+                    self.flow_per_frame = Some(m.median_flow_px / k as f64);
+                }
+                Some(m)
             }
-            Some(m)
         };
         let (chosen, status, src): (Option<MergedLine>, Option<String>, Option<&BranchResult>) =
             match self.branch {
@@ -1419,11 +1518,11 @@ impl<'c> Follower<'c> {
             };
         let cmd = chosen.map(|l| command(&l.seg, w, h, p.tail.reference_row));
         let state = self.nav.update(cmd);
-        if self.branch != Branch::Edge {
+        if let Some(d) = dev {
             if self.history.len() >= p.motion.max_gap.max(1) {
                 self.history.pop_front();
             }
-            self.history.push_back(frame.clone());
+            self.history.push_back(d.grey);
         }
         Ok(FollowOutput {
             line: chosen.map(|l| l.seg),
