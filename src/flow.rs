@@ -366,7 +366,7 @@ pub fn matches(
     matches_from(ctx, &da, &db, &c, p, fb_max_px)
 }
 
-/// [`matches`] of two 8-bit frames already on `ctx`'s device (three submissions; nothing
+/// [`matches()`] of two 8-bit frames already on `ctx`'s device (three submissions; nothing
 /// but the corner list and the tracks comes back).
 pub fn matches_on(
     ctx: &Context,

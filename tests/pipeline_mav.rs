@@ -69,7 +69,7 @@ fn hanging_line_motion_and_fusion_beat_the_edge_branch() {
         "{fused:?}"
     );
     assert!(motion.direction > edge.direction, "{motion:?} vs {edge:?}");
-    // Measured on this slice: motion 40.0%, fused 50.0% with the right direction.
+    // Measured on this slice: motion 40.0%, fused 51.2% with the right direction.
     assert!(motion.direction_pct() >= 35.0, "{motion:?}");
     assert!(fused.direction_pct() >= 45.0, "{fused:?}");
 }

@@ -552,7 +552,7 @@ pub fn ransac_homography(
     seed: u64,
 ) -> Option<(DMat3, Vec<bool>)> {
     let n = a.len();
-    if n < 8 || b.len() != n || !(threshold > 0.0) {
+    if n < 8 || b.len() != n || threshold.is_nan() || threshold <= 0.0 {
         return None;
     }
     let t2 = threshold * threshold;

@@ -294,6 +294,10 @@ pub struct MotionParams {
     /// A pixel is "above the ground" when its disparity exceeds the ground plane's by this,
     /// px (our choice: 2).
     pub height_margin_px: f64,
+    /// Shortest line of the motion mask kept, as a share of the frame's diagonal (0.2; set on
+    /// the hanging rig's design seed: of the lines under it, 37 of 40 were wrong, of those
+    /// over it 46 of 50 right).
+    pub min_line_share: f64,
 }
 
 impl Default for MotionParams {
@@ -332,6 +336,7 @@ impl Default for MotionParams {
             max_gap: 8,
             keep_images: false,
             height_margin_px: 2.0,
+            min_line_share: 0.2,
         }
     }
 }
@@ -770,9 +775,21 @@ pub struct MotionResult {
     pub ground_disparity_px: f64,
     /// Share of the rectified frame above the ground.
     pub above_share: f64,
-    /// With [`MotionParams::keep_images`]: the rectified current (left) and previous
-    /// (right) frames, the disparity (1/16 px) and the mask above the ground.
-    pub images: Option<(Image<u8>, Image<u8>, Image<i16>, Image<u8>)>,
+    /// With [`MotionParams::keep_images`]: the rectified pair, the disparity and the mask.
+    pub images: Option<MotionImages>,
+}
+
+/// The motion branch's intermediate images (for `--draw` and inspection).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotionImages {
+    /// The current frame, rectified (the left image).
+    pub left: Image<u8>,
+    /// The earlier frame, rectified (the right image).
+    pub right: Image<u8>,
+    /// StereoBM's disparity of the pair, 1/16 px.
+    pub disparity: Image<i16>,
+    /// The pixels above the ground (255), in the rectified frame.
+    pub mask: Image<u8>,
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -1149,7 +1166,12 @@ pub fn motion_on(
     rec.submit()?;
     let mask = count_rb.wait()?;
     let images = match keep {
-        Some((l, r, d)) => Some((l.wait()?, r.wait()?, d.wait()?, mask.clone())),
+        Some((l, r, d)) => Some(MotionImages {
+            left: l.wait()?,
+            right: r.wait()?,
+            disparity: d.wait()?,
+            mask: mask.clone(),
+        }),
         None => None,
     };
     let above_share =
@@ -1165,6 +1187,10 @@ pub fn motion_on(
         })
     };
     let mut motion = finish(&segs.wait()?, to_cur, &p.tail);
+    // Short lines of the mask are its noise (a followed line crosses much of the view).
+    let min_len = mp.min_line_share * (w as f64).hypot(h as f64);
+    motion.merged.retain(|m| m.seg.length() >= min_len);
+    motion.best = best_line(&motion.merged);
     if motion.best.is_none() {
         motion.status = Some(format!(
             "no line above the ground ({:.1}% of the frame above it)",
