@@ -425,7 +425,9 @@ pub fn on_line(seg: &LineSeg, t: &TrueLine) -> bool {
 /// The edge branch's parameters on PLDU (grey thin structures), set on the design half:
 /// [`ColourFilter::Thin`] over 7 px, top-hat 6 grey levels, saturation at most 80; Canny
 /// 30/80; segments with gaps up to 5 px; merging only within 2 px (wires run in pairs
-/// 10-20 px apart, and an average of two wires lies on neither); count weight 10.
+/// 10-20 px apart, and an average of two wires lies on neither); count weight 10; the score
+/// times the fill to the 4th power (a wire's edge is continuous, a chance alignment across
+/// branches is not: 51 -> 56 of the 63 design images, flat from 4 to 8).
 pub fn pldu_params() -> MavParams {
     let mut p = MavParams::default();
     p.edge = EdgeParams {
@@ -441,6 +443,7 @@ pub fn pldu_params() -> MavParams {
     p.tail.segments.max_line_gap = 5;
     p.tail.merge_distance_px = 2.0;
     p.tail.count_weight = 10.0;
+    p.tail.fill_power = 4.0;
     p
 }
 

@@ -219,6 +219,11 @@ pub struct TailParams {
     pub count_weight: f64,
     /// The row where the offset is measured, as a fraction of the height from the top.
     pub reference_row: f64,
+    /// The score is multiplied by the members' fill (edge pixels a pixel of their length,
+    /// at most 1) to this power (0, the default: not at all; the PLDU settings use 4 for thin
+    /// wires; on the motion branch's mask bands it lowered the hanging rig's right
+    /// directions from 48 to 41 of 240 on the design seed).
+    pub fill_power: f64,
 }
 
 impl Default for TailParams {
@@ -247,6 +252,7 @@ impl Default for TailParams {
             merge_gap_px: 40.0,
             count_weight: 20.0,
             reference_row: 0.75,
+            fill_power: 0.0,
         }
     }
 }
@@ -594,7 +600,13 @@ pub fn merge_segments(segs: &[(LineSeg, u32)], p: &TailParams) -> Vec<MergedLine
             seg: c.line,
             count: c.members.len() as u32,
             support: c.votes,
-            score: c.votes + p.count_weight * c.members.len() as f64,
+            score: {
+                // The members' fill: edge pixels a pixel of their length (a wire or tape is
+                // continuous; a chance alignment in clutter is sparse).
+                let len: f64 = c.members.iter().map(|m| m.length().max(1.0)).sum();
+                let fill = (c.votes / len).min(1.0);
+                (c.votes + p.count_weight * c.members.len() as f64) * fill.powf(p.fill_power)
+            },
         })
         .collect();
     out.sort_by(|a, b| b.score.total_cmp(&a.score));
