@@ -432,9 +432,17 @@ fn pack(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     out16[i] = word;
 }
 
-// IVVI's distance filter on a packed i16 disparity image: 255 where band_lo <= d <= band_hi.
-@compute @workgroup_size(64, 1, 1)
-fn band_mask(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+// The disparity (i16, sign-extended) of pixel (x, y) of the packed disparity image.
+fn disp_at(x: u32, y: u32) -> i32 {
+    let bits = (disp16[y * P.out_stride + (x >> 1u)] >> ((x & 1u) * 16u)) & 0xffffu;
+    return (i32(bits) << 16u) >> 16u;
+}
+
+// One word (4 pixels) of a u8 mask from a disparity test: kind 0 is IVVI's distance filter
+// (band_lo <= d <= band_hi), kind 1 a disparity above a plane (d >= band_lo and
+// 256 d > plane_a x + plane_b y + plane_c; the host bounds the coefficients so no sum
+// overflows).
+fn mask_word(kind: u32, gid: vec3<u32>, nwg: vec3<u32>) {
     let i = linear(gid, nwg);
     if (i >= P.mask_stride * P.height) {
         return;
@@ -445,9 +453,13 @@ fn band_mask(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
     for (var k = 0u; k < 4u; k++) {
         let x = x0 + k;
         if (x < P.width) {
-            let bits = (disp16[y * P.out_stride + (x >> 1u)] >> ((x & 1u) * 16u)) & 0xffffu;
-            let d = (i32(bits) << 16u) >> 16u;
-            if (d >= P.band_lo && d <= P.band_hi) {
+            let d = disp_at(x, y);
+            var keep = d >= P.band_lo && d <= P.band_hi;
+            if (kind == 1u) {
+                let t = P.plane_a * i32(x) + P.plane_b * i32(y) + P.plane_c;
+                keep = d >= P.band_lo && d * 256 > t;
+            }
+            if (keep) {
                 word |= 255u << (k * 8u);
             }
         }
@@ -455,27 +467,14 @@ fn band_mask(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
     mask[i] = word;
 }
 
-// A disparity above a plane: 255 where d >= band_lo and 256 d > plane_a x + plane_b y +
-// plane_c (the host bounds the coefficients so no sum overflows).
+// IVVI's distance filter on a packed i16 disparity image: 255 where band_lo <= d <= band_hi.
+@compute @workgroup_size(64, 1, 1)
+fn band_mask(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    mask_word(0u, gid, nwg);
+}
+
+// A disparity above a plane (see mask_word).
 @compute @workgroup_size(64, 1, 1)
 fn above_plane(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = linear(gid, nwg);
-    if (i >= P.mask_stride * P.height) {
-        return;
-    }
-    let y = i / P.mask_stride;
-    let x0 = (i % P.mask_stride) * 4u;
-    var word = 0u;
-    for (var k = 0u; k < 4u; k++) {
-        let x = x0 + k;
-        if (x < P.width) {
-            let bits = (disp16[y * P.out_stride + (x >> 1u)] >> ((x & 1u) * 16u)) & 0xffffu;
-            let d = (i32(bits) << 16u) >> 16u;
-            let t = P.plane_a * i32(x) + P.plane_b * i32(y) + P.plane_c;
-            if (d >= P.band_lo && d * 256 > t) {
-                word |= 255u << (k * 8u);
-            }
-        }
-    }
-    mask[i] = word;
+    mask_word(1u, gid, nwg);
 }

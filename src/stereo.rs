@@ -313,19 +313,32 @@ impl Recorder<'_> {
                 self.ctx.install(|| cpu::disparity_band_mask(d, window)),
             ));
         }
+        let p = Params {
+            band_lo: window.0,
+            band_hi: window.1,
+            ..Default::default()
+        };
+        self.mask_kernel(BAND_MASK, disp, p)
+    }
+
+    /// The mask kernels: `p`'s test fields, the sizes filled in here.
+    fn mask_kernel(
+        &mut self,
+        kernel: Kernel,
+        disp: &DeviceImage,
+        p: Params,
+    ) -> Result<DeviceImage> {
         let (w, h) = disp.dimensions();
         let out = self.alloc_image(w, h, PixelFormat::U8)?;
         let words = Params {
             width: w,
             height: h,
             out_stride: PixelFormat::I16.stride_words(w),
-            band_lo: window.0,
-            band_hi: window.1,
             mask_stride: PixelFormat::U8.stride_words(w),
-            ..Default::default()
+            ..p
         };
         self.dispatch(
-            BAND_MASK,
+            kernel,
             &words,
             &[(13, disp.buffer().unwrap()), (14, out.buffer().unwrap())],
             linear_groups(out.stride_words() as u64 * h as u64),
@@ -349,26 +362,14 @@ impl Recorder<'_> {
                     .install(|| cpu::disparity_above_plane(d, plane, min_valid))?,
             ));
         }
-        let (w, h) = disp.dimensions();
-        let out = self.alloc_image(w, h, PixelFormat::U8)?;
-        let words = Params {
-            width: w,
-            height: h,
-            out_stride: PixelFormat::I16.stride_words(w),
+        let p = Params {
             band_lo: min_valid,
-            mask_stride: PixelFormat::U8.stride_words(w),
             plane_a: plane.a,
             plane_b: plane.b,
             plane_c: plane.c,
             ..Default::default()
         };
-        self.dispatch(
-            ABOVE_PLANE,
-            &words,
-            &[(13, disp.buffer().unwrap()), (14, out.buffer().unwrap())],
-            linear_groups(out.stride_words() as u64 * h as u64),
-        )?;
-        Ok(out)
+        self.mask_kernel(ABOVE_PLANE, disp, p)
     }
 }
 
