@@ -84,10 +84,10 @@ fn pldu_report_slice_follows_true_lines_beside_the_baseline() {
     eprintln!("{}", eval::pldu_text(&r));
     let (e, b) = (&r.edge[1], &r.baseline[1]);
     assert_eq!(e.images, 20);
-    assert!(e.followed_pct() >= 70.0, "{e:?}");
-    assert!(e.followed_on_line >= b.followed_on_line, "{e:?} vs {b:?}");
-    // Measured on this slice: 75.0% followed, 71.4% recovered.
-    assert!(e.recovered_pct() >= 65.0, "{e:?}");
+    // Measured on this slice: 85.0% followed (the baseline 70.0%), 89.8% recovered.
+    assert!(e.followed_pct() >= 80.0, "{e:?}");
+    assert!(e.followed_on_line > b.followed_on_line, "{e:?} vs {b:?}");
+    assert!(e.recovered_pct() >= 85.0, "{e:?}");
 }
 
 #[test]

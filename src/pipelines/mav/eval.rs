@@ -423,8 +423,9 @@ pub fn on_line(seg: &LineSeg, t: &TrueLine) -> bool {
 }
 
 /// The edge branch's parameters on PLDU (grey thin structures), set on the design half:
-/// [`ColourFilter::Thin`] over 7 px, top-hat 6 grey levels, saturation at most 80; Canny
-/// 30/80; segments with gaps up to 5 px; merging only within 2 px (wires run in pairs
+/// [`ColourFilter::Thin`] over 7 px, top-hat 6 grey levels, saturation at most 80, not
+/// dilated (the top-hat mask already covers a wire's two edges; dilating it admits the
+/// edges of the clutter around: 57 against 56 of the 63 design images); Canny 30/80; segments with gaps up to 5 px; merging only within 2 px (wires run in pairs
 /// 10-20 px apart, and an average of two wires lies on neither); count weight 10; the score
 /// times the fill to the 4th power (a wire's edge is continuous, a chance alignment across
 /// branches is not: 51 -> 56 of the 63 design images, flat from 4 to 8).
@@ -438,6 +439,7 @@ pub fn pldu_params() -> MavParams {
         },
         canny_low: 30.0,
         canny_high: 80.0,
+        dilate_px: 0,
         ..p.edge
     };
     p.tail.segments.max_line_gap = 5;
