@@ -37,12 +37,7 @@ pub fn baseline_line(ctx: &Context, frame: &Frame, canny: (f64, f64)) -> Result<
     let mut merged: Vec<MergedLine> = segs
         .iter()
         .map(|s| {
-            let seg = LineSeg {
-                x1: s.x1 as f64,
-                y1: s.y1 as f64,
-                x2: s.x2 as f64,
-                y2: s.y2 as f64,
-            };
+            let seg = LineSeg::from(s);
             MergedLine {
                 seg,
                 count: 1,

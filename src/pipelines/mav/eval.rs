@@ -66,13 +66,13 @@ pub struct Tally {
     pub empty_frames: usize,
 }
 
+/// The median, NaN for none.
 fn median(v: &[f64]) -> f64 {
     if v.is_empty() {
-        return f64::NAN;
+        f64::NAN
+    } else {
+        super::median(&mut v.to_vec())
     }
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    s[s.len() / 2]
 }
 
 impl Tally {
@@ -336,16 +336,11 @@ impl TrueLine {
 }
 
 fn fit_pixels(px: &[(u32, u32)]) -> LineSeg {
-    let segs: Vec<LineSeg> = px
+    let pts: Vec<(DVec2, f64)> = px
         .iter()
-        .map(|&(x, y)| LineSeg {
-            x1: x as f64,
-            y1: y as f64,
-            x2: x as f64 + 1e-9,
-            y2: y as f64,
-        })
+        .map(|&(x, y)| (DVec2::new(x as f64, y as f64), 1.0))
         .collect();
-    super::fit(&segs)
+    super::fit_points(&pts)
 }
 
 /// The true lines of a PLDU mask (see the module docs).

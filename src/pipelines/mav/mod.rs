@@ -463,8 +463,11 @@ impl LineSeg {
         let d = q - p;
         (d.x * u.y - d.y * u.x).abs()
     }
+}
 
-    fn of(s: &Segment) -> Self {
+impl From<&Segment> for LineSeg {
+    /// A Hough segment's ends, px.
+    fn from(s: &Segment) -> Self {
         LineSeg {
             x1: s.x1 as f64,
             y1: s.y1 as f64,
@@ -501,32 +504,35 @@ struct Cluster {
 
 fn fit(members: &[LineSeg]) -> LineSeg {
     // Length-weighted orthogonal regression on the members' ends (the "average" of lines).
-    let (mut sw, mut c) = (0.0, DVec2::ZERO);
-    for m in members {
-        let w = m.length().max(1.0);
-        sw += 2.0 * w;
-        c += w * (DVec2::new(m.x1, m.y1) + DVec2::new(m.x2, m.y2));
-    }
-    c /= sw;
+    let pts: Vec<(DVec2, f64)> = members
+        .iter()
+        .flat_map(|m| {
+            let w = m.length().max(1.0);
+            [(DVec2::new(m.x1, m.y1), w), (DVec2::new(m.x2, m.y2), w)]
+        })
+        .collect();
+    fit_points(&pts)
+}
+
+/// The weighted orthogonal regression line of `(point, weight)` pairs, between the extreme
+/// projections of the points.
+fn fit_points(pts: &[(DVec2, f64)]) -> LineSeg {
+    let sw: f64 = pts.iter().map(|p| p.1).sum();
+    let c = pts.iter().fold(DVec2::ZERO, |a, p| a + p.0 * p.1) / sw;
     let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
-    for m in members {
-        let w = m.length().max(1.0);
-        for p in [DVec2::new(m.x1, m.y1), DVec2::new(m.x2, m.y2)] {
-            let d = p - c;
-            sxx += w * d.x * d.x;
-            sxy += w * d.x * d.y;
-            syy += w * d.y * d.y;
-        }
+    for &(p, w) in pts {
+        let d = p - c;
+        sxx += w * d.x * d.x;
+        sxy += w * d.x * d.y;
+        syy += w * d.y * d.y;
     }
     let phi = 0.5 * (2.0 * sxy).atan2(sxx - syy);
     let u = DVec2::new(phi.cos(), phi.sin());
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for m in members {
-        for p in [DVec2::new(m.x1, m.y1), DVec2::new(m.x2, m.y2)] {
-            let t = (p - c).dot(u);
-            lo = lo.min(t);
-            hi = hi.max(t);
-        }
+    for &(p, _) in pts {
+        let t = (p - c).dot(u);
+        lo = lo.min(t);
+        hi = hi.max(t);
     }
     let (a, b) = (c + u * lo, c + u * hi);
     LineSeg {
@@ -649,7 +655,7 @@ fn finish(
 ) -> BranchResult {
     let lines: Vec<(LineSeg, u32)> = segs
         .iter()
-        .filter_map(|s| Some((map(LineSeg::of(s))?, s.votes)))
+        .filter_map(|s| Some((map(LineSeg::from(s))?, s.votes)))
         .collect();
     let merged = merge_segments(&lines, p);
     BranchResult {
