@@ -67,6 +67,7 @@ pub mod morphology;
 pub mod pipelines;
 pub mod remap;
 pub mod shaders;
+pub mod snake;
 pub mod stereo;
 pub mod stream;
 pub mod symmetry;

@@ -23,6 +23,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("line_edges", include_str!("../shaders/line_edges.wgsl")),
     ("morphology", include_str!("../shaders/morphology.wgsl")),
     ("remap", include_str!("../shaders/remap.wgsl")),
+    ("snake", include_str!("../shaders/snake.wgsl")),
     ("stereo", include_str!("../shaders/stereo.wgsl")),
     ("symmetry", include_str!("../shaders/symmetry.wgsl")),
 ];
@@ -145,6 +146,7 @@ pub fn host_uniform_layouts() -> Vec<UniformLayout> {
         crate::line_edges::Params::layout(),
         crate::morphology::Params::layout(),
         crate::remap::Params::layout(),
+        crate::snake::Params::layout(),
         crate::stereo::Params::layout(),
         crate::symmetry::Params::layout(),
     ]

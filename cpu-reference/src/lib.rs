@@ -27,6 +27,7 @@ pub mod line_edges;
 pub mod morphology;
 pub mod par;
 pub mod remap;
+pub mod snake;
 pub mod stereo;
 pub mod symmetry;
 pub mod synthetic;

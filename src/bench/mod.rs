@@ -62,6 +62,10 @@ pub enum Op {
     /// The corner response (Sobel 3x3, block 3) with this measure; the selection is not
     /// included (it ends on the host).
     Corners(crate::corners::Measure),
+    /// The snakes' field of the frame (Sobel, vertical edges |gx| > 60, their distance
+    /// transform), then 32 contours of 40 points on a grid across it, all 100 iterations
+    /// (no early stop), in one dispatch.
+    Snakes,
 }
 
 impl Op {
@@ -147,6 +151,23 @@ const DISTANCE: CaseList = &[("distance transform (exact EDT)", Op::Distance)];
 
 const SYMMETRY: CaseList = &[("symmetry accumulator (Dmax - Dmin = 100)", Op::Symmetry)];
 
+const SNAKE: CaseList = &[(
+    "field + 32 snakes x 40 points x 100 iterations (3x3)",
+    Op::Snakes,
+)];
+
+/// The 32 contours of the [`Op::Snakes`] case on a `w` x `h` frame: ellipses of 40 points on
+/// an 8 x 4 grid.
+pub fn bench_contours(w: u32, h: u32) -> Vec<crate::snake::Contour> {
+    let (cw, ch) = (w as i32 / 8, h as i32 / 4);
+    (0..32)
+        .map(|i| {
+            let (cx, cy) = (cw / 2 + (i % 8) * cw, ch / 2 + (i / 8) * ch);
+            crate::snake::Contour::ellipse(40, 2 * cx, (cw / 3).max(2), cy - ch / 3, cy + ch / 3)
+        })
+        .collect()
+}
+
 const CORNERS: CaseList = &[
     (
         "corner response (min eigenvalue, block 3)",
@@ -182,6 +203,7 @@ pub const FAMILIES: &[(&str, CaseList)] = &[
     ("line_edges", LINE_EDGES),
     ("lane_marks", LANE_MARKS),
     ("corners", CORNERS),
+    ("snake", SNAKE),
 ];
 
 /// The frame sizes of the remap cases: 640x480 for the 400x600 view, 1280x720 for 800x1000.
@@ -424,6 +446,17 @@ impl Case {
             }
             Op::Corners(measure) => {
                 rec.corner_response(img, &crate::corners::CornerParams { block: 3, measure })
+            }
+            Op::Snakes => {
+                let f = rec.snake_field_of(img, 60)?;
+                let p = crate::snake::SnakeParams {
+                    min_moved: 0,
+                    ..Default::default()
+                };
+                // The contours come back with the submission; the case times the dispatch.
+                let _pending =
+                    rec.snake_evolve(&f, &bench_contours(img.width(), img.height()), &p)?;
+                Ok(f)
             }
             Op::Birdseye(..) => {
                 let map = prep
