@@ -3,6 +3,7 @@
 
 pub mod lanes;
 pub mod mav;
+pub mod pedestrians;
 pub mod pisala;
 pub mod signs;
 pub mod vehicles;

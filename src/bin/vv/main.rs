@@ -15,6 +15,7 @@ mod matching;
 mod mav;
 mod morph;
 mod motion;
+mod pedestrians;
 mod pisala;
 mod pisala_eval;
 mod remap;
@@ -130,6 +131,11 @@ enum Cmd {
         cmd: vehicles::VehiclesCmd,
     },
 
+    /// IVVI pedestrians: contours of the pedestrians of a frame or a rectified stereo pair
+    /// (distance band, vertical symmetry, snakes), or `eval` on PennFudan, KITTI or the
+    /// synthetic stereo street beside the HOG baseline.
+    Pedestrians(pedestrians::PedestriansArgs),
+
     /// IVVI lanes: lane lines from bird's-eye marks (detect), evaluated on TuSimple-format
     /// folders beside the Canny + Hough baseline (eval).
     Lanes {
@@ -195,6 +201,7 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Rectify(a) => a.run(),
         Cmd::Signs { cmd } => cmd.run(),
         Cmd::Vehicles { cmd } => cmd.run(),
+        Cmd::Pedestrians(a) => a.run(),
         Cmd::Lanes { cmd } => cmd.run(),
         Cmd::Symmetry(a) => a.run(),
         Cmd::Pisala { cmd } => cmd.run(),

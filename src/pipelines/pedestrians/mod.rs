@@ -1,0 +1,820 @@
+//! IVVI pedestrians (seed 002, section 4): the distance band of a stereo pair, vertical
+//! symmetry, snakes initialised on the symmetric regions, frame-to-frame tracking and the
+//! driver warning.
+//!
+//! # The stages
+//! 1. **Distance band** (stereo): StereoBM disparities of the pair ([`PedestrianParams::stereo`]),
+//!    the band mask of [`PedestrianParams::band_m`] (the `stereo` family), and the left image
+//!    kept only inside it (`color::mask_logic` AND), as the paper's Fig. 6(c). Without a right
+//!    image (monocular data) the band is replaced by the **ground-plane size prior**: a person
+//!    is [`PedestrianParams::height_m`] tall and stands on the ground, so the camera gives the
+//!    height in pixels a person whose feet are on a row can have; rows whose ground distance
+//!    lies outside the band are not searched.
+//! 2. **Vertical symmetry**: Sobel 3x3 of the (filtered) image; pixels with `|dx| > tv` vote
+//!    in pairs on a row for their midpoint (the `symmetry` family), in
+//!    [`PedestrianParams::width_bands`] accumulators of geometric pair-distance ranges spanning
+//!    the widths a person in the band can have.
+//! 3. **Candidates** (host): for an axis column `k`, a feet row `y_b` and a height `H` from the
+//!    prior (three heights across `height_m`), the *symmetric coverage* is the share of rows
+//!    `y_b - H ..= y_b` with a vote within 1 px of the axis in the accumulator of the widths
+//!    `0.3 H` falls in. The score is the coverage minus the mean coverage `0.4 H` to either
+//!    side (symmetric texture everywhere scores nothing). Local maxima at or above
+//!    [`PedestrianParams::min_score`], suppressed by box overlap (IoU > 0.4), at most
+//!    [`PedestrianParams::max_candidates`]. The paper thresholds the votes of an axis; it
+//!    gives no value nor says how the region's height is found, so this rule is ours.
+//! 4. **Snakes** (the `snake` family): an ellipse of [`PedestrianParams::points`] points, 0.35
+//!    H wide either side of the axis and 5% taller than the box, evolves on the field of the
+//!    (filtered) image: pulled toward the axis until it meets a vertical edge, held by the
+//!    gradient and the distance to vertical edges (Fig. 7), regularised by continuity,
+//!    curvature and the fourth-order term. All candidates of a frame converge in one dispatch.
+//! 5. **Output**: the contour, its bounding box, the distance (stereo: the median disparity of
+//!    the band pixels in the box), the axis, and whether the axis is in the central columns
+//!    ([`PedestrianParams::path_fraction`] of the width). [`warning`]: speed above a threshold
+//!    and a pedestrian in the path.
+//!
+//! [`PedestrianTracker`] seeds each frame's snakes with the previous contours (the paper's
+//! tracking: small motion between frames), keeps identities, and adds new candidates.
+//!
+//! A frame is two submissions: the filtering, gradients, accumulators and the snake field,
+//! then (after the host picks the candidates from the read-back accumulators) the evolution
+//! on the field left on the device.
+
+pub mod baseline;
+pub mod eval;
+pub mod rig;
+
+use crate::camera::Camera;
+use crate::color::MaskOp;
+use crate::snake::{Contour, SnakeParams};
+use crate::stereo::StereoBmParams;
+use crate::symmetry::{EdgeKind, Selection, SymmetryParams};
+use crate::{Border, Context, DeviceImage, Error, Image, Result};
+use glam::{DVec2, DVec3};
+
+/// Parameters of the detector. The defaults are the stereo street settings (a 640x480 pair,
+/// 0.3 m baseline); [`eval`] names the monocular ones it uses on PennFudan and KITTI.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PedestrianParams {
+    /// Vertical-edge threshold on `|Sobel dx|` (3x3 on 8-bit grey, so 0..=1020).
+    pub tv: i32,
+    /// The distance band searched, metres (`0 < near < far`).
+    pub band_m: (f64, f64),
+    /// Heights a person can have, metres.
+    pub height_m: (f64, f64),
+    /// How many pair-distance ranges the symmetry votes are split into (1..=8).
+    pub width_bands: usize,
+    /// Least candidate score (coverage contrast, 0..1).
+    pub min_score: f64,
+    /// Most candidates (snakes) a frame.
+    pub max_candidates: usize,
+    /// Points of a contour.
+    pub points: usize,
+    /// The snakes.
+    pub snake: SnakeParams,
+    /// Stereo baseline, metres (used with a right image).
+    pub baseline_m: f64,
+    /// StereoBM settings (used with a right image).
+    pub stereo: StereoBmParams,
+    /// Share of the image width, centred, that is the vehicle's path.
+    pub path_fraction: f64,
+}
+
+impl Default for PedestrianParams {
+    fn default() -> Self {
+        PedestrianParams {
+            tv: 100,
+            band_m: (5.0, 25.0),
+            height_m: (1.0, 2.0),
+            width_bands: 4,
+            min_score: 0.7,
+            max_candidates: 24,
+            points: 40,
+            snake: SnakeParams::default(),
+            baseline_m: 0.3,
+            stereo: StereoBmParams {
+                num_disparities: 64,
+                block_size: 11,
+                uniqueness_ratio: 10,
+                ..StereoBmParams::default()
+            },
+            path_fraction: 1.0 / 3.0,
+        }
+    }
+}
+
+impl PedestrianParams {
+    /// Checks every field, naming the one at fault.
+    pub fn validate(&self) -> Result<()> {
+        let (n, f) = self.band_m;
+        if !(n.is_finite() && f.is_finite() && n > 0.0 && f > n) {
+            return Err(Error::invalid(
+                "band_m",
+                format!("near {n} and far {f} must be finite with 0 < near < far"),
+            ));
+        }
+        let (a, b) = self.height_m;
+        if !(a.is_finite() && b.is_finite() && a > 0.0 && b >= a) {
+            return Err(Error::invalid("height_m", "must be 0 < low <= high"));
+        }
+        if !(1..=8).contains(&self.width_bands) {
+            return Err(Error::invalid("width_bands", "must be 1..=8"));
+        }
+        if !(self.min_score.is_finite() && (0.0..=1.0).contains(&self.min_score)) {
+            return Err(Error::invalid("min_score", "must be in 0..=1"));
+        }
+        if !(crate::snake::MIN_POINTS..=crate::snake::MAX_POINTS).contains(&self.points) {
+            return Err(Error::invalid("points", "must be 5..=64"));
+        }
+        if !(self.baseline_m.is_finite() && self.baseline_m > 0.0) {
+            return Err(Error::invalid("baseline_m", "must be > 0"));
+        }
+        if !(self.path_fraction.is_finite() && (0.0..=1.0).contains(&self.path_fraction)) {
+            return Err(Error::invalid("path_fraction", "must be in 0..=1"));
+        }
+        if self.tv < 0 {
+            return Err(Error::invalid("tv", "must be >= 0"));
+        }
+        self.snake.validate()?;
+        Ok(())
+    }
+}
+
+/// A pedestrian found in a frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pedestrian {
+    /// The converged contour, pixels, in order.
+    pub contour: Vec<(i32, i32)>,
+    /// Its bounding box `(x1, y1, x2, y2)`, inclusive pixels.
+    pub bbox: (u32, u32, u32, u32),
+    /// Distance, metres: from the disparities with a right image, else from the ground
+    /// contact of the box's bottom row.
+    pub distance_m: Option<f64>,
+    /// The symmetry axis the snake started on, pixels.
+    pub axis_x: f64,
+    /// The axis lies in the central [`PedestrianParams::path_fraction`] of the columns.
+    pub in_path: bool,
+    /// The candidate's score (coverage contrast, 0..1).
+    pub score: f64,
+}
+
+/// The driver warning: faster than `threshold_kmh` with a pedestrian in the path.
+pub fn warning(pedestrians: &[Pedestrian], speed_kmh: f64, threshold_kmh: f64) -> bool {
+    speed_kmh > threshold_kmh && pedestrians.iter().any(|p| p.in_path)
+}
+
+/// A candidate region: axis (twice the column), feet row, height (px), score.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Candidate {
+    k: i32,
+    bottom: i32,
+    height: i32,
+    score: f64,
+}
+
+impl Candidate {
+    fn bbox(&self) -> (f64, f64, f64, f64) {
+        let (x, hw) = (self.k as f64 / 2.0, 0.25 * self.height as f64);
+        (
+            x - hw,
+            (self.bottom - self.height) as f64,
+            x + hw,
+            self.bottom as f64,
+        )
+    }
+}
+
+/// IoU of two boxes `(x1, y1, x2, y2)` (inclusive pixels).
+pub fn iou(a: (f64, f64, f64, f64), b: (f64, f64, f64, f64)) -> f64 {
+    let iw = (a.2.min(b.2) - a.0.max(b.0) + 1.0).max(0.0);
+    let ih = (a.3.min(b.3) - a.1.max(b.1) + 1.0).max(0.0);
+    let area = |r: (f64, f64, f64, f64)| (r.2 - r.0 + 1.0).max(0.0) * (r.3 - r.1 + 1.0).max(0.0);
+    let inter = iw * ih;
+    if inter <= 0.0 {
+        0.0
+    } else {
+        inter / (area(a) + area(b) - inter)
+    }
+}
+
+/// Share of box `a`'s area inside box `b` (inclusive pixels).
+fn inside(a: (f64, f64, f64, f64), b: (f64, f64, f64, f64)) -> f64 {
+    let iw = (a.2.min(b.2) - a.0.max(b.0) + 1.0).max(0.0);
+    let ih = (a.3.min(b.3) - a.1.max(b.1) + 1.0).max(0.0);
+    iw * ih / ((a.2 - a.0 + 1.0) * (a.3 - a.1 + 1.0)).max(1.0)
+}
+
+/// Suppression test: IoU above `max_iou`, or either box 70% inside the other.
+fn overlaps(a: (f64, f64, f64, f64), b: (f64, f64, f64, f64), max_iou: f64) -> bool {
+    iou(a, b) > max_iou || inside(a, b) > 0.7 || inside(b, a) > 0.7
+}
+
+/// The projection of a ground-frame point (metres) into the image.
+fn project(cam: &Camera, p: DVec3) -> Option<DVec2> {
+    let c = cam.rotation() * (p - cam.centre());
+    (c.z > 1e-9).then(|| cam.intrinsics.to_pixel(DVec2::new(c.x / c.z, c.y / c.z)))
+}
+
+/// For each feet row: the ground distance (m) at the image's centre column and the pixel
+/// height of a person of `h` m standing there; `None` above the horizon.
+fn row_prior(cam: &Camera, y: f64, h: f64) -> Option<(f64, f64)> {
+    let u = cam.width as f64 / 2.0;
+    let g = cam.pixel_to_ground(DVec2::new(u, y))?;
+    let feet = project(cam, DVec3::new(g.x, g.y, 0.0))?;
+    let head = project(cam, DVec3::new(g.x, g.y, h))?;
+    let dist = (g - DVec2::new(cam.pose.lateral, cam.pose.longitudinal)).length();
+    Some((dist, (feet.y - head.y).abs()))
+}
+
+/// The pair-distance ranges (px, exclusive ends as the symmetry family takes them) of the
+/// accumulators: geometric between the narrowest and widest person of the band.
+fn width_ranges(cam: &Camera, p: &PedestrianParams) -> Vec<(u32, u32)> {
+    let f = cam.intrinsics.fx;
+    let lo = (f * 0.12 * p.height_m.0 / p.band_m.1).max(3.0);
+    let hi = (f * 0.6 * p.height_m.1 / p.band_m.0)
+        .min(cam.width as f64 - 1.0)
+        .max(lo + 2.0);
+    let n = p.width_bands;
+    let r = (hi / lo).powf(1.0 / n as f64);
+    (0..n)
+        .map(|i| {
+            let a = (lo * r.powi(i as i32)).floor() as u32;
+            let b = (lo * r.powi(i as i32 + 1)).ceil() as u32 + 1;
+            (a.saturating_sub(1), b.min(cam.width))
+        })
+        .filter(|(a, b)| a + 1 < *b)
+        .collect()
+}
+
+/// The symmetric-coverage tables of a frame: for each width range, the running count down
+/// the rows of "a vote within 1 px of axis k" (one column per accumulator index).
+struct Coverage {
+    ranges: Vec<(u32, u32)>,
+    aw: usize,
+    h: usize,
+    /// `prefix[b][(y + 1) * aw + k]`: rows `0..=y` with a vote near `k` in range `b`.
+    prefix: Vec<Vec<u32>>,
+}
+
+impl Coverage {
+    fn new(ranges: Vec<(u32, u32)>, accs: &[Image<u32>]) -> Coverage {
+        let (aw, h) = (accs[0].width() as usize, accs[0].height() as usize);
+        let prefix = vehicle_vision_cpu::par::map_items(accs, 1, |acc| {
+            let mut p = vec![0u32; (h + 1) * aw];
+            for y in 0..h {
+                let row = acc.row(y as u32);
+                for k in 0..aw {
+                    let near = row[k.saturating_sub(2)..(k + 3).min(aw)]
+                        .iter()
+                        .any(|&v| v > 0);
+                    p[(y + 1) * aw + k] = p[y * aw + k] + near as u32;
+                }
+            }
+            p
+        });
+        Coverage {
+            ranges,
+            aw,
+            h,
+            prefix,
+        }
+    }
+
+    /// The accumulator whose range holds `d` px (the nearest one otherwise).
+    fn band_of(&self, d: f64) -> usize {
+        self.ranges
+            .iter()
+            .position(|&(a, b)| d > a as f64 && d < b as f64)
+            .unwrap_or(if d <= self.ranges[0].0 as f64 {
+                0
+            } else {
+                self.ranges.len() - 1
+            })
+    }
+
+    /// Share of rows `y0 ..= y1` (clamped) with a vote near index `k` in range `b`.
+    fn share(&self, b: usize, k: i64, y0: i64, y1: i64) -> f64 {
+        if k < 0 || k >= self.aw as i64 {
+            return 0.0;
+        }
+        let (a, z) = (
+            y0.max(0) as usize,
+            (y1.min(self.h as i64 - 1)).max(-1) as usize,
+        );
+        let rows = (y1 - y0 + 1).max(1) as f64;
+        if y1 < 0 || z < a {
+            return 0.0;
+        }
+        let p = &self.prefix[b];
+        (p[(z + 1) * self.aw + k as usize] - p[a * self.aw + k as usize]) as f64 / rows
+    }
+
+    /// The score of a region: coverage at the axis, minus the mean coverage 0.4 H to either
+    /// side, minus the mean coverage of the strips 0.15 H above the head and below the feet
+    /// (a box cut short of the symmetric region it sits in scores less than the whole).
+    fn score(&self, k: i64, bottom: i64, height: i64) -> f64 {
+        let b = self.band_of(0.3 * height as f64);
+        let top = bottom - height;
+        let off = (0.8 * height as f64).round() as i64; // 0.4 H in half pixels
+        let strip = ((0.15 * height as f64).round() as i64).max(1);
+        let c = self.share(b, k, top, bottom);
+        let side =
+            0.5 * (self.share(b, k - off, top, bottom) + self.share(b, k + off, top, bottom));
+        let ends = 0.5
+            * (self.share(b, k, top - strip, top - 1)
+                + self.share(b, k, bottom + 1, bottom + strip));
+        c - side - ends
+    }
+}
+
+/// The feet rows searched and the person heights (px) at each.
+fn hypotheses(cam: &Camera, p: &PedestrianParams) -> Vec<(i32, Vec<i32>)> {
+    let h = cam.height as i32;
+    let step = (h / 120).max(2);
+    let (lo, hi) = p.height_m;
+    let heights = [
+        lo + 0.15 * (hi - lo),
+        0.5 * (lo + hi),
+        hi - 0.15 * (hi - lo),
+    ];
+    let mut out = Vec::new();
+    let mut y = h - 1;
+    while y > 0 {
+        if let Some((dist, _)) = row_prior(cam, y as f64 + 0.5, 1.0) {
+            if dist >= p.band_m.0 * 0.9 && dist <= p.band_m.1 {
+                let hs: Vec<i32> = heights
+                    .iter()
+                    .filter_map(|&m| row_prior(cam, y as f64 + 0.5, m))
+                    .map(|(_, px)| px.round() as i32)
+                    .filter(|&px| px >= 16 && px <= y + px / 4)
+                    .collect();
+                if !hs.is_empty() {
+                    out.push((y, hs));
+                }
+            }
+        }
+        y -= step;
+    }
+    out
+}
+
+fn candidates(cov: &Coverage, hyp: &[(i32, Vec<i32>)], p: &PedestrianParams) -> Vec<Candidate> {
+    let aw = cov.aw as i32;
+    let all: Vec<Vec<Candidate>> = vehicle_vision_cpu::par::map_items(hyp, 1, |(y, hs)| {
+        let mut v = Vec::new();
+        for &hgt in hs {
+            // Axis steps of 1 px (2 half px); a local maximum along the row of axes.
+            let scores: Vec<f64> = (0..aw)
+                .step_by(2)
+                .map(|k| cov.score(k as i64, *y as i64, hgt as i64))
+                .collect();
+            for (i, &s) in scores.iter().enumerate() {
+                let left = if i > 0 { scores[i - 1] } else { f64::MIN };
+                let right = scores.get(i + 1).copied().unwrap_or(f64::MIN);
+                if s >= p.min_score && s > left && s >= right {
+                    v.push(Candidate {
+                        k: 2 * i as i32,
+                        bottom: *y,
+                        height: hgt,
+                        score: s,
+                    });
+                }
+            }
+        }
+        v
+    });
+    let mut all: Vec<Candidate> = all.into_iter().flatten().collect();
+    all.sort_by(|a, b| {
+        b.score
+            .total_cmp(&a.score)
+            .then(a.k.cmp(&b.k))
+            .then(a.bottom.cmp(&b.bottom))
+            .then(a.height.cmp(&b.height))
+    });
+    let mut kept: Vec<Candidate> = Vec::new();
+    for c in all {
+        if kept.len() >= p.max_candidates {
+            break;
+        }
+        if kept.iter().all(|k| !overlaps(k.bbox(), c.bbox(), 0.4)) {
+            kept.push(c);
+        }
+    }
+    kept
+}
+
+fn initial_contour(c: &Candidate, n: usize) -> Contour {
+    let hw = (0.35 * c.height as f64).round() as i32;
+    let pad = (0.08 * c.height as f64).round() as i32;
+    Contour::ellipse(n, c.k, hw, c.bottom - c.height - pad, c.bottom + pad)
+}
+
+/// How much nearer than the road (px of disparity) a pixel must be to be kept.
+pub const GROUND_MARGIN_PX: f64 = 1.0;
+
+/// The disparity plane of the road for a rectified pair (the left camera `cam`, the right one
+/// `baseline_m` to its right), raised by `margin_px`: the paper's stereo base segmentation,
+/// with the pitch of the camera (the lanes pipeline's, when it runs). Exact for an
+/// undistorted camera: the inverse depth of a plane is linear in the pixel.
+pub fn ground_plane(
+    cam: &Camera,
+    baseline_m: f64,
+    margin_px: f64,
+) -> Result<crate::stereo::DisparityPlane> {
+    let r = cam.rotation();
+    let c = cam.centre();
+    let (w, h) = (cam.width as f64, cam.height as f64);
+    let disp = |u: f64, v: f64| -> Option<f64> {
+        let g = cam.pixel_to_ground(DVec2::new(u, v))?;
+        let z = (r * (DVec3::new(g.x, g.y, 0.0) - c)).z;
+        (z > 1e-6).then(|| cam.intrinsics.fx * baseline_m / z)
+    };
+    let v = h - 1.0;
+    let (Some(d0), Some(d1)) = (disp(0.0, v), disp(w - 1.0, v)) else {
+        return Err(Error::invalid("camera", "sees no road on its bottom row"));
+    };
+    // A second row a third of the way up from the bottom toward the horizon.
+    let top = cam.horizon_row(w / 2.0).unwrap_or(0.0).max(0.0);
+    let v2 = v - (v - top) / 3.0;
+    let Some(d2) = disp(0.0, v2) else {
+        return Err(Error::invalid("camera", "sees no road below its horizon"));
+    };
+    let ax = (d1 - d0) / (w - 1.0);
+    let by = (d0 - d2) / (v - v2);
+    let c0 = d0 - by * v + margin_px;
+    crate::stereo::DisparityPlane::from_px(ax, by, c0)
+}
+
+/// The first submission's results: accumulators (host), field and disparities (device).
+struct Prepared {
+    cov: Coverage,
+    field: DeviceImage,
+    disp: Option<Image<i16>>,
+}
+
+fn check_inputs(
+    left: &Image<u8>,
+    right: Option<&Image<u8>>,
+    cam: &Camera,
+    p: &PedestrianParams,
+) -> Result<()> {
+    p.validate()?;
+    cam.validate()?;
+    crate::image::ensure_not_empty("left", left)?;
+    if left.dimensions() != (cam.width, cam.height) {
+        return Err(Error::invalid(
+            "left",
+            format!(
+                "is {}x{}, the camera {}x{}",
+                left.width(),
+                left.height(),
+                cam.width,
+                cam.height
+            ),
+        ));
+    }
+    if let Some(r) = right {
+        crate::image::ensure_same_size("right", r.dimensions(), "left", left.dimensions())?;
+    }
+    cam.check_ground_visible()
+}
+
+fn prepare(
+    ctx: &Context,
+    left: &Image<u8>,
+    right: Option<&Image<u8>>,
+    cam: &Camera,
+    p: &PedestrianParams,
+) -> Result<Prepared> {
+    let ranges = width_ranges(cam, p);
+    if ranges.is_empty() {
+        return Err(Error::invalid(
+            "band_m",
+            "leaves no person width in the image",
+        ));
+    }
+    let mut rec = ctx.recorder();
+    let l = rec.upload(left)?;
+    let (img, disp) = match right {
+        Some(r) => {
+            let r = rec.upload(r)?;
+            let d = rec.stereo_bm(&l, &r, &p.stereo)?;
+            let window = crate::stereo::band_window(
+                cam.intrinsics.fx,
+                p.baseline_m,
+                p.band_m.0,
+                p.band_m.1,
+            )?;
+            let band = rec.disparity_band_mask(&d, window)?;
+            let plane = ground_plane(cam, p.baseline_m, GROUND_MARGIN_PX)?;
+            let above = rec.disparity_above_plane(&d, &plane, 16)?;
+            let mask = rec.mask_logic(MaskOp::And, &band, &above)?;
+            let kept = rec.mask_logic(MaskOp::And, &l, &mask)?;
+            (kept, Some(rec.readback::<i16>(&d)?))
+        }
+        None => (l, None),
+    };
+    let gv = rec.sobel(&img, 1, 0, 3, Border::Reflect101)?;
+    let gh = rec.sobel(&img, 0, 1, 3, Border::Reflect101)?;
+    let mut accs = Vec::new();
+    for &(d_min, d_max) in &ranges {
+        let sp = SymmetryParams {
+            mode: Selection::Vertical,
+            kind: EdgeKind::Vertical,
+            tv: p.tv,
+            th: p.tv,
+            d_min,
+            d_max,
+        };
+        let acc = rec.symmetry_accumulate(&gv, &gh, &sp)?;
+        accs.push(rec.readback::<u32>(&acc)?);
+    }
+    let edges = rec.threshold_abs(&gv, p.tv)?;
+    let dist = rec.distance_transform(&edges)?;
+    let field = rec.snake_field(&gv, &gh, &dist, p.tv)?;
+    rec.submit()?;
+    let accs: Vec<Image<u32>> = accs.into_iter().map(|a| a.wait()).collect::<Result<_>>()?;
+    let disp = disp.map(|d| d.wait()).transpose()?;
+    Ok(Prepared {
+        cov: Coverage::new(ranges, &accs),
+        field,
+        disp,
+    })
+}
+
+fn finish(
+    contours: &[Contour],
+    starts: &[(f64, f64, f64)],
+    prep: &Prepared,
+    cam: &Camera,
+    p: &PedestrianParams,
+) -> Vec<Pedestrian> {
+    let (w, h) = (cam.width as i32, cam.height as i32);
+    let window =
+        crate::stereo::band_window(cam.intrinsics.fx, p.baseline_m, p.band_m.0, p.band_m.1)
+            .unwrap_or((1, i16::MAX as i32));
+    let mut out: Vec<Pedestrian> = Vec::new();
+    for (c, &(axis_x, score, hyp_h)) in contours.iter().zip(starts) {
+        let b = c.bbox();
+        let bbox = (
+            b.0.clamp(0, w - 1) as u32,
+            b.1.clamp(0, h - 1) as u32,
+            b.2.clamp(0, w - 1) as u32,
+            b.3.clamp(0, h - 1) as u32,
+        );
+        if bbox.2 <= bbox.0 + 1 || bbox.3 <= bbox.1 + 3 {
+            continue;
+        }
+        let distance_m = match &prep.disp {
+            Some(d) => {
+                let mut v: Vec<i16> = (bbox.1..=bbox.3)
+                    .flat_map(|y| (bbox.0..=bbox.2).map(move |x| (x, y)))
+                    .map(|(x, y)| d.row(y)[x as usize])
+                    .filter(|&v| (window.0..=window.1).contains(&(v as i32)))
+                    .collect();
+                if v.is_empty() {
+                    None
+                } else {
+                    let m = v.len() / 2;
+                    let med = *v.select_nth_unstable(m).1 as f64 / 16.0;
+                    Some(cam.intrinsics.fx * p.baseline_m / med)
+                }
+            }
+            None => row_prior(cam, bbox.3 as f64 + 0.5, 1.0).map(|(d, _)| d),
+        };
+        let half = p.path_fraction * cam.width as f64 / 2.0;
+        let in_path = (axis_x - cam.width as f64 / 2.0).abs() <= half;
+        let ped = Pedestrian {
+            contour: c.points.clone(),
+            bbox,
+            distance_m,
+            axis_x,
+            in_path,
+            score,
+        };
+        let fbox = |q: &Pedestrian| {
+            (
+                q.bbox.0 as f64,
+                q.bbox.1 as f64,
+                q.bbox.2 as f64,
+                q.bbox.3 as f64,
+            )
+        };
+        // The contour must still look like a person of the hypothesis: as tall (0.6-1.4 H) and
+        // 0.15-0.8 times as wide as tall.
+        let (bw, bh) = ((bbox.2 - bbox.0 + 1) as f64, (bbox.3 - bbox.1 + 1) as f64);
+        let shaped =
+            (0.15..=0.8).contains(&(bw / bh)) && (0.6..=1.4).contains(&(bh / hyp_h.max(1.0)));
+        if shaped && out.iter().all(|q| !overlaps(fbox(q), fbox(&ped), 0.5)) {
+            out.push(ped);
+        }
+    }
+    out
+}
+
+/// The pedestrians of a frame: `left` (8-bit grey, the camera's size) and, for the stereo
+/// distance band, the rectified `right` image of the pair (else the monocular size prior).
+/// Strongest first; empty when nothing qualifies.
+pub fn detect_pedestrians(
+    ctx: &Context,
+    left: &Image<u8>,
+    right: Option<&Image<u8>>,
+    cam: &Camera,
+    p: &PedestrianParams,
+) -> Result<Vec<Pedestrian>> {
+    check_inputs(left, right, cam, p)?;
+    let prep = prepare(ctx, left, right, cam, p)?;
+    let cands = candidates(&prep.cov, &hypotheses(cam, p), p);
+    let contours: Vec<Contour> = cands.iter().map(|c| initial_contour(c, p.points)).collect();
+    let starts: Vec<(f64, f64, f64)> = cands
+        .iter()
+        .map(|c| (c.k as f64 / 2.0, c.score, c.height as f64))
+        .collect();
+    let mut rec = ctx.recorder();
+    let pending = rec.snake_evolve(&prep.field, &contours, &p.snake)?;
+    rec.submit()?;
+    let (done, _) = pending.wait()?;
+    Ok(finish(&done, &starts, &prep, cam, p))
+}
+
+/// A pedestrian with the identity its track keeps over the frames.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackedPedestrian {
+    /// Track identity (from 1, never reused).
+    pub id: u32,
+    /// The detection of this frame.
+    pub pedestrian: Pedestrian,
+    /// Frames in a row the track has been seen.
+    pub age: u32,
+}
+
+#[derive(Debug, Clone)]
+struct Track {
+    id: u32,
+    last: Pedestrian,
+    misses: u32,
+    age: u32,
+}
+
+/// Frame-to-frame tracking: each frame's snakes start from the previous contours, then new
+/// candidates away from the tracks are added. A track ends after `max_misses` frames without
+/// a contour whose region keeps [`PedestrianTracker::keep_score`].
+#[derive(Debug, Clone)]
+pub struct PedestrianTracker {
+    /// Detector settings.
+    pub params: PedestrianParams,
+    /// Least score a tracked region keeps (below [`PedestrianParams::min_score`]: hysteresis).
+    pub keep_score: f64,
+    /// Frames a track survives unseen.
+    pub max_misses: u32,
+    tracks: Vec<Track>,
+    next_id: u32,
+}
+
+impl PedestrianTracker {
+    /// A tracker with no tracks; `keep_score` 0.6 of the detection score, 2 misses.
+    pub fn new(params: PedestrianParams) -> Result<Self> {
+        params.validate()?;
+        Ok(PedestrianTracker {
+            keep_score: 0.6 * params.min_score,
+            max_misses: 2,
+            params,
+            tracks: Vec::new(),
+            next_id: 1,
+        })
+    }
+
+    /// Tracks of the last frame (seen or not).
+    pub fn len(&self) -> usize {
+        self.tracks.len()
+    }
+
+    /// True without tracks.
+    pub fn is_empty(&self) -> bool {
+        self.tracks.is_empty()
+    }
+
+    /// One frame: the tracked pedestrians seen in it, strongest first.
+    ///
+    /// The snakes of the frame start from each track's last contour and from the frame's new
+    /// candidates, all in one dispatch. A converged track contour counts while its region
+    /// keeps [`PedestrianTracker::keep_score`]; then the detections (suppressed as
+    /// [`detect_pedestrians`] does) are given to the tracks greedily by box overlap (IoU
+    /// >= 0.3 with the track's last box, the oldest track first); the rest start tracks.
+    pub fn update(
+        &mut self,
+        ctx: &Context,
+        left: &Image<u8>,
+        right: Option<&Image<u8>>,
+        cam: &Camera,
+    ) -> Result<Vec<TrackedPedestrian>> {
+        let p = self.params;
+        check_inputs(left, right, cam, &p)?;
+        let prep = prepare(ctx, left, right, cam, &p)?;
+        let n = p.points;
+        let mut contours = Vec::new();
+        let mut starts = Vec::new();
+        let mut seeded = Vec::new();
+        for t in &self.tracks {
+            let b = t.last.bbox;
+            let k = (b.0 + b.2) as i32;
+            let mut c = Contour::ellipse(n, k, ((b.2 - b.0) / 2) as i32, b.1 as i32, b.3 as i32);
+            if t.last.contour.len() == n {
+                c.points = t.last.contour.clone();
+            }
+            contours.push(c);
+            starts.push((k as f64 / 2.0, t.last.score, (b.3 - b.1 + 1) as f64));
+            seeded.push(true);
+        }
+        for c in candidates(&prep.cov, &hypotheses(cam, &p), &p) {
+            contours.push(initial_contour(&c, n));
+            starts.push((c.k as f64 / 2.0, c.score, c.height as f64));
+            seeded.push(false);
+        }
+        let mut rec = ctx.recorder();
+        let pending = rec.snake_evolve(&prep.field, &contours, &p.snake)?;
+        rec.submit()?;
+        let (done, _) = pending.wait()?;
+        // Rescore the converged track contours on this frame; drop those that lost it.
+        let mut keep_c = Vec::new();
+        let mut keep_s = Vec::new();
+        for ((c, &(ax, s0, h0)), &seed) in done.iter().zip(&starts).zip(&seeded) {
+            let score = if seed {
+                let b = c.bbox();
+                prep.cov
+                    .score((b.0 + b.2) as i64, b.3 as i64, (b.3 - b.1).max(1) as i64)
+            } else {
+                s0
+            };
+            if score >= if seed { self.keep_score } else { p.min_score } {
+                keep_c.push(c.clone());
+                keep_s.push((ax, score, h0));
+            }
+        }
+        let mut order: Vec<usize> = (0..keep_c.len()).collect();
+        order.sort_by(|&a, &b| keep_s[b].1.total_cmp(&keep_s[a].1).then(a.cmp(&b)));
+        let keep_c: Vec<Contour> = order.iter().map(|&i| keep_c[i].clone()).collect();
+        let keep_s: Vec<(f64, f64, f64)> = order.iter().map(|&i| keep_s[i]).collect();
+        let dets = finish(&keep_c, &keep_s, &prep, cam, &p);
+        // Association: the oldest tracks choose first.
+        let fb = |b: (u32, u32, u32, u32)| (b.0 as f64, b.1 as f64, b.2 as f64, b.3 as f64);
+        let mut taken = vec![false; dets.len()];
+        let mut idx: Vec<usize> = (0..self.tracks.len()).collect();
+        idx.sort_by_key(|&i| (std::cmp::Reverse(self.tracks[i].age), self.tracks[i].id));
+        let mut out = Vec::new();
+        for i in idx {
+            let last = fb(self.tracks[i].last.bbox);
+            let best = dets
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| !taken[*j])
+                .map(|(j, d)| (j, iou(last, fb(d.bbox))))
+                .filter(|(_, v)| *v >= 0.3)
+                .max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0)));
+            let t = &mut self.tracks[i];
+            match best {
+                Some((j, _)) => {
+                    taken[j] = true;
+                    t.last = dets[j].clone();
+                    t.misses = 0;
+                    t.age += 1;
+                    out.push(TrackedPedestrian {
+                        id: t.id,
+                        pedestrian: dets[j].clone(),
+                        age: t.age,
+                    });
+                }
+                None => {
+                    t.misses += 1;
+                    t.age = 0;
+                }
+            }
+        }
+        let max = self.max_misses;
+        self.tracks.retain(|t| t.misses <= max);
+        for (j, d) in dets.into_iter().enumerate() {
+            if taken[j] {
+                continue;
+            }
+            let id = self.next_id;
+            self.next_id += 1;
+            self.tracks.push(Track {
+                id,
+                last: d.clone(),
+                misses: 0,
+                age: 1,
+            });
+            out.push(TrackedPedestrian {
+                id,
+                pedestrian: d,
+                age: 1,
+            });
+        }
+        out.sort_by(|a, b| {
+            b.pedestrian
+                .score
+                .total_cmp(&a.pedestrian.score)
+                .then(a.id.cmp(&b.id))
+        });
+        Ok(out)
+    }
+}

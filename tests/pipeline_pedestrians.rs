@@ -1,0 +1,173 @@
+//! The pedestrians pipeline: the HOG baseline against OpenCV, a short slice of each
+//! evaluation (the synthetic stereo street's report seeds, PennFudan's report half, KITTI's
+//! report half) with floors just under what it reaches, GPU = CPU, and bad input.
+
+mod common;
+
+use common::*;
+use vehicle_vision::pipelines::pedestrians::eval::{
+    kitti_params, load_pennfudan, pennfudan_params, run_kitti, run_pennfudan, run_synthetic,
+};
+use vehicle_vision::pipelines::pedestrians::{
+    baseline, detect_pedestrians, rig, warning, PedestrianParams, PedestrianTracker,
+};
+use vehicle_vision::pipelines::vehicles::eval::Half;
+use vehicle_vision::{Context, Error, Image, RgbImage};
+
+#[test]
+fn the_hog_descriptor_equals_opencv() {
+    let win = RgbImage::open_rgb(fixture_dir("pedestrians").join("window.png")).unwrap();
+    let got = baseline::descriptor(&win).unwrap();
+    let text = std::fs::read_to_string(fixture_dir("pedestrians").join("window_hog.txt")).unwrap();
+    let want: Vec<f32> = text
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .flat_map(|l| l.split_whitespace().map(|t| t.parse::<f32>().unwrap()))
+        .collect();
+    assert_eq!(got.len(), want.len());
+    let worst = got
+        .iter()
+        .zip(&want)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
+    // OpenCV rounds its tables differently (float weights); 5e-4 of values up to 0.35.
+    assert!(worst < 5e-4, "largest difference {worst}");
+    assert_eq!(baseline::people_svm().len(), baseline::DESCRIPTOR_LEN + 1);
+    assert!(baseline::descriptor(&RgbImage::new(64, 127).unwrap()).is_err());
+}
+
+#[test]
+fn the_hog_baseline_finds_what_opencv_finds() {
+    let Some(dir) = require_data("pedestrians::hog") else {
+        return;
+    };
+    let img =
+        RgbImage::open_rgb(dir.join("pedestrian_pennfudan/PNGImages/FudanPed00001.png")).unwrap();
+    // OpenCV 4.10 detectMultiScale with the defaults: (383, 187, 162, 324) and
+    // (241, 308, 73, 145) as x, y, w, h; shrunk as the peopledetect sample does.
+    let got = baseline::detect(&img, &Default::default()).unwrap();
+    assert_eq!(got, vec![(399, 210, 528, 468), (248, 318, 305, 433)]);
+}
+
+#[test]
+fn the_synthetic_street_report_slice() {
+    // Report seeds 2026-2028, 10 frames each (the note gives 12 sequences of 20 frames).
+    let ctx = Context::cpu();
+    let r = run_synthetic(&ctx, 2026, 3, 10, &PedestrianParams::default()).unwrap();
+    println!("{}", r.table("synthetic report slice"));
+    let t = &r.tally;
+    assert!(t.pedestrians >= 40, "{t:?}");
+    assert!(t.recall() >= 0.40, "recall {}", t.recall());
+    assert!(t.false_per_image() <= 0.6, "false {}", t.false_per_image());
+    assert!(t.contour_iou_median() >= 0.40, "{}", t.contour_iou_median());
+    assert!(r.track_continuity() >= 0.40, "{}", r.track_continuity());
+    assert!(r.warning_due > 0 && r.warning_hits == r.warning_due && r.false_alarms == 0);
+    let mut e = r.distance_errors.clone();
+    e.sort_by(f64::total_cmp);
+    assert!(e[e.len() / 2] < 0.5, "distance error {:?}", e[e.len() / 2]);
+}
+
+#[test]
+fn pennfudan_and_kitti_report_halves() {
+    let Some(dir) = require_data("pedestrians::real") else {
+        return;
+    };
+    let ctx = Context::cpu();
+    let imgs = load_pennfudan(&dir.join("pedestrian_pennfudan")).unwrap();
+    let r = run_pennfudan(&ctx, &imgs, Some(Half::Report), &pennfudan_params()).unwrap();
+    println!("{}", r.table("PennFudan report half"));
+    assert_eq!((r.ours.images, r.ours.pedestrians), (6, 15));
+    // The HOG baseline as OpenCV: 6 of 15 at 1.0 false an image.
+    assert_eq!((r.baseline.found, r.baseline.false_detections), (6, 6));
+    assert!(r.ours.found >= 1, "{:?}", r.ours);
+    assert!(r.ours.false_per_image() <= 8.0, "{:?}", r.ours);
+    let k = run_kitti(
+        &ctx,
+        &dir.join("vehicle_kitti_tiny"),
+        Some(Half::Report),
+        &kitti_params(),
+        Some(10),
+    )
+    .unwrap();
+    println!("{}", k.table("KITTI report half, 10 frames"));
+    assert_eq!(k.ours.images, 10);
+    assert!(k.ours.false_per_image() <= 14.0, "{:?}", k.ours);
+    assert!(k.baseline.false_per_image() <= 1.0, "{:?}", k.baseline);
+}
+
+#[test]
+fn gpu_equals_cpu_on_a_street_pair_and_a_tracked_sequence() {
+    let st = rig::street(2030);
+    let cam = rig::rig_camera();
+    let p = PedestrianParams::default();
+    let frames: Vec<_> = (0..3).map(|f| rig::render(&st, f).unwrap()).collect();
+    let cpu = Context::cpu();
+    let want = detect_pedestrians(&cpu, &frames[0].left, Some(&frames[0].right), &cam, &p).unwrap();
+    let mono = detect_pedestrians(&cpu, &frames[0].left, None, &cam, &p).unwrap();
+    let mut track_want = Vec::new();
+    let mut t = PedestrianTracker::new(p).unwrap();
+    for f in &frames {
+        track_want.push(t.update(&cpu, &f.left, Some(&f.right), &cam).unwrap());
+    }
+    assert!(!want.is_empty());
+    for ctx in gpu_contexts() {
+        let got =
+            detect_pedestrians(ctx, &frames[0].left, Some(&frames[0].right), &cam, &p).unwrap();
+        assert_eq!(got, want, "{}", ctx.backend());
+        let got = detect_pedestrians(ctx, &frames[0].left, None, &cam, &p).unwrap();
+        assert_eq!(got, mono, "{} mono", ctx.backend());
+        let mut t = PedestrianTracker::new(p).unwrap();
+        for (f, w) in frames.iter().zip(&track_want) {
+            assert_eq!(
+                &t.update(ctx, &f.left, Some(&f.right), &cam).unwrap(),
+                w,
+                "{} tracker",
+                ctx.backend()
+            );
+        }
+    }
+}
+
+#[test]
+fn bad_input_is_named_and_an_empty_street_has_no_pedestrian() {
+    let cam = rig::rig_camera();
+    let ctx = Context::cpu();
+    let left = Image::<u8>::filled(640, 480, 90).unwrap();
+    let p = PedestrianParams::default();
+    assert!(detect_pedestrians(&ctx, &left, Some(&left), &cam, &p)
+        .unwrap()
+        .is_empty());
+    assert!(detect_pedestrians(&ctx, &left, None, &cam, &p)
+        .unwrap()
+        .is_empty());
+    let small = Image::<u8>::filled(320, 480, 90).unwrap();
+    let arg = |r: vehicle_vision::Result<Vec<_>>| match r {
+        Err(Error::InvalidInput { arg, .. }) => arg,
+        other => panic!("{other:?}"),
+    };
+    assert_eq!(
+        arg(detect_pedestrians(&ctx, &left, Some(&small), &cam, &p)),
+        "right"
+    );
+    assert_eq!(
+        arg(detect_pedestrians(&ctx, &small, None, &cam, &p)),
+        "left"
+    );
+    for band in [(25.0, 5.0), (5.0, 5.0), (-1.0, 5.0), (f64::NAN, 5.0)] {
+        let q = PedestrianParams { band_m: band, ..p };
+        assert_eq!(
+            arg(detect_pedestrians(&ctx, &left, None, &cam, &q)),
+            "band_m"
+        );
+    }
+    let mut q = p;
+    q.snake.weights.beta = f32::NAN;
+    assert_eq!(arg(detect_pedestrians(&ctx, &left, None, &cam, &q)), "beta");
+    let q = PedestrianParams { points: 4, ..p };
+    assert_eq!(
+        arg(detect_pedestrians(&ctx, &left, None, &cam, &q)),
+        "points"
+    );
+    assert!(PedestrianTracker::new(PedestrianParams { points: 4, ..p }).is_err());
+    assert!(!warning(&[], 80.0, 15.0));
+}
