@@ -6,7 +6,7 @@ struct Params {
     width: u32,    // pixels
     height: u32,   // pixels
     stride: u32,   // words per row of gv, gh (i16, 2 a word)
-    code: u32,     // selection: 0 vertical, 1 horizontal, 2 vehicle Sv, 3 vehicle Sh
+    code: u32,     // selection: 0 vertical, 1 horizontal, 2 vehicle Sv, 3 vehicle Sh, 4 mirror
     tv: i32,       // threshold on |gv|
     th: i32,       // threshold on |gh|
     d_min: u32,    // pairs must be more than d_min apart
@@ -35,7 +35,7 @@ fn selected(x: u32, y: u32) -> bool {
     let v = abs(lane(gv[i], x));
     let h = abs(lane(gh[i], x));
     switch P.code {
-        case 0u: {
+        case 0u, 4u: {
             return v > P.tv;
         }
         case 1u: {
@@ -50,7 +50,13 @@ fn selected(x: u32, y: u32) -> bool {
     }
 }
 
+// The sign of gv at a pixel (mirror mode: a pair votes only with opposite signs).
+fn negative(x: u32, y: u32) -> bool {
+    return lane(gv[y * P.stride + (x >> 1u)], x) < 0;
+}
+
 // One invocation a pixel xi: votes with every selected xj = xi - d, d_min < d < d_max.
+// In mirror mode (4) only pairs whose gv have opposite signs vote.
 @compute @workgroup_size(64, 1, 1)
 fn vote(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let p = linear(gid, nwg);
@@ -63,8 +69,10 @@ fn vote(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         return;
     }
     let row = y * (2u * P.width - 1u);
+    let mirror = P.code == 4u;
+    let ni = negative(xi, y);
     for (var d = P.d_min + 1u; d < P.d_max && d <= xi; d++) {
-        if (selected(xi - d, y)) {
+        if (selected(xi - d, y) && (!mirror || negative(xi - d, y) != ni)) {
             atomicAdd(&acc[row + 2u * xi - d], 1u);
         }
     }

@@ -99,7 +99,8 @@ fn random_params(rng: &mut rand_pcg::Pcg64, w: u32) -> SymmetryParams {
         Selection::Vertical,
         Selection::Horizontal,
         Selection::Vehicle,
-    ][rng.random_range(0..3)];
+        Selection::Mirror,
+    ][rng.random_range(0..4)];
     let d_max = rng.random_range(2..=w.max(2)).min(w);
     SymmetryParams {
         mode,

@@ -24,6 +24,10 @@ pub enum Selection {
     /// Vehicles: vertical edges with a weak horizontal component (`|gv| > tv, |gh| <= th`) for
     /// `Sv`, and the converse for `Sh`.
     Vehicle,
+    /// Mirror pairs of vertical edges: `|gv| > tv` at both pixels and `gv` of opposite signs
+    /// (a mirror-symmetric intensity profile has mirrored x derivatives), so a pair across a
+    /// body votes and most pairs of unrelated texture edges do not (pedestrians).
+    Mirror,
 }
 
 /// Which accumulator of a [`Selection::Vehicle`] selection (ignored otherwise).
@@ -73,10 +77,12 @@ impl SymmetryParams {
         Ok(())
     }
 
-    /// The selection code of the shader: 0 vertical, 1 horizontal, 2 vehicle-Sv, 3 vehicle-Sh.
+    /// The selection code of the shader: 0 vertical, 1 horizontal, 2 vehicle-Sv, 3 vehicle-Sh,
+    /// 4 mirror.
     pub fn code(&self) -> u32 {
         match (self.mode, self.kind) {
             (Selection::Vertical, _) => 0,
+            (Selection::Mirror, _) => 4,
             (Selection::Horizontal, _) => 1,
             (Selection::Vehicle, EdgeKind::Vertical) => 2,
             (Selection::Vehicle, EdgeKind::Horizontal) => 3,
@@ -88,7 +94,7 @@ impl SymmetryParams {
     pub fn selects(&self, gv: i16, gh: i16) -> bool {
         let (v, h) = ((gv as i32).abs(), (gh as i32).abs());
         match self.code() {
-            0 => v > self.tv,
+            0 | 4 => v > self.tv,
             1 => h > self.th,
             2 => v > self.tv && h <= self.th,
             _ => h > self.th && v <= self.tv,
@@ -112,21 +118,33 @@ pub fn symmetry_accumulate(
     let (w, h) = gv.dimensions();
     let aw = 2 * w - 1;
     let mut acc = Image::<u32>::new(aw, h)?;
-    let mut sel = vec![false; w as usize];
+    // 0: not selected; otherwise the sign of gv in mirror mode (1 in the others), and a pair
+    // votes when its two entries are non-zero and, in mirror mode, differ.
+    let mirror = p.code() == 4;
+    let mut sel = vec![0i8; w as usize];
     for y in 0..h {
         for (x, s) in sel.iter_mut().enumerate() {
-            *s = p.selects(gv.row(y)[x], gh.row(y)[x]);
+            let g = gv.row(y)[x];
+            *s = if !p.selects(g, gh.row(y)[x]) {
+                0
+            } else if mirror && g < 0 {
+                -1
+            } else {
+                1
+            };
         }
         let row = acc.row_mut(y);
         for xi in 0..w as usize {
-            if !sel[xi] {
+            let si = sel[xi];
+            if si == 0 {
                 continue;
             }
             for d in p.d_min as usize + 1..p.d_max as usize {
                 if d > xi {
                     break;
                 }
-                if sel[xi - d] {
+                let sj = sel[xi - d];
+                if sj != 0 && (!mirror || sj != si) {
                     row[2 * xi - d] += 1;
                 }
             }
@@ -238,6 +256,24 @@ mod tests {
             .as_slice()
             .iter()
             .all(|&v| v == 0));
+        // Mirror pairs: the same two columns vote only with opposite signs.
+        let mirror = SymmetryParams {
+            mode: Selection::Mirror,
+            ..p
+        };
+        assert!(symmetry_accumulate(&gv, &gh, &mirror)
+            .unwrap()
+            .as_slice()
+            .iter()
+            .all(|&v| v == 0));
+        let opposite = Image::from_fn(40, 10, |x, _| match x {
+            10 => 100,
+            25 => -100,
+            _ => 0,
+        })
+        .unwrap();
+        let acc = symmetry_accumulate(&opposite, &gh, &mirror).unwrap();
+        assert_eq!(acc.row(3)[35], 1);
         assert!(symmetry_accumulate(&gv, &gh, &SymmetryParams { d_min: 30, ..p }).is_err());
         assert!(symmetry_accumulate(&gv, &gh, &SymmetryParams { d_max: 41, ..p }).is_err());
         assert!(symmetry_accumulate(&gv, &gh, &SymmetryParams { tv: -1, ..p }).is_err());

@@ -21,8 +21,7 @@ use crate::pipelines::vehicles::eval::{kitti_camera, load_kitti, Half};
 use crate::{Context, Error, Image, Result, RgbImage};
 use std::path::Path;
 
-/// A box `(x1, y1, x2, y2)`, inclusive pixels, as floats.
-pub type Bounds = (f64, f64, f64, f64);
+pub use super::Bounds;
 
 /// One PennFudan image with its pedestrians.
 #[derive(Debug, Clone)]

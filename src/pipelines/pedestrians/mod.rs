@@ -67,6 +67,11 @@ pub struct PedestrianParams {
     pub min_score: f64,
     /// Most candidates (snakes) a frame.
     pub max_candidates: usize,
+    /// Which vertical-edge pairs vote: [`Selection::Vertical`] (any two, the paper's rule and
+    /// the default) or [`Selection::Mirror`] (opposite gradient signs only; measured: no
+    /// better on the street rig, worse on PennFudan, where a person's two sides often face
+    /// backgrounds of different brightness).
+    pub symmetry: Selection,
     /// Points of a contour.
     pub points: usize,
     /// The snakes.
@@ -88,6 +93,7 @@ impl Default for PedestrianParams {
             width_bands: 4,
             min_score: 0.7,
             max_candidates: 24,
+            symmetry: Selection::Vertical,
             points: 40,
             snake: SnakeParams::default(),
             baseline_m: 0.3,
@@ -134,10 +140,16 @@ impl PedestrianParams {
         if self.tv < 0 {
             return Err(Error::invalid("tv", "must be >= 0"));
         }
+        if !matches!(self.symmetry, Selection::Vertical | Selection::Mirror) {
+            return Err(Error::invalid("symmetry", "must be Vertical or Mirror"));
+        }
         self.snake.validate()?;
         Ok(())
     }
 }
+
+/// A box `(x1, y1, x2, y2)`, inclusive pixels, as floats.
+pub type Bounds = (f64, f64, f64, f64);
 
 /// A pedestrian found in a frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -331,6 +343,8 @@ fn hypotheses(cam: &Camera, p: &PedestrianParams) -> Vec<(i32, Vec<i32>)> {
     let h = cam.height as i32;
     let step = (h / 120).max(2);
     let (lo, hi) = p.height_m;
+    // Three heights across the prior (measured: heights 10% apart find fewer PennFudan
+    // pedestrians, the extra hypotheses crowd the candidates).
     let heights = [
         lo + 0.15 * (hi - lo),
         0.5 * (lo + hi),
@@ -518,7 +532,7 @@ fn prepare(
     let mut accs = Vec::new();
     for &(d_min, d_max) in &ranges {
         let sp = SymmetryParams {
-            mode: Selection::Vertical,
+            mode: p.symmetry,
             kind: EdgeKind::Vertical,
             tv: p.tv,
             th: p.tv,
@@ -634,6 +648,24 @@ pub fn detect_pedestrians(
     rec.submit()?;
     let (done, _) = pending.wait()?;
     Ok(finish(&done, &starts, &prep, cam, p))
+}
+
+/// The candidate regions of a frame before the snakes, strongest first: boxes `(x1, y1, x2,
+/// y2)` (the axis ± 0.25 H, the hypothesis' rows) and their scores; for evaluation and
+/// drawing.
+pub fn candidate_regions(
+    ctx: &Context,
+    left: &Image<u8>,
+    right: Option<&Image<u8>>,
+    cam: &Camera,
+    p: &PedestrianParams,
+) -> Result<Vec<(Bounds, f64)>> {
+    check_inputs(left, right, cam, p)?;
+    let prep = prepare(ctx, left, right, cam, p)?;
+    Ok(candidates(&prep.cov, &hypotheses(cam, p), p)
+        .iter()
+        .map(|c| (c.bbox(), c.score))
+        .collect())
 }
 
 /// A pedestrian with the identity its track keeps over the frames.
