@@ -52,8 +52,11 @@ struct DetectArgs {
     #[arg(long, default_value_t = 0.3)]
     baseline: f64,
     /// Distance band `near,far`, m.
-    #[arg(long, value_delimiter = ',', num_args = 2)]
+    #[arg(long, value_delimiter = ',')]
     band: Option<Vec<f64>>,
+    /// Least candidate score (default 0.7 with a right image, 0.4 without).
+    #[arg(long)]
+    min_score: Option<f64>,
     /// The vehicle's speed, km/h (for the warning).
     #[arg(long, default_value_t = 0.0)]
     speed: f64,
@@ -84,10 +87,23 @@ impl DetectArgs {
         let cam = self.camera.camera(l.width(), l.height())?;
         let mut p = PedestrianParams {
             baseline_m: self.baseline,
-            ..Default::default()
+            ..if r.is_some() {
+                PedestrianParams::default()
+            } else {
+                PedestrianParams::monocular()
+            }
         };
+        if let Some(m) = self.min_score {
+            p.min_score = m;
+        }
         if let Some(b) = &self.band {
-            p.band_m = (b[0], b[1]);
+            let [near, far] = b[..] else {
+                return Err(Error::invalid(
+                    "band",
+                    "give two distances: --band NEAR,FAR",
+                ));
+            };
+            p.band_m = (near, far);
         }
         let t = Instant::now();
         let found = detect_pedestrians(&ctx, &l, r.as_ref(), &cam, &p)?;

@@ -125,25 +125,21 @@ pub fn pennfudan_camera(w: u32, h: u32) -> Camera {
     }
 }
 
-/// The detector's PennFudan settings: the band 1.5-15 m of the nominal camera (people fill
-/// the photographs) and a candidate score of 0.4 (fitted on the design half: 0.1-0.4 keep the
-/// same recall, 0.5 loses two thirds of it; without the stereo band the scores are lower),
-/// otherwise the defaults.
+/// The detector's PennFudan settings: [`PedestrianParams::monocular`] with the band 1.5-15 m
+/// of the nominal camera (people fill the photographs).
 pub fn pennfudan_params() -> PedestrianParams {
     PedestrianParams {
         band_m: (1.5, 15.0),
-        min_score: 0.4,
-        ..PedestrianParams::default()
+        ..PedestrianParams::monocular()
     }
 }
 
-/// The detector's KITTI settings: the band 4-40 m and PennFudan's monocular score 0.4 (not
+/// The detector's KITTI settings: [`PedestrianParams::monocular`] with the band 4-40 m (not
 /// fitted on KITTI: the set is reported only).
 pub fn kitti_params() -> PedestrianParams {
     PedestrianParams {
         band_m: (4.0, 40.0),
-        min_score: 0.4,
-        ..PedestrianParams::default()
+        ..PedestrianParams::monocular()
     }
 }
 

@@ -109,6 +109,16 @@ impl Default for PedestrianParams {
 }
 
 impl PedestrianParams {
+    /// The monocular settings: the defaults with a candidate score of 0.4 (without the
+    /// distance band the scores are lower; fitted on PennFudan's design half, where 0.1-0.4
+    /// keep the same recall and 0.5 loses two thirds of it).
+    pub fn monocular() -> Self {
+        PedestrianParams {
+            min_score: 0.4,
+            ..Default::default()
+        }
+    }
+
     /// Checks every field, naming the one at fault.
     pub fn validate(&self) -> Result<()> {
         let (n, f) = self.band_m;
