@@ -15,7 +15,7 @@
 //! largest IoU (>= 0.5).
 
 use super::baseline::{self, HogParams};
-use super::{detect_pedestrians, iou, PedestrianParams};
+use super::{detect_pedestrians, inside, iou, PedestrianParams};
 use crate::camera::{Camera, Intrinsics, Pose};
 use crate::pipelines::vehicles::eval::{kitti_camera, load_kitti, Half};
 use crate::{Context, Error, Image, Result, RgbImage};
@@ -443,13 +443,6 @@ pub fn run_kitti(
         }
     }
     Ok(r)
-}
-
-/// Share of box `a` inside `b`.
-fn inside(a: Bounds, b: Bounds) -> f64 {
-    let iw = (a.2.min(b.2) - a.0.max(b.0) + 1.0).max(0.0);
-    let ih = (a.3.min(b.3) - a.1.max(b.1) + 1.0).max(0.0);
-    iw * ih / ((a.2 - a.0 + 1.0) * (a.3 - a.1 + 1.0)).max(1.0)
 }
 
 /// The synthetic stereo street's results (see [`super::rig`]).

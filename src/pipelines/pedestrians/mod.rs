@@ -219,7 +219,7 @@ pub fn iou(a: (f64, f64, f64, f64), b: (f64, f64, f64, f64)) -> f64 {
 }
 
 /// Share of box `a`'s area inside box `b` (inclusive pixels).
-fn inside(a: (f64, f64, f64, f64), b: (f64, f64, f64, f64)) -> f64 {
+pub(crate) fn inside(a: Bounds, b: Bounds) -> f64 {
     let iw = (a.2.min(b.2) - a.0.max(b.0) + 1.0).max(0.0);
     let ih = (a.3.min(b.3) - a.1.max(b.1) + 1.0).max(0.0);
     iw * ih / ((a.2 - a.0 + 1.0) * (a.3 - a.1 + 1.0)).max(1.0)
