@@ -25,7 +25,8 @@ use crate::dispatch::{linear_groups, Kernel};
 use crate::{Border, Context, Error, Image, PixelFormat, Result};
 use vehicle_vision_cpu::snake as cpu;
 pub use vehicle_vision_cpu::snake::{
-    isqrt, Contour, SnakeParams, SnakeStatus, SnakeWeights, MAX_ITERATIONS, MAX_POINTS, MIN_POINTS,
+    isqrt, Contour, SnakeParams, SnakeStatus, SnakeWeights, MAX_COORD, MAX_ITERATIONS, MAX_POINTS,
+    MIN_POINTS,
 };
 
 const FIELD: Kernel = Kernel {

@@ -171,3 +171,73 @@ fn bad_input_is_named_and_an_empty_street_has_no_pedestrian() {
     assert!(PedestrianTracker::new(PedestrianParams { points: 4, ..p }).is_err());
     assert!(!warning(&[], 80.0, 15.0));
 }
+
+#[test]
+fn generated_input_gives_ok_or_a_typed_error() {
+    use rand::Rng;
+    let mut rng = rng("pedestrians::generated");
+    let ctx = Context::cpu();
+    let any = |rng: &mut rand_pcg::Pcg64| -> f64 {
+        match rng.random_range(0..6) {
+            0 => f64::NAN,
+            1 => f64::INFINITY,
+            2 => -rng.random_range(0.0..100.0),
+            3 => 0.0,
+            _ => rng.random_range(0.01..60.0),
+        }
+    };
+    let mut oks = 0;
+    for case in 0..60 {
+        let (w, h) = (rng.random_range(1..200u32), rng.random_range(1..160u32));
+        let left = random_image_of(&mut rng, w, h);
+        let right = random_image_of(&mut rng, w, h);
+        let mut cam = rig::rig_camera();
+        cam.width = w;
+        cam.height = h;
+        cam.intrinsics.fx = any(&mut rng);
+        cam.intrinsics.fy = cam.intrinsics.fx;
+        cam.intrinsics.cx = w as f64 / 2.0;
+        cam.intrinsics.cy = rng.random_range(-1.0..h as f64);
+        cam.pose.height = any(&mut rng);
+        cam.pose.pitch = rng.random_range(-0.5..0.8);
+        let mut p = PedestrianParams {
+            band_m: (any(&mut rng), any(&mut rng)),
+            height_m: (any(&mut rng), any(&mut rng)),
+            min_score: any(&mut rng) / 60.0,
+            points: rng.random_range(0..70),
+            width_bands: rng.random_range(0..10),
+            tv: rng.random_range(-5..1100),
+            ..PedestrianParams::default()
+        };
+        p.snake.weights.alpha = any(&mut rng) as f32;
+        p.snake.max_iterations = rng.random_range(0..1200);
+        if case % 3 == 0 {
+            // A sane camera and the defaults: these must run.
+            cam.intrinsics.fx = 0.8 * w as f64;
+            cam.intrinsics.fy = cam.intrinsics.fx;
+            cam.intrinsics.cy = h as f64 / 3.0;
+            cam.pose.height = 1.2;
+            cam.pose.pitch = 0.0;
+            p = PedestrianParams::default();
+        }
+        let r = if case % 2 == 0 { Some(&right) } else { None };
+        // Ok or an error naming an argument; never a panic.
+        match detect_pedestrians(&ctx, &left, r, &cam, &p) {
+            Ok(found) => {
+                oks += 1;
+                for f in found {
+                    assert!(f.bbox.2 < w && f.bbox.3 < h, "{case}: {f:?}");
+                }
+            }
+            Err(e) => assert!(!e.to_string().is_empty()),
+        }
+        let rgb = RgbImage::from_fn(w, h, |x, y| [left.get(x, y).unwrap(); 3]).unwrap();
+        let hog = baseline::HogParams {
+            scale: 1.0 + any(&mut rng) / 10.0,
+            stride: 8 * rng.random_range(0..3),
+            ..Default::default()
+        };
+        let _ = baseline::detect(&rgb, &hog);
+    }
+    assert!(oks >= 10, "only {oks} cases ran");
+}

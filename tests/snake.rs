@@ -249,6 +249,34 @@ fn bad_input_is_refused_and_leaves_the_contours() {
         let other = Image::<u32>::new(41, 30).unwrap();
         let gv = Image::<i16>::new(40, 30).unwrap();
         assert!(gpu::field(ctx, &gv, &gv, &other, 10).is_err());
+        // Extreme coordinates: points anywhere are clamped; axes and reaches beyond the
+        // bound are refused, never overflowing.
+        for v in [i32::MIN, i32::MIN + 1, -(1 << 21), 1 << 21, i32::MAX] {
+            let mut c = vec![Contour {
+                points: vec![(v, v), (v, 0), (0, v), (-v.saturating_abs(), 3), (7, 7)],
+                ..good.clone()
+            }];
+            gpu::evolve(ctx, &f, &mut c, &SnakeParams::default()).unwrap();
+            for field in 0..4 {
+                let mut c = good.clone();
+                match field {
+                    0 => c.axis_x2 = v,
+                    1 => (c.axis_top, c.axis_bottom) = (v.min(0), v.max(0)),
+                    2 => c.axis_bottom = v.max(c.axis_top),
+                    _ => c.reach = v.max(0),
+                }
+                let bad = [c.axis_x2, c.axis_top, c.axis_bottom, c.reach]
+                    .iter()
+                    .any(|x| x.unsigned_abs() > gpu::MAX_COORD as u32);
+                let before = c.clone();
+                let mut cs = vec![c];
+                let r = gpu::evolve(ctx, &f, &mut cs, &SnakeParams::default());
+                assert_eq!(r.is_err(), bad, "{before:?}");
+                if bad {
+                    assert_eq!(cs[0], before);
+                }
+            }
+        }
         // Points far off the frame are clamped into it.
         let mut off = vec![Contour {
             points: vec![(-100, -100), (500, -3), (500, 500), (-7, 500), (20, 15)],

@@ -40,6 +40,9 @@ pub const MIN_POINTS: usize = 5;
 pub const MAX_POINTS: usize = 64;
 /// Most iterations of one evolution.
 pub const MAX_ITERATIONS: u32 = 1000;
+/// Largest magnitude of a contour's axis position, rows and reach, px (so that no sum
+/// overflows; points themselves may be anywhere, they are clamped into the frame).
+pub const MAX_COORD: i32 = 1 << 20;
 /// Largest weight (each is stored as an integer in 1/256 units).
 pub const MAX_WEIGHT: f32 = 16.0;
 
@@ -202,6 +205,15 @@ impl Contour {
             return Err(Error::invalid(
                 "contours",
                 format!("contour {index}: axis rows or reach out of order"),
+            ));
+        }
+        let far = [self.axis_x2, self.axis_top, self.axis_bottom, self.reach]
+            .iter()
+            .any(|v| v.unsigned_abs() > MAX_COORD as u32);
+        if far {
+            return Err(Error::invalid(
+                "contours",
+                format!("contour {index}: axis or reach beyond +-{MAX_COORD} px"),
             ));
         }
         Ok(())

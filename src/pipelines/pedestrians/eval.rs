@@ -215,12 +215,13 @@ pub fn match_boxes(gt: &[Bounds], dets: &[Bounds]) -> Vec<Option<usize>> {
         .collect()
 }
 
-/// The pixels inside a closed polygon (even-odd rule at pixel centres) as a `w` x `h` mask.
-pub fn fill_polygon(points: &[(i32, i32)], w: u32, h: u32) -> Image<u8> {
-    let mut m = Image::<u8>::new(w, h).expect("non-empty");
+/// The pixels inside a closed polygon (even-odd rule at pixel centres) as a `w` x `h` mask
+/// (an error names a size that is zero or too large).
+pub fn fill_polygon(points: &[(i32, i32)], w: u32, h: u32) -> Result<Image<u8>> {
+    let mut m = Image::<u8>::new(w, h)?;
     let n = points.len();
     if n < 3 {
-        return m;
+        return Ok(m);
     }
     for y in 0..h {
         let yc = y as f64 + 0.5;
@@ -251,12 +252,14 @@ pub fn fill_polygon(points: &[(i32, i32)], w: u32, h: u32) -> Image<u8> {
             m.set(x as u32, y as u32, 255);
         }
     }
-    m
+    Ok(m)
 }
 
 /// IoU of a filled contour with the pixels equal to `label` in an instance mask.
 pub fn mask_iou(points: &[(i32, i32)], mask: &Image<u8>, label: u8) -> f64 {
-    let fill = fill_polygon(points, mask.width(), mask.height());
+    let Ok(fill) = fill_polygon(points, mask.width(), mask.height()) else {
+        return 0.0;
+    };
     let (mut inter, mut uni) = (0u64, 0u64);
     for (a, b) in fill.as_slice().iter().zip(mask.as_slice()) {
         let (a, b) = (*a > 0, *b == label);
@@ -550,7 +553,7 @@ pub fn run_synthetic(
                     Some(i) => {
                         r.tally.found += 1;
                         matched_id[*i] = Some(tp.id);
-                        let mut fill = fill_polygon(&tp.pedestrian.contour, cam.width, cam.height);
+                        let mut fill = fill_polygon(&tp.pedestrian.contour, cam.width, cam.height)?;
                         for v in fill.as_mut_slice() {
                             *v = (*v > 0) as u8;
                         }
