@@ -32,6 +32,10 @@
 //!    ([`PedestrianParams::path_fraction`] of the width). [`warning`]: speed above a threshold
 //!    and a pedestrian in the path.
 //!
+//! The road plane comes from the camera's pose. To use the lanes pipeline's per-frame pitch
+//! (the paper's link between the two modules), pass the camera that
+//! [`crate::pipelines::lanes::LaneDetector::detect_repitched`] returns for the frame.
+//!
 //! [`PedestrianTracker`] seeds each frame's snakes with the previous contours (the paper's
 //! tracking: small motion between frames), keeps identities, and adds new candidates.
 //!
