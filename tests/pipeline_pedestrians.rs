@@ -79,8 +79,10 @@ fn pennfudan_and_kitti_report_halves() {
     assert_eq!((r.ours.images, r.ours.pedestrians), (6, 15));
     // The HOG baseline as OpenCV: 6 of 15 at 1.0 false an image.
     assert_eq!((r.baseline.found, r.baseline.false_detections), (6, 6));
-    assert!(r.ours.found >= 1, "{:?}", r.ours);
-    assert!(r.ours.false_per_image() <= 8.0, "{:?}", r.ours);
+    // Ours: 3 of 15 at 5.17 false an image (the note's report half).
+    assert!(r.ours.found >= 3, "{:?}", r.ours);
+    assert!(r.ours.false_per_image() <= 6.0, "{:?}", r.ours);
+    assert!(r.ours.contour_iou_median() >= 0.38, "{:?}", r.ours);
     let k = run_kitti(
         &ctx,
         &dir.join("vehicle_kitti_tiny"),
@@ -91,7 +93,8 @@ fn pennfudan_and_kitti_report_halves() {
     .unwrap();
     println!("{}", k.table("KITTI report half, 10 frames"));
     assert_eq!(k.ours.images, 10);
-    assert!(k.ours.false_per_image() <= 14.0, "{:?}", k.ours);
+    // 9.6 false a frame on these 10 frames.
+    assert!(k.ours.false_per_image() <= 11.0, "{:?}", k.ours);
     assert!(k.baseline.false_per_image() <= 1.0, "{:?}", k.baseline);
 }
 
