@@ -178,9 +178,12 @@ impl Recorder<'_> {
                 contours: out,
             });
         }
-        let w8 = p.validate()?;
-        for (i, c) in contours.iter().enumerate() {
-            c.validate(i)?;
+        let w8 = cpu::check_contours(contours, p)?;
+        if contours.is_empty() {
+            return Ok(PendingSnakes {
+                inner: Pending::Cpu(Vec::new()),
+                contours: Vec::new(),
+            });
         }
         let (w, h) = field.dimensions();
         let mut meta = Vec::with_capacity(8 * contours.len());
@@ -199,12 +202,6 @@ impl Recorder<'_> {
             for &(x, y) in &c.points {
                 pts.extend_from_slice(&[x, y]);
             }
-        }
-        if contours.is_empty() {
-            return Ok(PendingSnakes {
-                inner: Pending::Cpu(Vec::new()),
-                contours: Vec::new(),
-            });
         }
         let n = contours.len() as u32;
         let meta_buf: DeviceBuffer<i32> = self.upload_slice(&meta)?;
@@ -236,9 +233,24 @@ impl Recorder<'_> {
     pub fn snake_field_of(&mut self, img: &DeviceImage, tv: i32) -> Result<DeviceImage> {
         let gv = self.sobel(img, 1, 0, 3, Border::Reflect101)?;
         let gh = self.sobel(img, 0, 1, 3, Border::Reflect101)?;
-        let edges = self.threshold_abs(&gv, tv)?;
+        self.snake_field_of_gradients(&gv, &gh, tv)
+    }
+
+    /// The field of gradients already on the device (`i16` x and y derivatives): the
+    /// vertical edges `|gv| > tv`, their squared distance transform, then
+    /// [`Recorder::snake_field`].
+    pub fn snake_field_of_gradients(
+        &mut self,
+        gv: &DeviceImage,
+        gh: &DeviceImage,
+        tv: i32,
+    ) -> Result<DeviceImage> {
+        if tv < 0 {
+            return Err(Error::invalid("tv", "threshold must be >= 0"));
+        }
+        let edges = self.threshold_abs(gv, tv)?;
         let d = self.distance_transform(&edges)?;
-        self.snake_field(&gv, &gh, &d, tv)
+        self.snake_field(gv, gh, &d, tv)
     }
 }
 
@@ -265,7 +277,6 @@ pub fn evolve(
     contours: &mut [Contour],
     p: &SnakeParams,
 ) -> Result<Vec<SnakeStatus>> {
-    cpu::check(field, contours, p)?;
     let mut rec = ctx.recorder();
     let f = rec.upload(field)?;
     let pending = rec.snake_evolve(&f, contours, p)?;
@@ -284,14 +295,6 @@ pub fn snakes_on_edges(
     contours: &mut [Contour],
     p: &SnakeParams,
 ) -> Result<Vec<SnakeStatus>> {
-    crate::image::ensure_not_empty("img", img)?;
-    p.validate()?;
-    for (i, c) in contours.iter().enumerate() {
-        c.validate(i)?;
-    }
-    if tv < 0 {
-        return Err(Error::invalid("tv", "threshold must be >= 0"));
-    }
     let mut rec = ctx.recorder();
     let i = rec.upload(img)?;
     let f = rec.snake_field_of(&i, tv)?;

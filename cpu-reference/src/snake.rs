@@ -455,14 +455,19 @@ pub fn evolve_one(f: &Image<u32>, c: &mut Contour, p: &SnakeParams, w8: &[u32; 6
     status
 }
 
-/// Checks the inputs of [`evolve`].
-pub fn check(f: &Image<u32>, contours: &[Contour], p: &SnakeParams) -> Result<[u32; 6]> {
-    ensure_not_empty("field", f)?;
+/// Checks the parameters and every contour; returns the weights in 1/256 units.
+pub fn check_contours(contours: &[Contour], p: &SnakeParams) -> Result<[u32; 6]> {
     let w8 = p.validate()?;
     for (i, c) in contours.iter().enumerate() {
         c.validate(i)?;
     }
     Ok(w8)
+}
+
+/// Checks the inputs of [`evolve`].
+pub fn check(f: &Image<u32>, contours: &[Contour], p: &SnakeParams) -> Result<[u32; 6]> {
+    ensure_not_empty("field", f)?;
+    check_contours(contours, p)
 }
 
 /// Evolves every contour (in parallel, one task a contour) on a [`field`] image. The

@@ -7,3 +7,13 @@ pub mod pedestrians;
 pub mod pisala;
 pub mod signs;
 pub mod vehicles;
+
+/// The middle value of `v` after sorting it in place (the upper one of an even count; 0 when
+/// empty): the one median of the pipelines' fits and evaluations.
+pub(crate) fn median_in_place(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}

@@ -71,7 +71,7 @@ fn median(v: &[f64]) -> f64 {
     if v.is_empty() {
         f64::NAN
     } else {
-        super::median(&mut v.to_vec())
+        crate::pipelines::median_in_place(&mut v.to_vec())
     }
 }
 

@@ -810,13 +810,7 @@ pub struct MotionImages {
     pub mask: Image<u8>,
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
+use super::median_in_place as median;
 
 fn apply(h: &DMat3, p: [f64; 2]) -> Option<DVec2> {
     let q = *h * DVec3::new(p[0], p[1], 1.0);

@@ -82,15 +82,7 @@ struct Gradients {
 }
 
 fn reflect101(i: isize, n: usize) -> usize {
-    let n = n as isize;
-    if n == 1 {
-        return 0;
-    }
-    let mut i = i;
-    while i < 0 || i >= n {
-        i = if i < 0 { -i } else { 2 * n - 2 - i };
-    }
-    i as usize
+    crate::Border::Reflect101.index(i as i64, n)
 }
 
 fn gradients(img: &[[f32; 3]], w: usize, h: usize) -> Gradients {

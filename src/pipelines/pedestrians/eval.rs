@@ -186,12 +186,7 @@ impl Tally {
 
 /// The median of `v` (0 when empty).
 pub fn median(v: &[f64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    s[s.len() / 2]
+    crate::pipelines::median_in_place(&mut v.to_vec())
 }
 
 /// Greedy matching: for each detection (in order), the unmatched ground truth of largest IoU
@@ -553,17 +548,11 @@ pub fn run_synthetic(
                     Some(i) => {
                         r.tally.found += 1;
                         matched_id[*i] = Some(tp.id);
-                        let mut fill = fill_polygon(&tp.pedestrian.contour, cam.width, cam.height)?;
-                        for v in fill.as_mut_slice() {
-                            *v = (*v > 0) as u8;
-                        }
-                        let truth = &in_band[*i].mask;
-                        let (mut a, mut u) = (0u64, 0u64);
-                        for (x, y) in fill.as_slice().iter().zip(truth.as_slice()) {
-                            a += (*x > 0 && *y > 0) as u64;
-                            u += (*x > 0 || *y > 0) as u64;
-                        }
-                        r.tally.contour_ious.push(a as f64 / u.max(1) as f64);
+                        r.tally.contour_ious.push(mask_iou(
+                            &tp.pedestrian.contour,
+                            &in_band[*i].mask,
+                            255,
+                        ));
                         if let Some(dm) = tp.pedestrian.distance_m {
                             r.distance_errors.push((dm - in_band[*i].distance_m).abs());
                         }

@@ -556,9 +556,7 @@ fn prepare(
         let acc = rec.symmetry_accumulate(&gv, &gh, &sp)?;
         accs.push(rec.readback::<u32>(&acc)?);
     }
-    let edges = rec.threshold_abs(&gv, p.tv)?;
-    let dist = rec.distance_transform(&edges)?;
-    let field = rec.snake_field(&gv, &gh, &dist, p.tv)?;
+    let field = rec.snake_field_of_gradients(&gv, &gh, p.tv)?;
     rec.submit()?;
     let accs: Vec<Image<u32>> = accs.into_iter().map(|a| a.wait()).collect::<Result<_>>()?;
     let disp = disp.map(|d| d.wait()).transpose()?;
