@@ -3,7 +3,8 @@
 #
 # Installs what the GPU tests need when it is missing — Mesa's lavapipe (software Vulkan) and
 # Mesa's EGL/GL (llvmpipe, for the GL backend) — points the Vulkan loader at lavapipe alone,
-# prints the adapters, then runs `cargo test --release --workspace`.
+# prints the adapters, then runs `cargo test --release --workspace` and the Python package's tests
+# (scripts/python_test.sh: a venv under target/, `pip install ./python[test,batch]`, pytest).
 # Environment: VV_REQUIRE_GPU=1 / VV_REQUIRE_GL=1 make a missing Vulkan / GL adapter fail the
 # GPU tests instead of skipping them (VV_REQUIRE_GPU defaults to 1 once lavapipe is found); VV_DATA_DIR (default ../shared/data) holds the real
 # images, and VV_REQUIRE_DATA=1 makes their absence fail; VV_SEED replays a random test.
@@ -41,3 +42,8 @@ export LP_NUM_THREADS="${LP_NUM_THREADS:-$(nproc)}"
 cargo build --release --workspace --all-targets
 ./target/release/vv info
 cargo test --release --workspace
+# The Python package (python/): built by pip through maturin, then its tests
+# (scripts/python_test.sh). VV_PYTHON=0 skips it.
+if [ "${VV_PYTHON:-1}" != "0" ]; then
+    bash scripts/python_test.sh
+fi
