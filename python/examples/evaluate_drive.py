@@ -67,9 +67,10 @@ def main():
         truth = a.truth or str(Path(a.render_rig or a.frames) / "truth.csv")
         print(batch.format_pisala_summary(batch.pisala_summary(a.out, truth)))
     elif a.gt:
-        s = batch.signs_summary(a.out, a.gt)
-        print(f"signs: {s['found']}/{s['signs']} found (recall {100 * s['recall']:.1f}% at IoU >= 0.5), "
-              f"{s['false_per_frame']:.2f} false detections a frame over {s['frames']} frames")
+        for half, s in batch.signs_summary(a.out, a.gt).items():
+            print(f"signs, {half}: {s['red_found']}/{s['red_signs']} red signs found (recall "
+                  f"{100 * s['recall']:.1f}% at IoU >= 0.5), {s['false_per_frame']:.2f} false "
+                  f"detections a frame over {s['frames']} frames")
 
 
 if __name__ == "__main__":

@@ -12,7 +12,11 @@ use vehicle_vision::pipelines::pedestrians::{detect_pedestrians, PedestrianParam
 use vehicle_vision::pipelines::pisala::eval::{self as pisala_eval, Outcome};
 use vehicle_vision::pipelines::pisala::rig::{self as pisala_rig, Board, FloorLine, Rig, Suite};
 use vehicle_vision::pipelines::pisala::{Line, LineDetection, LineDetector, LineParams, Polarity};
-use vehicle_vision::pipelines::signs::{SignDatabase, SignDetector, SignParams};
+use vehicle_vision::pipelines::signs::eval::{self as signs_eval, Half, Tally};
+use vehicle_vision::pipelines::signs::{
+    Channel, Classification, Classifier, Detection, Shape as SignShape, SignDatabase, SignDetector,
+    SignParams,
+};
 use vehicle_vision::pipelines::vehicles::{detect_vehicles, VehicleParams};
 use vehicle_vision::{Context, Image};
 
@@ -416,6 +420,9 @@ impl PySignDetector {
             .iter()
             .map(|d| {
                 let o = PyDict::new(py);
+                o.set_item("x", d.x)?;
+                o.set_item("y", d.y)?;
+                o.set_item("size", d.size)?;
                 o.set_item("bbox", d.bbox())?;
                 o.set_item("shape", format!("{:?}", d.shape).to_lowercase())?;
                 o.set_item("channel", format!("{:?}", d.channel).to_lowercase())?;
@@ -426,6 +433,87 @@ impl PySignDetector {
             })
             .collect()
     }
+}
+
+/// A sign detection back from its dict (as `SignDetector.detect` returns it).
+fn sign_of(d: &Bound<'_, PyDict>) -> PyResult<Detection> {
+    let get = |k: &str| {
+        d.get_item(k)?
+            .ok_or_else(|| invalid("detections", format!("a detection without `{k}`")))
+    };
+    let shape = match get("shape")?.extract::<String>()?.as_str() {
+        "circle" => SignShape::Circle,
+        "triangleup" => SignShape::TriangleUp,
+        "triangledown" => SignShape::TriangleDown,
+        other => return Err(invalid("detections", format!("shape {other:?}"))),
+    };
+    let channel = match get("channel")?.extract::<String>()?.as_str() {
+        "red" => Channel::Red,
+        "achromatic" => Channel::Achromatic,
+        other => return Err(invalid("detections", format!("channel {other:?}"))),
+    };
+    let class = match get("class_id")?.extract::<Option<u32>>()? {
+        Some(class_id) => Some(Classification {
+            class_id,
+            confidence: get("confidence")?.extract::<Option<f64>>()?.unwrap_or(0.0),
+            entry: 0,
+            by: Classifier::Correlation,
+        }),
+        None => None,
+    };
+    Ok(Detection {
+        x: get("x")?.extract()?,
+        y: get("y")?.extract()?,
+        size: get("size")?.extract()?,
+        shape,
+        channel,
+        score: get("score")?.extract()?,
+        class,
+    })
+}
+
+/// Scores sign detections as `vv signs eval` does (red-bordered signs in scope, IoU >= 0.5,
+/// matched greedily by score; a false detection overlaps no labelled sign): `frames` is a list
+/// of `(file name, detections)` (the dicts of `SignDetector.detect`), `gt_txt` a GTSDB
+/// `gt.txt`. Returns `{"design", "report", "all"}` (the frame-number split of the
+/// evaluation), each `{frames, red_signs, red_found, recall, target_signs, target_found,
+/// false_detections, false_per_frame, precision, classified, classified_right}`.
+#[pyfunction]
+fn signs_tally<'py>(
+    py: Python<'py>,
+    frames: Vec<(String, Vec<Bound<'py, PyDict>>)>,
+    gt_txt: std::path::PathBuf,
+) -> PyResult<Bound<'py, PyDict>> {
+    let gt = signs_eval::load_gt(&gt_txt).map_err(to_py_err)?;
+    let mut tallies = [Tally::default(), Tally::default(), Tally::default()];
+    for (file, dets) in &frames {
+        let dets = dets.iter().map(sign_of).collect::<PyResult<Vec<_>>>()?;
+        let signs: Vec<&signs_eval::GtSign> = gt.iter().filter(|g| &g.file == file).collect();
+        let half = match Half::of(file) {
+            Half::Design => 0,
+            Half::Report => 1,
+        };
+        tallies[half].add(&signs, &dets);
+        tallies[2].add(&signs, &dets);
+    }
+    let out = PyDict::new(py);
+    for (name, t) in ["design", "report", "all"].into_iter().zip(&tallies) {
+        let d = PyDict::new(py);
+        let (red_signs, red_found) = t.red();
+        d.set_item("frames", t.frames)?;
+        d.set_item("red_signs", red_signs)?;
+        d.set_item("red_found", red_found)?;
+        d.set_item("recall", t.recall())?;
+        d.set_item("target_signs", t.target.0)?;
+        d.set_item("target_found", t.target.1)?;
+        d.set_item("false_detections", t.false_detections)?;
+        d.set_item("false_per_frame", t.false_per_frame())?;
+        d.set_item("precision", t.precision())?;
+        d.set_item("classified", t.classified.0)?;
+        d.set_item("classified_right", t.classified.1)?;
+        out.set_item(name, d)?;
+    }
+    Ok(out)
 }
 
 /// Vehicles in a frame (grey or RGB) of the camera's size.
@@ -640,6 +728,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PySignDatabase>()?;
     m.add_class::<PySignDetector>()?;
     m.add_function(wrap_pyfunction!(vehicles_detect, m)?)?;
+    m.add_function(wrap_pyfunction!(signs_tally, m)?)?;
     m.add_function(wrap_pyfunction!(pedestrians_detect, m)?)?;
     m.add_function(wrap_pyfunction!(pisala_render, m)?)?;
     m.add_function(wrap_pyfunction!(pisala_rig_setup, m)?)?;

@@ -94,3 +94,19 @@ def test_bad_frames_are_rows_with_an_error(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         batch.write_parquet(Boom(rows), out)
     assert out.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
+
+
+def test_signs_summary_equals_vv_signs_eval():
+    """The batch's signs summary scores as `vv signs eval` does (10 GTSDB frames, every 30th)."""
+    from conftest import data_dir
+    from test_pipelines import run_vv
+
+    d = data_dir() / "traffic_sign_gtsdb"
+    frames = sorted(str(p) for p in d.glob("*.jpg"))[::30]
+    want = run_vv("signs", "eval", d, "--gt", d / "gt.txt", "--every", 30, "--json")
+    rows = batch.evaluate_local("signs", frames, {})
+    got = batch.signs_summary(rows, d / "gt.txt")["all"]
+    assert (got["frames"], got["red_signs"], got["red_found"]) == (want["frames"], want["signs"], want["found"])
+    assert got["false_per_frame"] == pytest.approx(want["false_per_frame"], abs=1e-12)
+    assert got["precision"] == pytest.approx(want["precision"], abs=1e-12)
+    assert want["frames"] == 10 and want["signs"] > 5

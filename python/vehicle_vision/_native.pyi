@@ -104,7 +104,7 @@ class SignDatabase:
     def __len__(self) -> int: ...
 
 class SignDetector:
-    """Traffic signs: detect() returns [{bbox (x0, y0, x1, y1), shape, channel, score, class_id, confidence}]."""
+    """Traffic signs: detect() returns [{x, y, size, bbox (x0, y0, x1, y1), shape, channel, score, class_id, confidence}]."""
     def __init__(self) -> None: ...
     def detect(self, ctx: Context, frame: U8, database: Optional[SignDatabase] = None) -> list[Detection]: ...
 
@@ -124,3 +124,5 @@ def decode_image(data: bytes, mode: Literal["rgb", "gray"] = "rgb") -> U8:
     """Decodes PNG / JPEG / PNM bytes with the decoder `vv` uses (grey: cv2.COLOR_RGB2GRAY of it)."""
 def save_image(path: Union[str, PathLike[str]], img: U8) -> None:
     """Writes a grey or RGB uint8 array; the format follows the extension (PNG recommended)."""
+def signs_tally(frames: Sequence[Tuple[str, list[Detection]]], gt_txt: Union[str, PathLike[str]]) -> dict[str, dict[str, float]]:
+    """Sign detections scored as `vv signs eval` scores them: {design, report, all} rows."""

@@ -33,6 +33,11 @@ from typing import Any, Iterable, Optional, Sequence, Union
 
 import vehicle_vision as vv
 
+__all__ = [
+    "FrameEvaluator", "evaluate", "evaluate_local", "format_pisala_summary", "frame_paths",
+    "pisala_rig_config", "pisala_summary", "render_pisala_rig", "signs_summary", "write_parquet",
+]
+
 FRAME_SUFFIXES = (".png", ".jpg", ".jpeg", ".ppm", ".pgm", ".pnm")
 Frames = Union[str, os.PathLike, Sequence[Union[str, os.PathLike]]]
 
@@ -282,39 +287,13 @@ def format_pisala_summary(summary: dict) -> str:
 # --- Signs: recall on GTSDB-labelled frames --------------------------------------------------
 
 
-def signs_summary(rows, gt_txt: Union[str, os.PathLike], iou: float = 0.5) -> dict:
-    """Recall at IoU >= ``iou`` and false detections a frame from per-frame sign rows and a
-    GTSDB ``gt.txt`` (``file;x0;y0;x1;y1;class``, inclusive corners)."""
+def signs_summary(rows, gt_txt: Union[str, os.PathLike]) -> dict:
+    """The signs recall of ``vv signs eval`` from per-frame sign rows (a DataFrame or a Parquet
+    path) and a GTSDB ``gt.txt``: ``{"design", "report", "all"}``, each with ``recall`` (red
+    signs found at IoU >= 0.5), ``false_per_frame``, ``precision`` and the counts."""
     import pandas as pd
 
     if not isinstance(rows, pd.DataFrame):
         rows = pd.read_parquet(rows)
-    truth: dict[str, list] = {}
-    with open(gt_txt) as f:
-        for line in f:
-            p = line.strip().split(";")
-            if len(p) >= 6:
-                truth.setdefault(p[0], []).append(tuple(int(v) for v in p[1:5]))
-
-    def overlap(a, b):
-        ix = max(0, min(a[2], b[2]) - max(a[0], b[0]))
-        iy = max(0, min(a[3], b[3]) - max(a[1], b[1]))
-        inter = ix * iy
-        union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-        return inter / union if union > 0 else 0.0
-
-    signs = found = false = 0
-    for r in rows.itertuples():
-        boxes = [tuple(d["bbox"]) for d in json.loads(r.signs_json)]
-        gts = [(x0, y0, x1 + 1, y1 + 1) for x0, y0, x1, y1 in truth.get(Path(r.path).name, [])]
-        signs += len(gts)
-        used = set()
-        for g in gts:
-            k = max(range(len(boxes)), key=lambda i: overlap(boxes[i], g), default=None)
-            if k is not None and k not in used and overlap(boxes[k], g) >= iou:
-                used.add(k)
-                found += 1
-        false += len(boxes) - len(used)
-    n = len(rows)
-    return {"frames": n, "signs": signs, "found": found, "recall": found / signs if signs else float("nan"),
-            "false_per_frame": false / n if n else float("nan")}
+    frames = [(Path(r.path).name, json.loads(r.signs_json)) for r in rows.itertuples()]
+    return vv.signs.tally(frames, str(gt_txt))

@@ -1,6 +1,8 @@
 """Traffic signs: ``SignDetector().detect(ctx, rgb, database=None)``, classified against a
-``SignDatabase(folder)`` when given; ``detect(ctx, rgb)`` uses one shared default detector."""
+``SignDatabase(folder)`` when given; ``detect(ctx, rgb)`` uses one shared default detector;
+``tally(frames, gt_txt)`` scores detections as ``vv signs eval`` does."""
 from ._native import SignDatabase, SignDetector  # noqa: F401
+from ._native import signs_tally as tally  # noqa: F401
 
 _default = None
 
@@ -13,4 +15,4 @@ def detect(ctx, frame, database=None):
     return _default.detect(ctx, frame, database)
 
 
-__all__ = ["SignDatabase", "SignDetector", "detect"]
+__all__ = ["SignDatabase", "SignDetector", "detect", "tally"]
