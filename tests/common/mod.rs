@@ -190,8 +190,54 @@ fn walk(dir: &std::path::Path, out: &mut Vec<PathBuf>) {
     }
 }
 
-/// Every image in the data folder converted to luma, with its path relative to the folder
-/// (empty when the data is missing and not required). Decoded once per test binary.
+/// Images of each data set (top-level folder) the parity tests take by default: the data
+/// folder holds about 900 images (300 GTSDB frames of 1360x800 alone), and every GPU parity
+/// test over all of them on lavapipe took CI past its time budget. `VV_REAL_IMAGES=N` sets
+/// the number a set, `VV_REAL_IMAGES=all` takes every image (a long run).
+pub const REAL_IMAGES_PER_SET: usize = 16;
+
+/// At most `per_set` paths of each top-level folder under `dir`, evenly spaced in sorted
+/// order (so every set is represented and the choice is the same on every machine).
+pub fn sample_per_set(dir: &std::path::Path, paths: Vec<PathBuf>, per_set: usize) -> Vec<PathBuf> {
+    let mut sets: Vec<(PathBuf, Vec<PathBuf>)> = Vec::new();
+    for p in paths {
+        let set = p
+            .strip_prefix(dir)
+            .ok()
+            .and_then(|r| r.components().next())
+            .map(|c| PathBuf::from(c.as_os_str()))
+            .unwrap_or_default();
+        match sets.last_mut() {
+            Some((s, v)) if *s == set => v.push(p),
+            _ => sets.push((set, vec![p])),
+        }
+    }
+    sets.into_iter()
+        .flat_map(|(_, v)| {
+            let n = v.len();
+            let k = n.min(per_set);
+            (0..k)
+                .map(move |i| v[i * n / k].clone())
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+/// The images a set of [`real_images`] and [`real_rgb_images`]: `VV_REAL_IMAGES` or
+/// [`REAL_IMAGES_PER_SET`].
+pub fn real_images_per_set() -> usize {
+    match std::env::var("VV_REAL_IMAGES").ok().as_deref() {
+        None | Some("") => REAL_IMAGES_PER_SET,
+        Some("all") | Some("0") => usize::MAX,
+        Some(n) => n
+            .parse()
+            .unwrap_or_else(|_| panic!("VV_REAL_IMAGES={n}: expected a count or `all`")),
+    }
+}
+
+/// Images of the data folder converted to luma, with their paths relative to the folder
+/// (empty when the data is missing and not required): [`REAL_IMAGES_PER_SET`] of each set
+/// unless `VV_REAL_IMAGES` says otherwise. Decoded once per test binary.
 pub fn real_images(test: &str) -> &'static [(String, Image<u8>)] {
     static IMAGES: OnceLock<Vec<(String, Image<u8>)>> = OnceLock::new();
     let Some(dir) = require_data(test) else {
@@ -200,6 +246,7 @@ pub fn real_images(test: &str) -> &'static [(String, Image<u8>)] {
     IMAGES.get_or_init(|| {
         let mut paths = Vec::new();
         walk(&dir, &mut paths);
+        let paths = sample_per_set(&dir, paths, real_images_per_set());
         let imgs: Vec<(String, Image<u8>)> = paths
             .iter()
             .map(|p| {
@@ -261,7 +308,7 @@ pub fn unstack<T: Pixel>(stack: &Image<T>, index: u32, width: u32, height: u32) 
     .unwrap()
 }
 
-/// Every image in the data folder as RGB (grey files expanded), decoded once per test binary.
+/// The images of [`real_images`] as RGB (grey files expanded), decoded once per test binary.
 pub fn real_rgb_images(test: &str) -> &'static [(String, Image<[u8; 3]>)] {
     static IMAGES: OnceLock<Vec<(String, Image<[u8; 3]>)>> = OnceLock::new();
     let Some(dir) = require_data(test) else {
@@ -270,7 +317,7 @@ pub fn real_rgb_images(test: &str) -> &'static [(String, Image<[u8; 3]>)] {
     IMAGES.get_or_init(|| {
         let mut paths = Vec::new();
         walk(&dir, &mut paths);
-        paths
+        sample_per_set(&dir, paths, real_images_per_set())
             .iter()
             .map(|p| {
                 let img = Image::<[u8; 3]>::open_rgb(p).unwrap_or_else(|e| panic!("{e}"));
