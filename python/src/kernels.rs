@@ -30,8 +30,12 @@ fn pair_u32(arg: &str, v: &Bound<'_, PyAny>) -> PyResult<(u32, u32)> {
     Ok((c(w)?, c(h)?))
 }
 
-fn structuring(shape: &str, ksize: &Bound<'_, PyAny>) -> PyResult<StructuringElement> {
-    let (w, h) = pair_u32("ksize", ksize)?;
+/// The element of `shape` and `ksize` (default 3 x 3, as the functions' signatures say).
+fn structuring(shape: &str, ksize: Option<&Bound<'_, PyAny>>) -> PyResult<StructuringElement> {
+    let (w, h) = match ksize {
+        Some(k) => pair_u32("ksize", k)?,
+        None => (3, 3),
+    };
     match shape {
         "rect" => Ok(StructuringElement::rect(w, h)),
         "cross" => Ok(StructuringElement::cross(w, h)),
@@ -87,7 +91,7 @@ fn run_morph<'py>(
     img: &Bound<'py, PyAny>,
     op: MorphOp,
     shape: &str,
-    ksize: &Bound<'py, PyAny>,
+    ksize: Option<&Bound<'py, PyAny>>,
     iterations: u32,
 ) -> PyResult<Bound<'py, PyArray2<u8>>> {
     let img = gray(img, "img")?;
@@ -115,10 +119,7 @@ fn erode<'py>(
     ksize: Option<&Bound<'py, PyAny>>,
     iterations: u32,
 ) -> PyResult<Bound<'py, PyArray2<u8>>> {
-    let k = ksize
-        .cloned()
-        .unwrap_or_else(|| (3, 3).into_pyobject(py).unwrap().into_any());
-    run_morph(py, ctx, img, MorphOp::Erode, shape, &k, iterations)
+    run_morph(py, ctx, img, MorphOp::Erode, shape, ksize, iterations)
 }
 
 /// Dilation (maximum over the structuring element), as `cv2.dilate` byte for byte;
@@ -133,10 +134,7 @@ fn dilate<'py>(
     ksize: Option<&Bound<'py, PyAny>>,
     iterations: u32,
 ) -> PyResult<Bound<'py, PyArray2<u8>>> {
-    let k = ksize
-        .cloned()
-        .unwrap_or_else(|| (3, 3).into_pyobject(py).unwrap().into_any());
-    run_morph(py, ctx, img, MorphOp::Dilate, shape, &k, iterations)
+    run_morph(py, ctx, img, MorphOp::Dilate, shape, ksize, iterations)
 }
 
 /// `cv2.morphologyEx` byte for byte: `op` is "erode", "dilate", "open", "close",
@@ -153,10 +151,7 @@ fn morphology_ex<'py>(
     iterations: u32,
 ) -> PyResult<Bound<'py, PyArray2<u8>>> {
     let op = morph_op(op)?;
-    let k = ksize
-        .cloned()
-        .unwrap_or_else(|| (3, 3).into_pyobject(py).unwrap().into_any());
-    run_morph(py, ctx, img, op, shape, &k, iterations)
+    run_morph(py, ctx, img, op, shape, ksize, iterations)
 }
 
 /// Gaussian blur, as `cv2.GaussianBlur(img, (k, k), sigma_x)` byte for byte
@@ -380,14 +375,7 @@ fn in_range<'py>(
     let c = &ctx.inner;
     let out = match gray_or_rgb(img, "img")? {
         AnyU8::Rgb(img) => py.detach(|| vehicle_vision::color::in_range(c, &img, lo, hi)),
-        AnyU8::Gray(img) => py.detach(|| {
-            let mut rec = c.recorder();
-            let d = rec.upload(&img)?;
-            let m = rec.in_range_gray(&d, lo[0], hi[0])?;
-            let r = rec.readback::<u8>(&m)?;
-            rec.submit()?;
-            r.wait()
-        }),
+        AnyU8::Gray(img) => py.detach(|| c.run(&img, |r, i| r.in_range_gray(i, lo[0], hi[0]))),
     }
     .map_err(to_py_err)?;
     Ok(out2(py, out))
@@ -414,9 +402,13 @@ fn interp_of(v: &Bound<'_, PyAny>) -> PyResult<Interp> {
     }
 }
 
-fn remap_border(mode: &Bound<'_, PyAny>, value: i64) -> PyResult<RemapBorder> {
+/// The border of `border_mode` (default constant) with `border_value`.
+fn remap_border(mode: Option<&Bound<'_, PyAny>>, value: i64) -> PyResult<RemapBorder> {
     let v = u8::try_from(value)
         .map_err(|_| invalid("border_value", format!("{value} is not in 0..=255")))?;
+    let Some(mode) = mode else {
+        return Ok(RemapBorder::Constant(v));
+    };
     let name = match mode.extract::<i64>() {
         Ok(0) => "constant".to_string(),
         Ok(1) => "replicate".to_string(),
@@ -464,10 +456,7 @@ fn remap<'py>(
         Some(v) => interp_of(v)?,
         None => Interp::Bilinear,
     };
-    let border = match border_mode {
-        Some(m) => remap_border(m, border_value)?,
-        None => remap_border(&0i64.into_pyobject(py)?.into_any(), border_value)?,
-    };
+    let border = remap_border(border_mode, border_value)?;
     let (mx, sx) = f32_values(map_x, "map_x", &[2], "H x W")?;
     let (my, sy) = f32_values(map_y, "map_y", &[2], "H x W")?;
     if sx != sy {

@@ -42,17 +42,6 @@ fn backend_of(name: &str) -> PyResult<Backend> {
     })
 }
 
-fn backend_name(b: Backend) -> &'static str {
-    match b {
-        Backend::Auto => "auto",
-        Backend::Vulkan => "vulkan",
-        Backend::Gl => "gl",
-        Backend::Metal => "metal",
-        Backend::Dx12 => "dx12",
-        Backend::Cpu => "cpu",
-    }
-}
-
 #[pymethods]
 impl PyContext {
     #[new]
@@ -83,8 +72,8 @@ impl PyContext {
 
     /// `"vulkan"`, `"gl"`, `"metal"`, `"dx12"` or `"cpu"`.
     #[getter]
-    fn backend(&self) -> &'static str {
-        backend_name(self.inner.backend())
+    fn backend(&self) -> String {
+        self.inner.backend().to_string()
     }
 
     /// True on a GPU device (hardware or software), false on the CPU reference.
