@@ -543,8 +543,11 @@ fn planted_segments_are_found_with_their_ends() {
             let y = y1 as f64 + dy as f64 * k as f64 / steps as f64;
             img.set(x.round() as u32, y.round() as u32, 255);
         }
+        // A line's votes spread over two or three 1 px rho bins (the pixels round to the grid
+        // and the angle is quantised), so a 150 px diagonal of ~90 pixels can peak under 50
+        // (seen: 49): the threshold sits at a third of the fewest pixels a segment has here.
         let hp = HoughParams {
-            threshold: 50,
+            threshold: 30,
             max_lines: 3,
             nms_radius: 3,
             ..Default::default()
