@@ -22,10 +22,10 @@
 
 use crate::buffers::{DeviceImage, Recorder};
 use crate::dispatch::{linear_groups, Kernel};
-use crate::{Border, Context, Error, Image, PixelFormat, Result};
+use crate::{Border, Context, Image, PixelFormat, Result};
 use vehicle_vision_cpu::filter as cpu;
 pub use vehicle_vision_cpu::filter::{
-    deriv_taps, isqrt, pyr_down_size, GaussianKernel, MagnitudePixel, Norm,
+    deriv_taps, isqrt, pyr_down_size, GaussianKernel, MagnitudePixel, Norm, MAX_PYRAMID_LEVELS,
 };
 
 const fn k(entry: &'static str) -> Kernel {
@@ -260,9 +260,7 @@ impl Recorder<'_> {
     /// A Gaussian pyramid of `levels` images, `[img, pyr_down(img), ...]`, all recorded here.
     pub fn pyramid(&mut self, img: &DeviceImage, levels: u32) -> Result<Vec<DeviceImage>> {
         self.check_inputs(PixelFormat::U8, &[("img", img)])?;
-        if levels == 0 {
-            return Err(Error::invalid("levels", "a pyramid has at least one level"));
-        }
+        cpu::check_levels(levels)?;
         let mut v = vec![img.clone()];
         for _ in 1..levels {
             let next = self.pyr_down(v.last().unwrap())?;

@@ -369,8 +369,9 @@ impl Recorder<'_> {
         order: [Extremum; 2],
     ) -> Result<DeviceImage> {
         let mut b = f.clone();
+        let repeat = params.effective_repeat(f.width(), f.height());
         for op in order {
-            for _ in 0..params.repeat {
+            for _ in 0..repeat {
                 b = self.cross_extremum(&b, op, params.n_large)?;
             }
         }

@@ -186,6 +186,35 @@ fn bad_input_is_refused() {
                 ..d.clone()
             },
         ),
+        // Amounts of work past the caps (an unbounded search or allocation before).
+        (
+            "niches",
+            VehicleParams {
+                niches: usize::MAX,
+                ..d.clone()
+            },
+        ),
+        (
+            "niche_population",
+            VehicleParams {
+                niche_population: usize::MAX,
+                ..d.clone()
+            },
+        ),
+        (
+            "generations",
+            VehicleParams {
+                generations: u32::MAX,
+                ..d.clone()
+            },
+        ),
+        (
+            "niche_population",
+            VehicleParams {
+                tournament: usize::MAX,
+                ..d.clone()
+            },
+        ),
         (
             "width_m",
             VehicleParams {

@@ -498,18 +498,32 @@ pub fn pyr_down(img: &Image<u8>) -> Result<Image<u8>> {
     Ok(out)
 }
 
-/// A Gaussian pyramid of `levels` images: `[img, pyr_down(img), ...]` (`levels >= 1`).
+/// A Gaussian pyramid of `levels` images: `[img, pyr_down(img), ...]` (`levels` in
+/// 1..=[`MAX_PYRAMID_LEVELS`]).
 pub fn pyramid(img: &Image<u8>, levels: u32) -> Result<Vec<Image<u8>>> {
     ensure_not_empty("img", img)?;
-    if levels == 0 {
-        return Err(Error::invalid("levels", "a pyramid has at least one level"));
-    }
+    check_levels(levels)?;
     let mut v = vec![img.clone()];
     for _ in 1..levels {
         let next = pyr_down(v.last().unwrap())?;
         v.push(next);
     }
     Ok(v)
+}
+
+/// The most levels a pyramid may have: a [`crate::MAX_SIDE`] (32,768 px) side is 1 px after
+/// 15 halvings, and every level after that would be another 1x1 image.
+pub const MAX_PYRAMID_LEVELS: u32 = 16;
+
+/// Checks a pyramid's level count: 1..=[`MAX_PYRAMID_LEVELS`].
+pub fn check_levels(levels: u32) -> Result<()> {
+    if !(1..=MAX_PYRAMID_LEVELS).contains(&levels) {
+        return Err(Error::invalid(
+            "levels",
+            format!("{levels} is not in 1..={MAX_PYRAMID_LEVELS}"),
+        ));
+    }
+    Ok(())
 }
 
 /// The 3-tap derivative kernels of OpenCV's `getDerivKernels(order, 3)`, unnormalised.
@@ -682,6 +696,22 @@ pub fn magnitude<T: MagnitudePixel>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn pyramid_levels_are_bounded() {
+        // A huge count used to loop for ever at 1x1 (found by tests/robustness.rs).
+        let one = Image::<u8>::filled(1, 1, 5).unwrap();
+        for bad in [0, MAX_PYRAMID_LEVELS + 1, u32::MAX] {
+            let e = pyramid(&one, bad).unwrap_err();
+            assert!(
+                matches!(e, Error::InvalidInput { arg: "levels", .. }),
+                "{e}"
+            );
+        }
+        let p = pyramid(&one, MAX_PYRAMID_LEVELS).unwrap();
+        assert_eq!(p.len(), MAX_PYRAMID_LEVELS as usize);
+        assert!(p.iter().all(|l| l == &one));
+    }
 
     #[test]
     fn default_kernels_are_opencvs_tables() {

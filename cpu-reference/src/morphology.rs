@@ -161,6 +161,22 @@ impl Default for BackgroundParams {
     }
 }
 
+impl BackgroundParams {
+    /// The passes of each large cross that change a `width` x `height` image: `repeat`, cut
+    /// to `(width - 1) / n_large + (height - 1) / n_large`. After that many passes every pixel
+    /// holds the extremum of all pixels a whole number of `n_large` steps away in x and y,
+    /// and further passes are the identity, so the cut changes no result; it keeps a huge
+    /// `repeat` from running for hours. Both backends use it.
+    pub fn effective_repeat(&self, width: u32, height: u32) -> u32 {
+        if self.n_large == 0 {
+            return 0;
+        }
+        let n = self.n_large;
+        let span = (width.saturating_sub(1) / n).saturating_add(height.saturating_sub(1) / n);
+        self.repeat.min(span)
+    }
+}
+
 /// The separable extents, in pixels, of one pass after iterations and clipping.
 ///
 /// A pass takes the extremum over columns `x - left ..= x + right` and rows
@@ -590,10 +606,11 @@ pub fn max_cross(img: &Image<u8>, n: u32) -> Result<Image<u8>> {
 pub fn background_compensation(img: &Image<u8>, params: &BackgroundParams) -> Result<Image<u8>> {
     let f = noise_filter(img, params)?;
     let mut b = f.clone();
-    for _ in 0..params.repeat {
+    let repeat = params.effective_repeat(img.width(), img.height());
+    for _ in 0..repeat {
         b = max_cross(&b, params.n_large)?;
     }
-    for _ in 0..params.repeat {
+    for _ in 0..repeat {
         b = min_cross(&b, params.n_large)?;
     }
     subtract_saturating(&b, &f)
@@ -607,10 +624,11 @@ pub fn background_compensation(img: &Image<u8>, params: &BackgroundParams) -> Re
 pub fn bright_line_compensation(img: &Image<u8>, params: &BackgroundParams) -> Result<Image<u8>> {
     let f = noise_filter(img, params)?;
     let mut b = f.clone();
-    for _ in 0..params.repeat {
+    let repeat = params.effective_repeat(img.width(), img.height());
+    for _ in 0..repeat {
         b = min_cross(&b, params.n_large)?;
     }
-    for _ in 0..params.repeat {
+    for _ in 0..repeat {
         b = max_cross(&b, params.n_large)?;
     }
     subtract_saturating(&f, &b)
@@ -690,6 +708,22 @@ mod tests {
             let inv = |i: &Image<u8>| Image::from_vec(i.width(), i.height(), i.as_slice().iter().map(|v| 255 - v).collect()).unwrap();
             let se = StructuringElement::rect(w, h);
             prop_assert_eq!(erode(&img, se, 1).unwrap(), inv(&dilate(&inv(&img), se, 1).unwrap()));
+        }
+
+        #[test]
+        fn cut_repeat_changes_no_result(img in arb_image(), n_small in 0u32..3, n_large in 0u32..8, extra in 0u32..3) {
+            // Every pass of the definition, `span + extra` times, against the cut passes.
+            let p = BackgroundParams { n_small, n_large, repeat: u32::MAX };
+            let span = p.effective_repeat(img.width(), img.height());
+            prop_assert!(n_large == 0 || span as u64 <= (img.width() + img.height()) as u64);
+            let f = max_cross(&min_cross(&img, n_small).unwrap(), n_small).unwrap();
+            let (mut dark, mut bright) = (f.clone(), f.clone());
+            for _ in 0..span + extra { dark = max_cross(&dark, n_large).unwrap(); }
+            for _ in 0..span + extra { dark = min_cross(&dark, n_large).unwrap(); }
+            for _ in 0..span + extra { bright = min_cross(&bright, n_large).unwrap(); }
+            for _ in 0..span + extra { bright = max_cross(&bright, n_large).unwrap(); }
+            prop_assert_eq!(background_compensation(&img, &p).unwrap(), subtract_saturating(&dark, &f).unwrap());
+            prop_assert_eq!(bright_line_compensation(&img, &p).unwrap(), subtract_saturating(&f, &bright).unwrap());
         }
 
         #[test]

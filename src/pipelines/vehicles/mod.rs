@@ -72,6 +72,15 @@ use glam::DVec2;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
+/// The most niches [`VehicleParams::niches`] may ask for (16 by default).
+pub const MAX_NICHES: usize = 256;
+/// The most individuals a niche (48 by default).
+pub const MAX_NICHE_POPULATION: usize = 4096;
+/// The most generations a level (12 by default). With the other two caps a frame's search
+/// is bounded (about 10^9 energy evaluations at the worst), where an unchecked `u32` or
+/// `usize` could ask for an allocation that fails or a search that never ends.
+pub const MAX_GENERATIONS: u32 = 1000;
+
 /// Parameters of the detector and its search.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VehicleParams {
@@ -79,11 +88,11 @@ pub struct VehicleParams {
     pub weights: Weights,
     /// The search's seed.
     pub seed: u64,
-    /// Most niches (vehicles searched at once).
+    /// Most niches (vehicles searched at once), 1 to [`MAX_NICHES`].
     pub niches: usize,
-    /// Individuals a niche.
+    /// Individuals a niche, 8 to [`MAX_NICHE_POPULATION`].
     pub niche_population: usize,
-    /// Generations a finer level.
+    /// Generations a finer level, 0 to [`MAX_GENERATIONS`].
     pub generations: u32,
     /// Tournament size.
     pub tournament: usize,
@@ -232,11 +241,30 @@ impl VehicleParams {
         if self.niche_population < 8
             || self.elite >= self.niche_population
             || self.tournament == 0
+            || self.tournament > self.niche_population
             || self.niches == 0
         {
             return Err(Error::invalid(
                 "niche_population",
-                "at least 8 individuals a niche, fewer elite than individuals, a tournament of 1 or more, at least one niche",
+                "at least 8 individuals a niche, fewer elite than individuals, a tournament of 1 to the niche's individuals, at least one niche",
+            ));
+        }
+        if self.niches > MAX_NICHES {
+            return Err(Error::invalid(
+                "niches",
+                format!("1..={MAX_NICHES}, got {}", self.niches),
+            ));
+        }
+        if self.niche_population > MAX_NICHE_POPULATION {
+            return Err(Error::invalid(
+                "niche_population",
+                format!("8..={MAX_NICHE_POPULATION}, got {}", self.niche_population),
+            ));
+        }
+        if self.generations > MAX_GENERATIONS {
+            return Err(Error::invalid(
+                "generations",
+                format!("0..={MAX_GENERATIONS}, got {}", self.generations),
             ));
         }
         if !(4..=1024).contains(&self.band_px) {
