@@ -249,6 +249,11 @@ pub(crate) enum Inner {
     Cpu,
 }
 
+/// The most host threads a context may start ([`Context::with_threads`]): far above any
+/// machine's cores, and low enough that starting them takes milliseconds (65,536 threads
+/// took more than 30 s to start, for no gain).
+pub const MAX_THREADS: usize = 1024;
+
 /// The host threads of a context: rayon's global pool (one thread a core) or a pool of its
 /// own with a chosen count.
 #[derive(Clone)]
@@ -267,6 +272,12 @@ impl Threads {
         if n == 0 {
             return Err(Error::invalid("threads", "0 threads: give at least 1"));
         }
+        if n > MAX_THREADS {
+            return Err(Error::invalid(
+                "threads",
+                format!("{n} threads: at most {MAX_THREADS}"),
+            ));
+        }
         if n == 1 {
             return Ok(Threads::One);
         }
@@ -277,6 +288,22 @@ impl Threads {
             .map(|p| Threads::Own(Arc::new(p)))
             .map_err(|e| Error::invalid("threads", format!("cannot start {n} threads: {e}")))
     }
+}
+
+/// Live objects on a context's device, as [`Context::device_objects`] reads them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct DeviceObjects {
+    /// Buffers alive on the device: images, tables, staging, pooled ones included.
+    pub buffers: u64,
+    /// Device memory bound to those buffers, bytes (0 where the backend does not count it,
+    /// as GL does not).
+    pub buffer_bytes: u64,
+    /// Bind groups alive (0 where the backend does not count them, as GL does not).
+    pub bind_groups: u64,
+    /// Command encoders alive (0 where the backend does not count them).
+    pub command_encoders: u64,
+    /// Bytes of free image buffers kept for reuse ([`Context::pooled_bytes`]).
+    pub pooled_bytes: u64,
 }
 
 /// The entry point: an opened backend on which every kernel runs.
@@ -420,7 +447,7 @@ impl Context {
 
     /// [`Context::new`] with `threads` host threads for the CPU reference's kernels and the
     /// pipelines' host stages, instead of one a core. Results do not depend on the count (see
-    /// `vehicle_vision_cpu::par`). Errors: `threads` is 0, or the threads cannot start.
+    /// `vehicle_vision_cpu::par`). Errors: `threads` is 0 or above [`MAX_THREADS`], or the threads cannot start.
     ///
     /// ```
     /// use vehicle_vision::{filter, Backend, Context, Image};
@@ -433,6 +460,7 @@ impl Context {
     ///     filter::gaussian_blur(&seven, &img, 5, 0.0)?
     /// );
     /// assert!(Context::with_threads(Backend::Cpu, 0).is_err());
+    /// assert!(Context::with_threads(Backend::Cpu, 1_000_000).is_err());
     /// # Ok::<(), vehicle_vision::Error>(())
     /// ```
     pub fn with_threads(backend: Backend, threads: usize) -> Result<Context> {
@@ -615,6 +643,23 @@ impl Context {
     /// reference).
     pub fn pooled_bytes(&self) -> u64 {
         self.gpu().map_or(0, |g| g.pool.free_bytes())
+    }
+
+    /// What this context holds on its device now (wgpu-hal's live-object counters): what a
+    /// long run samples to show that nothing leaks. All zero on the CPU reference.
+    pub fn device_objects(&self) -> DeviceObjects {
+        let Some(g) = self.gpu() else {
+            return DeviceObjects::default();
+        };
+        let c = g.device.get_internal_counters();
+        let n = |v: isize| v.max(0) as u64;
+        DeviceObjects {
+            buffers: n(c.hal.buffers.read()),
+            buffer_bytes: n(c.hal.buffer_memory.read()),
+            bind_groups: n(c.hal.bind_groups.read()),
+            command_encoders: n(c.hal.command_encoders.read()),
+            pooled_bytes: g.pool.free_bytes(),
+        }
     }
 
     /// Every adapter with compute shaders on `backend` ([`Backend::Auto`]: all), best first

@@ -75,11 +75,11 @@ pub mod symmetry;
 pub use buffers::{DeviceBuffer, DeviceImage, Readback, Recorder, SliceReadback};
 pub use context::{
     auto_accepts, auto_choice, software_gpu_allowed, AdapterInfo, Backend, Context, DeviceKind,
-    ALLOW_SOFTWARE_GPU,
+    DeviceObjects, ALLOW_SOFTWARE_GPU, MAX_THREADS,
 };
 pub use vehicle_vision_cpu as cpu;
 pub use vehicle_vision_cpu::camera;
 pub use vehicle_vision_cpu::epipolar;
 pub use vehicle_vision_cpu::{
-    image, Border, Error, Image, Pixel, PixelFormat, Result, RgbImage, MAX_SIDE,
+    image, write_atomic, Border, Error, Image, Pixel, PixelFormat, Result, RgbImage, MAX_SIDE,
 };
