@@ -372,12 +372,14 @@ impl Image<[u8; 3]> {
         Ok(Image::from(&img.to_rgb8()))
     }
 
-    /// Writes the image; the format follows the extension (PNG recommended).
+    /// Writes the image; the format follows the extension (PNG recommended). The file is
+    /// replaced atomically ([`write_atomic`]): a reader never sees a partial image.
     pub fn save(&self, path: impl AsRef<std::path::Path>) -> Result<()> {
         let path = path.as_ref();
-        image::RgbImage::from(self)
-            .save(path)
-            .map_err(|e| Error::Io(format!("{}: {e}", path.display())))
+        save_encoded(
+            &image::DynamicImage::ImageRgb8(image::RgbImage::from(self)),
+            path,
+        )
     }
 }
 
@@ -397,13 +399,59 @@ impl Image<u8> {
         Ok(Self::from_dynamic(&img))
     }
 
-    /// Writes the image as a file whose format follows the extension (PNG recommended).
+    /// Writes the image as a file whose format follows the extension (PNG recommended),
+    /// replaced atomically ([`write_atomic`]).
     pub fn save(&self, path: impl AsRef<std::path::Path>) -> Result<()> {
         let path = path.as_ref();
-        image::GrayImage::from(self)
-            .save(path)
-            .map_err(|e| Error::Io(format!("{}: {e}", path.display())))
+        save_encoded(
+            &image::DynamicImage::ImageLuma8(image::GrayImage::from(self)),
+            path,
+        )
     }
+}
+
+/// Encodes `img` in the format `path`'s extension names and writes it with [`write_atomic`].
+fn save_encoded(img: &image::DynamicImage, path: &std::path::Path) -> Result<()> {
+    let bad = |e: String| Error::Io(format!("{}: {e}", path.display()));
+    let format = image::ImageFormat::from_path(path).map_err(|e| bad(e.to_string()))?;
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut bytes, format)
+        .map_err(|e| bad(e.to_string()))?;
+    write_atomic(path, bytes.get_ref())
+}
+
+/// Writes `bytes` to `path` so that `path` holds either its previous content or all of
+/// `bytes`, never a part: the bytes go to a temporary file beside it (`.NAME.PID.N.tmp`),
+/// are flushed to disk, and the temporary file is renamed over `path` (atomic on POSIX file
+/// systems and on NTFS). On any error the temporary file is removed and `path` is as it was.
+/// An interrupted process can leave a temporary file behind, never a truncated `path`.
+pub fn write_atomic(path: impl AsRef<std::path::Path>, bytes: &[u8]) -> Result<()> {
+    use std::io::Write;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static SERIAL: AtomicU64 = AtomicU64::new(0);
+    let path = path.as_ref();
+    let bad = |e: std::io::Error| Error::Io(format!("{}: {e}", path.display()));
+    let name = path
+        .file_name()
+        .ok_or_else(|| Error::invalid("path", format!("{} names no file", path.display())))?;
+    let tmp = path.with_file_name(format!(
+        ".{}.{}.{}.tmp",
+        name.to_string_lossy(),
+        std::process::id(),
+        SERIAL.fetch_add(1, Ordering::Relaxed)
+    ));
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        drop(f);
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(bad(e));
+    }
+    Ok(())
 }
 
 /// Rejects `arg` when its `size` (width, height) differs from the `size` of `reference_arg`:
@@ -462,6 +510,39 @@ mod tests {
         let mut c = Image::<u8>::new(4, 4).unwrap();
         c.draw_line((-5, -5), (10, 10), 1);
         assert_eq!(c.as_slice().iter().filter(|&&v| v == 1).count(), 4);
+    }
+
+    #[test]
+    fn write_atomic_replaces_whole_files_and_leaves_no_temporary() {
+        let dir = std::env::temp_dir().join(format!("vv-atomic-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("tables.csv");
+        write_atomic(&path, b"old").unwrap();
+        write_atomic(&path, b"new and longer").unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"new and longer");
+        // A failed write (the target is a directory) leaves the target and no temporary.
+        let sub = dir.join("sub");
+        std::fs::create_dir_all(sub.join("x")).unwrap();
+        assert!(matches!(write_atomic(&sub, b"y"), Err(Error::Io(_))));
+        assert!(sub.join("x").is_dir());
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert!(names.iter().all(|n| !n.ends_with(".tmp")), "{names:?}");
+        assert!(matches!(
+            write_atomic("/", b"z"),
+            Err(Error::InvalidInput { arg: "path", .. })
+        ));
+        // An image saved over a file replaces it whole.
+        let png = dir.join("a.png");
+        Image::<u8>::filled(3, 2, 7).unwrap().save(&png).unwrap();
+        Image::<u8>::filled(5, 4, 9).unwrap().save(&png).unwrap();
+        assert_eq!(
+            Image::<u8>::open(&png).unwrap(),
+            Image::filled(5, 4, 9).unwrap()
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

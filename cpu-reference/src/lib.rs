@@ -34,4 +34,4 @@ pub mod synthetic;
 
 pub use border::Border;
 pub use error::{Error, Result};
-pub use image::{Image, Pixel, PixelFormat, RgbImage, MAX_SIDE};
+pub use image::{write_atomic, Image, Pixel, PixelFormat, RgbImage, MAX_SIDE};

@@ -6,7 +6,7 @@ use clap::{Args, ValueEnum};
 use std::path::PathBuf;
 use std::time::Instant;
 use vehicle_vision::pipelines::pisala::{self, eval, rig};
-use vehicle_vision::{Error, Result};
+use vehicle_vision::{write_atomic, Error, Result};
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
 pub enum GeometryArg {
@@ -144,10 +144,8 @@ impl EvalArgs {
         if let Some(dir) = &out {
             std::fs::create_dir_all(dir)
                 .map_err(|e| Error::Io(format!("{}: {e}", dir.display())))?;
-            let write = |name: &str, text: String| {
-                std::fs::write(dir.join(name), text)
-                    .map_err(|e| Error::Io(format!("{}: {e}", dir.join(name).display())))
-            };
+            // Atomic: an interrupted run leaves the previous tables or the new ones.
+            let write = |name: &str, text: String| write_atomic(dir.join(name), text.as_bytes());
             write("tables.csv", eval::tables_csv(&runs))?;
             if let Some(s) = &sw {
                 write("sweep.csv", eval::sweep_csv(s))?;

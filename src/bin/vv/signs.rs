@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 use vehicle_vision::pipelines::signs::eval::*;
 use vehicle_vision::pipelines::signs::*;
-use vehicle_vision::{Error, Image, Result};
+use vehicle_vision::{Image, Result};
 
 /// The signs subcommands.
 #[derive(Subcommand)]
@@ -211,8 +211,7 @@ impl DbArgs {
             let t = Instant::now();
             let c = train_classifier_with(&out, 1, epochs, lambda)?;
             let p = out.join(CLASSIFIER_FILE);
-            std::fs::write(&p, c.to_text())
-                .map_err(|e| Error::Io(format!("{}: {e}", p.display())))?;
+            vehicle_vision::write_atomic(&p, c.to_text().as_bytes())?;
             println!(
                 "classifier of {} classes trained in {:.1} s: {}",
                 c.classes.len(),

@@ -770,8 +770,11 @@ pub fn heat_map(path: &std::path::Path, title: &str, s: &Sweep, values: &[Vec<f6
         let mix = |x: f64, y: f64| (x + (y - x) * f).round() as u8;
         RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
     };
+    // Drawn into memory, then written atomically: an interrupted run never leaves half a PNG.
+    let (w, h) = (620u32, 480u32);
+    let mut rgb = vec![0u8; (w * h * 3) as usize];
     {
-        let root = BitMapBackend::new(path, (620, 480)).into_drawing_area();
+        let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
         let (left, right) = root.split_horizontally(520);
         let yaw = s.yaw_deg.clone();
@@ -855,5 +858,6 @@ pub fn heat_map(path: &std::path::Path, title: &str, s: &Sweep, values: &[Vec<f6
         }
         root.present().map_err(|e| err(e.to_string()))?;
     }
-    Ok(())
+    let px = rgb.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
+    crate::Image::<[u8; 3]>::from_vec(w, h, px)?.save(path)
 }

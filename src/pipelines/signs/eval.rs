@@ -623,10 +623,9 @@ pub fn write_database(
         }
     }
     let p = out.join("labels.csv");
-    std::fs::write(&p, csv).map_err(|e| io(&p, e))?;
+    crate::write_atomic(&p, csv.as_bytes())?;
     if mine.is_some() {
-        let p = out.join(MINED_FILE);
-        std::fs::write(&p, mined).map_err(|e| io(&p, e))?;
+        crate::write_atomic(out.join(MINED_FILE), mined.as_bytes())?;
     }
     Ok(n)
 }
