@@ -179,6 +179,12 @@ pub struct TrackParams {
     /// A measurement more than this from the prediction (a lane width aside) is rejected,
     /// metres.
     pub gate_m: f64,
+    /// ... and so is one whose lane width differs from the tracked width by more than this,
+    /// metres: a frame whose pair is not a lane (a line missed, a stain or a neighbour's
+    /// line taken) would otherwise pull the offset by tens of centimetres in one frame and
+    /// its rate by half a metre a second (on rig drive seed 1797925500574160983 a 2.7 m pair
+    /// against a 3.7 m lane warned a departure 0.5 s before the indicator came on).
+    pub width_gate_m: f64,
     /// The track is dropped after this long without a measurement, seconds.
     pub max_coast_s: f64,
     /// The road type is the most frequent of the last this many frames' known types.
@@ -204,6 +210,7 @@ impl Default for TrackParams {
             alpha: 0.5,
             beta: 0.15,
             gate_m: 0.6,
+            width_gate_m: 0.5,
             max_coast_s: 0.5,
             road_type_frames: 15,
             ahead_m: 6.0,
@@ -324,6 +331,7 @@ impl LaneTracker {
             ("alpha", p.alpha, 0.0, 1.0),
             ("beta", p.beta, 0.0, 1.0),
             ("gate_m", p.gate_m, 0.0, 10.0),
+            ("width_gate_m", p.width_gate_m, 0.0, 10.0),
             ("max_coast_s", p.max_coast_s, 0.0, 60.0),
             ("ahead_m", p.ahead_m, 0.0, 100.0),
         ] {
@@ -394,7 +402,8 @@ impl LaneTracker {
                 let accepted = m.and_then(|(o, w, l, r)| {
                     let k = ((o - pred) / s.width).round().clamp(-1.0, 1.0);
                     let o = o - k * s.width;
-                    ((o - pred).abs() <= p.gate_m).then_some((o, w, l, r, k))
+                    ((o - pred).abs() <= p.gate_m && (w - s.width).abs() <= p.width_gate_m)
+                        .then_some((o, w, l, r, k))
                 });
                 match accepted {
                     Some((o, w, l, r, k)) => {
