@@ -27,13 +27,13 @@ pub const MAX_ACCUMULATOR: u64 = 1 << 26;
 /// Parameters of [`hough_lines`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HoughParams {
-    /// Rho resolution, pixels (>= 0.5).
+    /// Rho resolution, pixels (0.5 to [`MAX_RHO_STEP`]).
     pub rho_step: f64,
     /// Theta resolution, radians (> 0).
     pub theta_step: f64,
-    /// First angle, radians.
+    /// First angle, radians (within ±[`MAX_THETA`]).
     pub theta_min: f64,
-    /// End of the angle range (exclusive), radians; `> theta_min`.
+    /// End of the angle range (exclusive), radians; `> theta_min`, within ±[`MAX_THETA`].
     pub theta_max: f64,
     /// Fewest votes for a line.
     pub threshold: u32,
@@ -92,6 +92,15 @@ pub fn point_hash(x: u32, y: u32, seed: u32) -> u32 {
     h
 }
 
+/// The coarsest rho step, pixels: the Q12 cos and sin over the step keep at least 3 units
+/// on a line's major axis, which the segment walk divides by (a step of 1e300 made both 0
+/// and divided by zero; found by tests/robustness.rs).
+pub const MAX_RHO_STEP: f64 = 1024.0;
+
+/// The largest angle magnitude, radians (two turns): beyond it `theta_min + n * theta_step`
+/// loses the step's precision.
+pub const MAX_THETA: f64 = 4.0 * std::f64::consts::PI;
+
 /// The host-built voting table: bins and the Q12 cos/sin over the rho step.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HoughTable {
@@ -123,8 +132,19 @@ impl HoughTable {
                 return Err(Error::invalid(arg, format!("{v} is not finite")));
             }
         }
-        if p.rho_step < 0.5 {
-            return Err(Error::invalid("rho_step", "must be >= 0.5 px"));
+        if !(0.5..=MAX_RHO_STEP).contains(&p.rho_step) {
+            return Err(Error::invalid(
+                "rho_step",
+                format!("{} is not in [0.5, {MAX_RHO_STEP}] px", p.rho_step),
+            ));
+        }
+        for (arg, v) in [("theta_min", p.theta_min), ("theta_max", p.theta_max)] {
+            if v.abs() > MAX_THETA {
+                return Err(Error::invalid(
+                    arg,
+                    format!("{v} rad is beyond ±{MAX_THETA:.3} (two turns)"),
+                ));
+            }
         }
         if p.theta_step <= 0.0 {
             return Err(Error::invalid("theta_step", "must be > 0 rad"));
@@ -651,6 +671,20 @@ mod tests {
             },
             HoughParams {
                 theta_max: 0.0,
+                ..base
+            },
+            // Found by tests/robustness.rs: a step so coarse that the trig table is all 0
+            // (the segment walk divided by it), an angle past two turns.
+            HoughParams {
+                rho_step: 1e300,
+                ..base
+            },
+            HoughParams {
+                rho_step: MAX_RHO_STEP * 2.0,
+                ..base
+            },
+            HoughParams {
+                theta_min: -1e300,
                 ..base
             },
         ] {
