@@ -326,6 +326,18 @@ pub struct Recorder<'c> {
     submitted: Arc<AtomicBool>,
 }
 
+impl Drop for Recorder<'_> {
+    /// A recorder dropped unsubmitted records nothing, but its uploads went to the queue's
+    /// pending writes, which hold their buffers until the next submission: an empty one
+    /// releases them (else a loop of abandoned recorders grew the device's buffers by two a
+    /// recorder; `tests/context.rs` counts them).
+    fn drop(&mut self) {
+        if let (Some(g), Some(_)) = (self.ctx.gpu(), self.encoder.take()) {
+            g.queue.submit(std::iter::empty());
+        }
+    }
+}
+
 impl Context {
     /// A new recorder on this context.
     pub fn recorder(&self) -> Recorder<'_> {

@@ -157,3 +157,147 @@ fn image_buffers_are_reused_and_reuse_changes_no_result() {
         );
     }
 }
+
+/// A fresh context of each GPU backend the machine has (not the shared ones of `common`:
+/// these tests destroy or drop theirs).
+fn fresh_gpu_contexts() -> Vec<Context> {
+    common::gpu_contexts()
+        .iter()
+        .filter_map(|c| Context::new(c.backend()).ok())
+        .collect()
+}
+
+#[test]
+fn after_a_lost_device_every_call_fails_and_a_new_context_works() {
+    use vehicle_vision::morphology::{erode, StructuringElement};
+    let img = vehicle_vision::Image::<u8>::from_fn(33, 21, |x, y| (x * 7 + y) as u8).unwrap();
+    let se = StructuringElement::rect(3, 3);
+    let want = erode(&Context::cpu(), &img, se, 1).unwrap();
+    for ctx in fresh_gpu_contexts() {
+        let backend = ctx.backend();
+        // A readback recorded and submitted before the loss, waited on after it.
+        let mut rec = ctx.recorder();
+        let d = rec.upload(&img).unwrap();
+        let e = rec.erode(&d, se, 1).unwrap();
+        let rb = rec.readback::<u8>(&e).unwrap();
+        rec.submit().unwrap();
+        ctx.destroy_device();
+        match rb.wait() {
+            Ok(got) => assert_eq!(got, want, "{backend}"),
+            Err(e) => assert!(matches!(e, Error::DeviceLost(_)), "{backend}: {e}"),
+        }
+        for _ in 0..3 {
+            let err = erode(&ctx, &img, se, 1).unwrap_err();
+            assert!(matches!(err, Error::DeviceLost(_)), "{backend}: {err}");
+            let mut rec = ctx.recorder();
+            assert!(
+                rec.upload(&img).is_err() || rec.submit().is_err(),
+                "{backend}"
+            );
+        }
+        drop(ctx);
+        let again = Context::new(backend).unwrap();
+        assert_eq!(erode(&again, &img, se, 1).unwrap(), want, "{backend}");
+    }
+}
+
+#[test]
+fn readbacks_outlive_their_context_and_cross_threads() {
+    use vehicle_vision::morphology::StructuringElement;
+    let img = vehicle_vision::Image::<u8>::from_fn(47, 29, |x, y| (x * 5 ^ y * 3) as u8).unwrap();
+    let se = StructuringElement::rect(5, 3);
+    let want = vehicle_vision::morphology::dilate(&Context::cpu(), &img, se, 2).unwrap();
+    for ctx in fresh_gpu_contexts().into_iter().chain([Context::cpu()]) {
+        let name = ctx.adapter_info().to_string();
+        let mut rec = ctx.recorder();
+        let d = rec.upload(&img).unwrap();
+        let e = rec.dilate(&d, se, 2).unwrap();
+        let (a, b) = (
+            rec.readback::<u8>(&e).unwrap(),
+            rec.readback::<u8>(&e).unwrap(),
+        );
+        rec.submit().unwrap();
+        // One waited on another thread, the other after the context is gone.
+        let got = std::thread::spawn(move || a.wait())
+            .join()
+            .unwrap()
+            .unwrap();
+        assert_eq!(got, want, "{name}: waited on another thread");
+        drop(ctx);
+        assert_eq!(
+            b.wait().unwrap(),
+            want,
+            "{name}: waited after the context was dropped"
+        );
+    }
+}
+
+#[test]
+fn recorders_dropped_unsubmitted_leave_nothing_behind() {
+    use vehicle_vision::morphology::StructuringElement;
+    let img = vehicle_vision::Image::<u8>::from_fn(64, 40, |x, y| (x ^ y) as u8).unwrap();
+    let se = StructuringElement::rect(3, 3);
+    for ctx in fresh_gpu_contexts() {
+        let round = |n: usize| {
+            for _ in 0..n {
+                let mut rec = ctx.recorder();
+                let d = rec.upload(&img).unwrap();
+                let e = rec.erode(&d, se, 1).unwrap();
+                let rb = rec.readback::<u8>(&e).unwrap();
+                // Waiting before the submission is an error, then all is dropped unsubmitted.
+                assert!(matches!(
+                    rb.wait(),
+                    Err(Error::InvalidInput {
+                        arg: "readback",
+                        ..
+                    })
+                ));
+            }
+            ctx.wait_idle().unwrap();
+            ctx.device_objects()
+        };
+        let warm = round(3);
+        let after = round(30);
+        assert!(
+            warm.buffers > 0,
+            "{}: counters not read",
+            ctx.adapter_info()
+        );
+        assert_eq!(
+            (after.buffers, after.buffer_bytes, after.command_encoders),
+            (warm.buffers, warm.buffer_bytes, warm.command_encoders),
+            "{}: {warm:?} after 3 dropped recorders, {after:?} after 30 more",
+            ctx.adapter_info()
+        );
+    }
+}
+
+#[test]
+fn several_contexts_run_at_once_from_their_own_threads() {
+    use vehicle_vision::filter::gaussian_blur;
+    let img = vehicle_vision::Image::<u8>::from_fn(120, 77, |x, y| (x * 3 + y * 11) as u8).unwrap();
+    let want = gaussian_blur(&Context::cpu(), &img, 5, 1.2).unwrap();
+    // Two contexts of each backend and two CPU ones, each on its own thread, each thread
+    // running its context 10 times.
+    let mut ctxs: Vec<Context> = fresh_gpu_contexts();
+    ctxs.extend(fresh_gpu_contexts());
+    ctxs.push(Context::cpu());
+    ctxs.push(Context::with_threads(Backend::Cpu, 3).unwrap());
+    std::thread::scope(|s| {
+        let handles: Vec<_> = ctxs
+            .iter()
+            .map(|ctx| {
+                let (img, want) = (&img, &want);
+                s.spawn(move || {
+                    for i in 0..10 {
+                        let got = gaussian_blur(ctx, img, 5, 1.2).unwrap();
+                        assert_eq!(&got, want, "{} run {i}", ctx.adapter_info());
+                    }
+                })
+            })
+            .collect();
+        for h in handles {
+            h.join().unwrap();
+        }
+    });
+}
