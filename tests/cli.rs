@@ -529,3 +529,398 @@ fn mav_follow_prints_a_json_object_a_frame_and_names_bad_input() {
         assert!(err.contains(&format!("`{arg}`")), "{v:?}: {err}");
     }
 }
+
+/// One leaf command of `vv` as its `-h` describes it: the words that reach it, its
+/// positionals (`variadic` when `...`) and its long flags (with a value or not, the listed
+/// possible values).
+#[derive(Debug)]
+struct Leaf {
+    words: Vec<String>,
+    positionals: Vec<bool>,
+    flags: Vec<Flag>,
+    /// The flags its usage line names outside brackets (required ones).
+    required: Vec<String>,
+}
+
+/// A long flag: its name, how many values it takes, its listed values, its default.
+#[derive(Debug)]
+struct Flag {
+    name: String,
+    takes: usize,
+    values: Vec<String>,
+    default: Option<String>,
+}
+
+/// Every leaf of `vv`, read from the help texts.
+fn leaves() -> Vec<Leaf> {
+    fn section<'a>(help: &'a str, title: &str) -> Vec<&'a str> {
+        help.lines()
+            .skip_while(|l| !l.starts_with(title))
+            .skip(1)
+            .take_while(|l| !l.trim().is_empty())
+            .collect()
+    }
+    fn leaf(words: Vec<String>, out: &mut Vec<Leaf>) {
+        let args: Vec<&str> = words.iter().map(String::as_str).chain(["-h"]).collect();
+        let help = ok(&args);
+        let subs: Vec<String> = section(&help, "Commands:")
+            .iter()
+            .filter_map(|l| l.split_whitespace().next())
+            .filter(|n| *n != "help")
+            .map(str::to_string)
+            .collect();
+        for s in &subs {
+            let mut w = words.clone();
+            w.push(s.clone());
+            leaf(w, out);
+        }
+        // A group that also runs on its own (`vv pedestrians [LEFT] [RIGHT]`) is a leaf too.
+        let usage = help.lines().find(|l| l.starts_with("Usage:")).unwrap_or("");
+        if !subs.is_empty() && usage.contains("<COMMAND>") {
+            return;
+        }
+        let positionals = section(&help, "Arguments:")
+            .iter()
+            .filter_map(|l| l.split_whitespace().next())
+            .filter(|n| n.starts_with('<') || n.starts_with('['))
+            .map(|n| n.ends_with("..."))
+            .collect();
+        let mut flags = Vec::new();
+        for l in section(&help, "Options:") {
+            let Some(at) = l.find("--") else { continue };
+            let rest = &l[at..];
+            let name = rest
+                .split_whitespace()
+                .next()
+                .unwrap()
+                .trim_end_matches(',');
+            if name == "--help" || name == "--version" {
+                continue;
+            }
+            let takes = rest
+                .split_whitespace()
+                .skip(1)
+                .take_while(|v| v.starts_with('<'))
+                .count();
+            let bracket = |tag: &str| {
+                rest.find(tag).map(|i| {
+                    let v = &rest[i + tag.len()..];
+                    v[..v.find(']').unwrap_or(v.len())].to_string()
+                })
+            };
+            let values = bracket("[possible values: ")
+                .map(|v| v.split(", ").map(str::to_string).collect())
+                .unwrap_or_default();
+            flags.push(Flag {
+                name: name.to_string(),
+                takes,
+                values,
+                default: bracket("[default: "),
+            });
+        }
+        // `Usage: vv morph [OPTIONS] --output <OUTPUT> <INPUT>`: the required flags.
+        let required = usage
+            .split_whitespace()
+            .filter(|w| w.starts_with("--"))
+            .map(str::to_string)
+            .collect();
+        out.push(Leaf {
+            words,
+            positionals,
+            flags,
+            required,
+        });
+    }
+    let mut out = Vec::new();
+    leaf(Vec::new(), &mut out);
+    out.retain(|l| !l.words.is_empty());
+    out
+}
+
+/// Files a generated command line may name: images good and broken, JSON good and broken,
+/// a folder, a missing path.
+fn input_pool(dir: &Path) -> Vec<String> {
+    let put = |name: &str, bytes: &[u8]| {
+        let p = dir.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let png = save(&frame(64, 48), dir, "frame.png");
+    let rgb =
+        Image::<[u8; 3]>::from_fn(40, 30, |x, y| [(x * 6) as u8, (y * 8) as u8, 200]).unwrap();
+    let rgb_path = dir.join("rgb.png");
+    rgb.save(&rgb_path).unwrap();
+    let png_bytes = std::fs::read(&png).unwrap();
+    vec![
+        png.clone(),
+        png,
+        rgb_path.to_str().unwrap().to_string(),
+        save(&frame(1, 1), dir, "one.png"),
+        put("truncated.png", &png_bytes[..png_bytes.len() / 2]),
+        put("garbage.png", b"\x89PNG\r\n\x1a\nnot really"),
+        put("empty.jpg", b""),
+        put(
+            "camera.json",
+            br#"{"fx": 500, "fy": 500, "cx": 32, "cy": 24, "height_m": 1.5, "pitch_deg": 10}"#,
+        ),
+        put(
+            "camera_bad.json",
+            br#"{"fx": -1, "fy": 1e400, "cx": "a", "height_m": 0, "pitch_deg": 95}"#,
+        ),
+        put(
+            "camera_nan.json",
+            br#"{"fx": 0, "fy": 0, "cx": 0, "cy": 0, "height_m": -1, "pitch_deg": -90}"#,
+        ),
+        put(
+            "points.json",
+            br#"[{"x": 10, "y": 12}, {"x": 30.5, "y": 20}]"#,
+        ),
+        put(
+            "points_bad.json",
+            br#"[{"x": 1e39, "y": null}, 7, {"x": -5}]"#,
+        ),
+        put("text.json", b"{{{{ not json"),
+        put("labels.csv", b"Filename;ClassId\nx.png;999999999999\n;;;\n"),
+        put("gt.txt", b"00000.ppm;1;2;3;4;5\nbroken;line\n"),
+        dir.to_str().unwrap().to_string(),
+        "/no/such/input.png".to_string(),
+        String::new(),
+    ]
+}
+
+/// A value for a flag: a listed possible value mostly, else by the flag's name an output
+/// path, an input file, or a number from the awkward ones (zero, negative, huge, NaN,
+/// infinities, not a number). Flags that set an amount of work get small counts.
+fn flag_value(rng: &mut impl rand::Rng, flag: &Flag, dir: &Path, inputs: &[String]) -> String {
+    use rand::seq::IndexedRandom;
+    let name = flag.name.as_str();
+    if !flag.values.is_empty() && rng.random_bool(0.85) {
+        return flag.values.choose(rng).unwrap().clone();
+    }
+    if let Some(d) = &flag.default {
+        if rng.random_bool(0.4) {
+            return d.clone();
+        }
+    }
+    let outputs = [
+        "--output", "--out", "--draw", "-o", "--maps", "--csv", "--save",
+    ];
+    if outputs
+        .iter()
+        .any(|o| name == *o || name.starts_with("--out") || name.starts_with("--draw"))
+    {
+        let n: u32 = rng.random();
+        return match rng.random_range(0..6) {
+            0 => "/no/such/dir/out.png".to_string(),
+            1 => dir.to_str().unwrap().to_string(),
+            2 => dir
+                .join(format!("o{n}.unknownext"))
+                .to_str()
+                .unwrap()
+                .to_string(),
+            _ => dir.join(format!("o{n}.png")).to_str().unwrap().to_string(),
+        };
+    }
+    let work = [
+        "--drives",
+        "--synthetic",
+        "--frames",
+        "--seconds",
+        "--pairs",
+        "--limit",
+        "--scenes",
+        "--generations",
+        "--repeat",
+        "--runs",
+        "--trials",
+        "--population",
+        "--niches",
+    ];
+    if work.contains(&name) {
+        return ["0", "1", "2", "-1", "nan", "abc", "1e400"]
+            .choose(rng)
+            .unwrap()
+            .to_string();
+    }
+    if rng.random_bool(0.1) {
+        return inputs.choose(rng).unwrap().clone();
+    }
+    // Numbers that parse (as an unsigned count where they can), then shapes and junk.
+    let numbers = [
+        "0", "1", "2", "3", "7", "0.5", "255", "256", "65536", "1e300", "-1", "-0.0", "nan", "inf",
+        "-inf",
+    ];
+    let awkward = [
+        "4294967296",
+        "18446744073709551616",
+        "1e400",
+        "abc",
+        "",
+        "3x3",
+        "0x0",
+        "99999x1",
+        "1,2",
+        "1,2,3",
+        "-1,-2,-3",
+        "nan,nan",
+        "5,1",
+        ",,",
+        "left",
+    ];
+    if rng.random_bool(0.85) {
+        numbers.choose(rng).unwrap().to_string()
+    } else {
+        awkward.choose(rng).unwrap().to_string()
+    }
+}
+
+/// Commands that may rightly run long on the flags drawn (rig evaluations, benchmarks):
+/// killed at the time limit without failing the test.
+const LONG: [&str; 4] = ["bench", "pisala eval", "mav eval", "pedestrians eval"];
+
+#[test]
+fn generated_command_lines_end_in_a_result_or_an_error() {
+    use rand::seq::IndexedRandom;
+    use rand::Rng;
+    use std::time::{Duration, Instant};
+    // VV_SEED replays a run, VV_CLI_CASES sets its length.
+    let seed: u64 = std::env::var("VV_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| {
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .unwrap()
+                .as_nanos() as u64
+        });
+    eprintln!("cli generated: seed {seed} (replay with VV_SEED={seed})");
+    let cases: usize = std::env::var("VV_CLI_CASES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(120);
+    let mut rng = <rand_pcg::Pcg64 as rand::SeedableRng>::seed_from_u64(seed);
+    let leaves = leaves();
+    assert!(leaves.len() >= 30, "{} leaves", leaves.len());
+    let dir = scratch("generated");
+    let inputs = input_pool(&dir);
+    let empty = dir.join("no-data");
+    let (mut ok_runs, mut errors, mut usage, mut long) = (0, 0, 0, 0);
+    for case in 0..cases {
+        // Every leaf once in turn, then at random.
+        let leaf = if case < leaves.len() {
+            &leaves[case]
+        } else {
+            // The long jobs a fifth as often (each costs its time limit).
+            loop {
+                let l = leaves.choose(&mut rng).unwrap();
+                if !LONG.contains(&l.words.join(" ").as_str()) || rng.random_bool(0.2) {
+                    break l;
+                }
+            }
+        };
+        let mut args: Vec<String> = leaf.words.clone();
+        for &variadic in &leaf.positionals {
+            let n = if variadic {
+                rng.random_range(0..=3)
+            } else {
+                usize::from(rng.random_bool(0.9))
+            };
+            for _ in 0..n {
+                args.push(inputs.choose(&mut rng).unwrap().clone());
+            }
+        }
+        for flag in &leaf.flags {
+            let required = leaf.required.contains(&flag.name) && rng.random_bool(0.95);
+            if !required && !rng.random_bool(0.12) && flag.name != "--backend" {
+                continue;
+            }
+            // One value as `--name=value` (a value may start with '-'); several after it.
+            match flag.takes {
+                0 => args.push(flag.name.clone()),
+                1 => {
+                    let v = if flag.name == "--backend" && rng.random_bool(0.9) {
+                        "cpu".to_string()
+                    } else {
+                        flag_value(&mut rng, flag, &dir, &inputs)
+                    };
+                    args.push(format!("{}={v}", flag.name));
+                }
+                n => {
+                    args.push(flag.name.clone());
+                    for _ in 0..n {
+                        args.push(flag_value(&mut rng, flag, &dir, &inputs));
+                    }
+                }
+            }
+        }
+        let words = leaf.words.join(" ");
+        let limit = Duration::from_secs(if LONG.contains(&words.as_str()) {
+            5
+        } else {
+            120
+        });
+        let mut child = Command::new(env!("CARGO_BIN_EXE_vv"))
+            .args(&args)
+            .current_dir(&dir)
+            .env("RUST_LOG", "off")
+            .env("VV_DATA_DIR", &empty)
+            .env_remove("VV_ALLOW_SOFTWARE_GPU")
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("vv runs");
+        let start = Instant::now();
+        let status = loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                break Some(s);
+            }
+            if start.elapsed() > limit {
+                child.kill().ok();
+                child.wait().ok();
+                break None;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        let mut err = String::new();
+        std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).ok();
+        let Some(status) = status else {
+            assert!(
+                LONG.contains(&words.as_str()),
+                "case {case}: vv {args:?} ran past {limit:?}"
+            );
+            long += 1;
+            continue;
+        };
+        assert!(
+            !err.contains("panicked") && !err.contains("RUST_BACKTRACE"),
+            "case {case}: vv {args:?} panicked:\n{err}"
+        );
+        match status.code() {
+            Some(0) => ok_runs += 1,
+            Some(1) => {
+                assert!(
+                    err.lines().any(|l| l.starts_with("vv: ")),
+                    "case {case}: vv {args:?}: no error line: {err}"
+                );
+                errors += 1
+            }
+            Some(2) => {
+                if std::env::var_os("VV_CLI_SHOW").is_some() {
+                    eprintln!("usage: {}", err.lines().next().unwrap_or(""));
+                }
+                usage += 1
+            }
+            c => panic!("case {case}: vv {args:?} ended with {c:?} ({status}):\n{err}"),
+        }
+    }
+    eprintln!(
+        "{cases} command lines over {} leaves: {ok_runs} succeeded, {errors} named an error, {usage} usage errors, {long} long jobs stopped",
+        leaves.len()
+    );
+    // The generator reaches past the argument parser.
+    assert!(
+        ok_runs + errors >= cases / 4,
+        "{ok_runs} ok, {errors} errors of {cases}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
