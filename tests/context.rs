@@ -204,7 +204,8 @@ fn after_a_lost_device_every_call_fails_and_a_new_context_works() {
 #[test]
 fn readbacks_outlive_their_context_and_cross_threads() {
     use vehicle_vision::morphology::StructuringElement;
-    let img = vehicle_vision::Image::<u8>::from_fn(47, 29, |x, y| (x * 5 ^ y * 3) as u8).unwrap();
+    let img =
+        vehicle_vision::Image::<u8>::from_fn(47, 29, |x, y| ((x * 5) ^ (y * 3)) as u8).unwrap();
     let se = StructuringElement::rect(5, 3);
     let want = vehicle_vision::morphology::dilate(&Context::cpu(), &img, se, 2).unwrap();
     for ctx in fresh_gpu_contexts().into_iter().chain([Context::cpu()]) {
