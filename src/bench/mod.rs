@@ -13,6 +13,8 @@ use std::time::{Duration, Instant};
 #[path = "peers.rs"]
 pub mod peers;
 
+pub mod soak;
+
 /// The frame sizes every family is measured at: QCIF (PISALA's 176x144), VGA, 720p, 1080p.
 pub const SIZES: [(u32, u32); 4] = [(176, 144), (640, 480), (1280, 720), (1920, 1080)];
 

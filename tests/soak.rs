@@ -1,0 +1,60 @@
+//! A CI-sized soak: 600 frames through the PISALA detector's stream and 60 StereoBM pairs
+//! on every backend, with resident memory and live device buffers flat within 10% after the
+//! warm-up (the first 10% of the samples). The long runs (100,000 frames, 10,000 pairs) are
+//! `examples/soak.rs`. One test in this binary, so no other test's memory is in the samples.
+
+mod common;
+
+use vehicle_vision::bench::soak;
+
+fn frames() -> u64 {
+    std::env::var("VV_SOAK_FRAMES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(600)
+}
+
+#[test]
+fn memory_and_device_buffers_stay_flat_over_a_long_run() {
+    let n = frames();
+    for ctx in common::all_contexts() {
+        for (run, samples) in [
+            ("pisala", soak::pisala(ctx, n, n / 40, |_| {}).unwrap()),
+            (
+                "stereo",
+                soak::stereo_pairs(ctx, n / 10, n / 400, |_| {}).unwrap(),
+            ),
+        ] {
+            let (rss, buffers) = soak::growth(&samples, 0.1);
+            let (first, last) = (samples[1], *samples.last().unwrap());
+            eprintln!(
+                "soak {run} on {}: RSS {:.1} -> {:.1} MiB ({:+.1}% max after warm-up), buffers {} -> {} ({:+.1}%)",
+                ctx.adapter_info(),
+                first.rss_bytes as f64 / 1048576.0,
+                last.rss_bytes as f64 / 1048576.0,
+                100.0 * rss,
+                first.objects.buffers,
+                last.objects.buffers,
+                100.0 * buffers
+            );
+            assert!(
+                rss <= 0.10,
+                "{run} on {}: RSS grew {:.1}%",
+                ctx.backend(),
+                100.0 * rss
+            );
+            assert!(
+                buffers <= 0.10,
+                "{run} on {}: live device buffers grew {:.1}%",
+                ctx.backend(),
+                100.0 * buffers
+            );
+            if ctx.is_gpu() {
+                assert!(
+                    last.objects.buffers > 0,
+                    "the device's counters are not read"
+                );
+            }
+        }
+    }
+}
