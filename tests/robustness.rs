@@ -6,6 +6,9 @@
 //! reference succeeds every GPU backend gives the same result (or says the input exceeds its
 //! device with [`Error::TooLarge`] / [`Error::OutOfMemory`]).
 //!
+//! `VV_ROBUST_SHOW=1` prints each pipeline case's CPU outcome (to see how many reach the
+//! detector rather than a parameter check).
+//!
 //! Each property runs `PROPTEST_CASES` cases (default: a CI-sized handful, see `cases`); the
 //! long runs of the note set `PROPTEST_CASES=100000` and pick a family by test name. An image
 //! side is drawn from 0..=2000; the other side is cut so that one image holds at most
@@ -138,6 +141,17 @@ fn real(lo: f64, hi: f64) -> impl Strategy<Value = f64> {
         4 => lo..=hi,
         1 => Just(0.0),
         1 => prop::sample::select(vec![f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -1.0, 1e300, -1e300, f64::MIN_POSITIVE]),
+        1 => any::<f64>(),
+    ]
+}
+
+/// A real parameter of a pipeline: like [`real`] but nine in ten in `lo..=hi`, so that a
+/// case with a dozen parameters often gets past the checks to the detector.
+fn near(lo: f64, hi: f64) -> impl Strategy<Value = f64> {
+    prop_oneof![
+        27 => lo..=hi,
+        1 => Just(0.0),
+        1 => prop::sample::select(vec![f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -1.0, 1e300]),
         1 => any::<f64>(),
     ]
 }
@@ -634,13 +648,13 @@ proptest! {
 /// angles mostly plausible, sometimes zero, negative, huge or NaN.
 fn camera(w: u32, h: u32) -> impl Strategy<Value = vehicle_vision::camera::Camera> {
     (
-        real(50.0, 2000.0),
-        real(-0.2, 1.2),
-        real(-0.2, 1.2),
-        real(0.05, 3.0),
-        real(-10.0, 80.0),
-        real(-20.0, 20.0),
-        real(-10.0, 10.0),
+        near(50.0, 2000.0),
+        near(0.2, 0.8),
+        near(0.2, 0.8),
+        near(0.05, 3.0),
+        near(0.0, 60.0),
+        near(-20.0, 20.0),
+        near(-10.0, 10.0),
     )
         .prop_map(move |(fx, cx, cy, height, pitch, yaw, roll)| {
             use vehicle_vision::camera::{Camera, Distortion, Intrinsics, Pose};
@@ -677,6 +691,15 @@ fn same_everywhere_debug<T: std::fmt::Debug>(
     what: &str,
     f: impl Fn(&Context) -> vehicle_vision::Result<T>,
 ) -> Result<(), TestCaseError> {
+    if std::env::var_os("VV_ROBUST_SHOW").is_some() {
+        match f(cpu()) {
+            Ok(v) => eprintln!(
+                "{what}: ok {}",
+                format!("{v:?}").chars().take(60).collect::<String>()
+            ),
+            Err(e) => eprintln!("{what}: {e}"),
+        }
+    }
     same_everywhere(what, |c| f(c).map(|v| format!("{v:?}")))
 }
 
@@ -685,8 +708,8 @@ proptest! {
 
     #[test]
     fn pisala_any_input(
-        ((w, h), t, seed, cam) in scene(), line_width_mm in real(5.0, 60.0), tolerance in real(0.0, 1.0),
-        max_angle in real(0.0, 90.0), columns in any::<bool>(), floor in any::<u8>(), contrast in real(0.0, 40.0),
+        ((w, h), t, seed, cam) in scene(), line_width_mm in near(5.0, 60.0), tolerance in near(0.0, 1.0),
+        max_angle in near(0.0, 90.0), columns in any::<bool>(), floor in any::<u8>(), contrast in near(0.0, 40.0),
     ) {
         use vehicle_vision::pipelines::pisala::{LineDetector, LineParams};
         let img = gray(w, h, t, seed);
@@ -702,9 +725,9 @@ proptest! {
     #[test]
     fn signs_any_input(
         (w, h) in dims(), t in texture(), seed in any::<u64>(),
-        sizes in prop::collection::vec(count(4, 80), 0..4), border in real(0.0, 0.4), sigma in real(0.0, 3.0),
-        detect_threshold in real(0.0, 1.0), max_signs in prop_oneof![0usize..10, any::<usize>()],
-        achromatic in any::<bool>(), max_regions in prop_oneof![0usize..50, any::<usize>()],
+        sizes in prop::collection::vec(prop_oneof![9 => 16u32..=96, 1 => any::<u32>()], 0..4), border in near(0.01, 0.4), sigma in near(0.0, 0.5),
+        detect_threshold in near(0.01, 1.0), max_signs in prop_oneof![9 => 1usize..10, 1 => any::<usize>()],
+        achromatic in any::<bool>(), max_regions in prop_oneof![9 => 1usize..50, 1 => any::<usize>()],
     ) {
         use vehicle_vision::pipelines::signs::{SignDetector, SignParams};
         let img = rgb(w, h, t, seed);
@@ -718,8 +741,8 @@ proptest! {
 
     #[test]
     fn vehicles_any_input(
-        ((w, h), t, seed, cam) in scene(), generations in count(0, 6), niches in prop_oneof![0usize..4, any::<usize>()],
-        levels in count(0, 5), d_max in count(0, 64), edge_threshold in signed(-5, 200),
+        ((w, h), t, seed, cam) in scene(), generations in prop_oneof![9 => 0u32..=6, 1 => any::<u32>()], niches in prop_oneof![9 => 1usize..4, 1 => any::<usize>()],
+        levels in prop_oneof![9 => 1u32..=5, 1 => any::<u32>()], d_max in count(0, 64), edge_threshold in signed(-5, 200),
     ) {
         use vehicle_vision::pipelines::vehicles::{detect_vehicles, VehicleParams};
         let img = gray(w, h, t, seed);
@@ -731,8 +754,8 @@ proptest! {
 
     #[test]
     fn lanes_any_input(
-        ((w, h), t, seed, cam) in scene(), half_width in real(1.0, 10.0), near in real(0.0, 10.0), far in real(5.0, 80.0),
-        m_per_px in real(0.01, 0.2), mark_threshold in signed(-5, 100), min_votes in count(0, 100),
+        ((w, h), t, seed, cam) in scene(), half_width in near(1.0, 10.0), near in near(0.0, 10.0), far in near(5.0, 80.0),
+        m_per_px in near(0.01, 0.2), mark_threshold in signed(-5, 100), min_votes in count(0, 100),
     ) {
         use vehicle_vision::pipelines::lanes::{LaneDetector, LaneParams};
         let img = gray(w, h, t, seed);
@@ -745,8 +768,8 @@ proptest! {
     #[test]
     fn pedestrians_any_input(
         ((w, h), t, seed, cam) in scene(), stereo in any::<bool>(), tv in signed(-5, 200),
-        width_bands in prop_oneof![0usize..6, any::<usize>()], points in prop_oneof![0usize..40, any::<usize>()],
-        baseline in real(0.05, 1.0), min_score in real(0.0, 1.0),
+        width_bands in prop_oneof![9 => 1usize..=8, 1 => any::<usize>()], points in prop_oneof![9 => 4usize..=64, 1 => any::<usize>()],
+        baseline in near(0.05, 1.0), min_score in near(0.0, 1.0),
     ) {
         use vehicle_vision::pipelines::pedestrians::{detect_pedestrians, PedestrianParams};
         let left = gray(w, h, t, seed);
