@@ -302,3 +302,44 @@ fn several_contexts_run_at_once_from_their_own_threads() {
         }
     });
 }
+
+#[test]
+fn an_allocation_over_the_device_limit_fails_cleanly_and_the_context_goes_on() {
+    use vehicle_vision::morphology::{erode, StructuringElement};
+    let se = StructuringElement::rect(3, 3);
+    let small = vehicle_vision::Image::<u8>::from_fn(40, 30, |x, y| (x * 9 + y) as u8).unwrap();
+    let want = erode(&Context::cpu(), &small, se, 1).unwrap();
+    for ctx in fresh_gpu_contexts() {
+        let limit = ctx.max_buffer_bytes();
+        let side = ((limit as f64).sqrt() as u32 + 64).min(vehicle_vision::MAX_SIDE);
+        if (side as u64) * (side as u64) <= limit {
+            eprintln!("{}: no image exceeds {limit} bytes", ctx.adapter_info());
+            continue;
+        }
+        assert_eq!(erode(&ctx, &small, se, 1).unwrap(), want);
+        ctx.wait_idle().unwrap();
+        let before = ctx.device_objects();
+        let big = vehicle_vision::Image::<u8>::new(side, side).unwrap();
+        let err = erode(&ctx, &big, se, 1).unwrap_err();
+        assert!(
+            matches!(err, Error::TooLarge { .. } | Error::OutOfMemory(_)),
+            "{}: {err}",
+            ctx.adapter_info()
+        );
+        drop(big);
+        ctx.wait_idle().unwrap();
+        let after = ctx.device_objects();
+        assert_eq!(
+            (after.buffers, after.buffer_bytes),
+            (before.buffers, before.buffer_bytes),
+            "{}: the refused allocation left something behind",
+            ctx.adapter_info()
+        );
+        assert_eq!(
+            erode(&ctx, &small, se, 1).unwrap(),
+            want,
+            "{}",
+            ctx.adapter_info()
+        );
+    }
+}

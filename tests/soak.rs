@@ -1,5 +1,5 @@
-//! A CI-sized soak: 600 frames through the PISALA detector's stream and 60 StereoBM pairs
-//! on every backend, with resident memory and live device buffers flat within 10% after the
+//! A CI-sized soak: 2,000 frames through the PISALA detector's stream and 40 StereoBM pairs
+//! on lavapipe and on the CPU reference, with resident memory and live device buffers flat within 10% after the
 //! warm-up (the first 10% of the samples). The long runs (100,000 frames, 10,000 pairs) are
 //! `examples/soak.rs`. One test in this binary, so no other test's memory is in the samples.
 
@@ -11,18 +11,23 @@ fn frames() -> u64 {
     std::env::var("VV_SOAK_FRAMES")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(600)
+        .unwrap_or(2_000)
 }
 
 #[test]
 fn memory_and_device_buffers_stay_flat_over_a_long_run() {
     let n = frames();
-    for ctx in common::all_contexts() {
+    // Lavapipe (Vulkan) and the CPU reference, as the issue asks; GL shares lavapipe's
+    // llvmpipe and would double the time.
+    let contexts = common::all_contexts()
+        .into_iter()
+        .filter(|c| c.backend() != vehicle_vision::Backend::Gl);
+    for ctx in contexts {
         for (run, samples) in [
             ("pisala", soak::pisala(ctx, n, n / 40, |_| {}).unwrap()),
             (
                 "stereo",
-                soak::stereo_pairs(ctx, n / 10, n / 400, |_| {}).unwrap(),
+                soak::stereo_pairs(ctx, n / 50, 1, |_| {}).unwrap(),
             ),
         ] {
             let (rss, buffers) = soak::growth(&samples, 0.1);
