@@ -39,7 +39,8 @@ pub struct HoughParams {
     pub threshold: u32,
     /// Most lines returned.
     pub max_lines: usize,
-    /// Half-size of the NMS window, in bins (0: no suppression).
+    /// Half-size of the NMS window, in bins (0: no suppression), at most
+    /// [`MAX_NMS_RADIUS`].
     pub nms_radius: u32,
 }
 
@@ -97,6 +98,10 @@ pub fn point_hash(x: u32, y: u32, seed: u32) -> u32 {
 /// and divided by zero; found by tests/robustness.rs).
 pub const MAX_RHO_STEP: f64 = 1024.0;
 
+/// The largest NMS half-window, bins: a peak test scans `(2r + 1)^2` cells, and a radius of
+/// 4e9 ran for hours (found by tests/robustness.rs at 1,000 cases).
+pub const MAX_NMS_RADIUS: u32 = 32;
+
 /// The largest angle magnitude, radians (two turns): beyond it `theta_min + n * theta_step`
 /// loses the step's precision.
 pub const MAX_THETA: f64 = 4.0 * std::f64::consts::PI;
@@ -136,6 +141,12 @@ impl HoughTable {
             return Err(Error::invalid(
                 "rho_step",
                 format!("{} is not in [0.5, {MAX_RHO_STEP}] px", p.rho_step),
+            ));
+        }
+        if p.nms_radius > MAX_NMS_RADIUS {
+            return Err(Error::invalid(
+                "nms_radius",
+                format!("{} bins is over {MAX_NMS_RADIUS}", p.nms_radius),
             ));
         }
         for (arg, v) in [("theta_min", p.theta_min), ("theta_max", p.theta_max)] {
@@ -685,6 +696,10 @@ mod tests {
             },
             HoughParams {
                 theta_min: -1e300,
+                ..base
+            },
+            HoughParams {
+                nms_radius: u32::MAX,
                 ..base
             },
         ] {
