@@ -26,14 +26,22 @@ enum Storage {
 /// Image buffers no longer referenced, by exact size in bytes, for later images of the same
 /// size (a stream's frames allocate the same images every batch). Owned by the context's
 /// GPU; at most [`BufferPool::MAX_BYTES`] are kept.
-#[derive(Default)]
 pub(crate) struct BufferPool {
     free: Mutex<(std::collections::HashMap<u64, Vec<wgpu::Buffer>>, u64)>,
+    /// The context's GL lock (buffers over the limit are destroyed under it).
+    gl_lock: Option<crate::context::GlSerial>,
 }
 
 impl BufferPool {
     /// The most bytes of free buffers kept.
     pub(crate) const MAX_BYTES: u64 = 256 << 20;
+
+    pub(crate) fn new(gl_lock: Option<crate::context::GlSerial>) -> Self {
+        BufferPool {
+            free: Mutex::default(),
+            gl_lock,
+        }
+    }
 
     fn take(&self, size: u64) -> Option<wgpu::Buffer> {
         let mut free = self.free.lock().unwrap_or_else(|e| e.into_inner());
@@ -43,6 +51,7 @@ impl BufferPool {
     }
 
     fn give(&self, buf: wgpu::Buffer) {
+        let _g = crate::context::gl_serial(&self.gl_lock);
         let mut free = self.free.lock().unwrap_or_else(|e| e.into_inner());
         let size = buf.size();
         if free.1 + size <= Self::MAX_BYTES {
@@ -66,13 +75,20 @@ impl BufferPool {
 /// within its own command buffer, and the other's own writes come before its reads.
 struct PooledBuffer {
     buf: Option<wgpu::Buffer>,
+    /// Where it goes back (none for uploads, which are never pooled).
     pool: std::sync::Weak<BufferPool>,
+    /// The context's GL lock, under which it is pooled or destroyed.
+    lock: Option<crate::context::GlSerial>,
 }
 
 impl Drop for PooledBuffer {
     fn drop(&mut self) {
-        if let (Some(b), Some(p)) = (self.buf.take(), self.pool.upgrade()) {
-            p.give(b);
+        let _g = crate::context::gl_serial(&self.lock);
+        if let Some(b) = self.buf.take() {
+            match self.pool.upgrade() {
+                Some(p) => p.give(b),
+                None => drop(b),
+            }
         }
     }
 }
@@ -137,6 +153,7 @@ impl DeviceImage {
         height: u32,
         format: PixelFormat,
         buffer: wgpu::Buffer,
+        gpu: &Gpu,
     ) -> DeviceImage {
         DeviceImage {
             width,
@@ -145,6 +162,7 @@ impl DeviceImage {
             storage: Arc::new(Storage::Gpu(PooledBuffer {
                 buf: Some(buffer),
                 pool: std::sync::Weak::new(),
+                lock: gpu.gl_lock.clone(),
             })),
         }
     }
@@ -177,7 +195,7 @@ impl DeviceImage {
 }
 
 enum SliceStorage<T> {
-    Gpu(wgpu::Buffer),
+    Gpu(crate::context::SerialBuffer),
     Cpu(Vec<T>),
 }
 
@@ -332,9 +350,13 @@ impl Drop for Recorder<'_> {
     /// releases them (else a loop of abandoned recorders grew the device's buffers by two a
     /// recorder; `tests/context.rs` counts them).
     fn drop(&mut self) {
-        if let (Some(g), Some(_)) = (self.ctx.gpu(), self.encoder.take()) {
+        let Some(g) = self.ctx.gpu() else { return };
+        let _g = g.gl_serial();
+        if self.encoder.take().is_some() {
             g.queue.submit(std::iter::empty());
         }
+        // The uniform chunks are destroyed under the lock too.
+        drop(std::mem::take(&mut self.uniforms));
     }
 }
 
@@ -409,6 +431,7 @@ impl<'c> Recorder<'c> {
         extra: wgpu::BufferUsages,
     ) -> Result<wgpu::Buffer> {
         let g = self.gpu().expect("alloc on a GPU context");
+        let _g = g.gl_serial();
         g.check_lost()?;
         let bytes = (words.max(1)) * 4;
         let limit = self.ctx.max_buffer_bytes();
@@ -432,6 +455,11 @@ impl<'c> Recorder<'c> {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::OutOfMemory(format!("{what} ({bytes} bytes): {e}")));
         }
+        if g.gl_out_of_memory() {
+            return Err(Error::OutOfMemory(format!(
+                "{what} ({bytes} bytes): GL_OUT_OF_MEMORY"
+            )));
+        }
         Ok(buf)
     }
 
@@ -452,7 +480,7 @@ impl<'c> Recorder<'c> {
                 enc.clear_buffer(&b, 0, None);
                 b
             }
-            None => self.alloc_words("image buffer (bytes)", words)?,
+            None => self.alloc_words("image buffer", words)?,
         };
         Ok(DeviceImage {
             width,
@@ -461,6 +489,7 @@ impl<'c> Recorder<'c> {
             storage: Arc::new(Storage::Gpu(PooledBuffer {
                 buf: Some(buf),
                 pool: Arc::downgrade(&g.pool),
+                lock: g.gl_lock.clone(),
             })),
         })
     }
@@ -535,8 +564,9 @@ impl<'c> Recorder<'c> {
                 // submission of any recorder, so a buffer it writes must not be shared (see
                 // `PooledBuffer`).
                 let words = T::FORMAT.stride_words(img.width()) as u64 * img.height() as u64;
-                let buf = self.alloc_words("image buffer (bytes)", words)?;
-                let out = DeviceImage::from_buffer(img.width(), img.height(), T::FORMAT, buf);
+                let buf = self.alloc_words("uploaded image", words)?;
+                let out = DeviceImage::from_buffer(img.width(), img.height(), T::FORMAT, buf, g);
+                let _g = g.gl_serial();
                 g.queue.write_buffer(out.buffer().unwrap(), 0, &pack(img));
                 Ok(out)
             }
@@ -549,12 +579,7 @@ impl<'c> Recorder<'c> {
         img.expect_format("img", T::FORMAT)?;
         let inner = match (self.gpu(), img.buffer()) {
             (Some(g), Some(buf)) => {
-                let staging = g.device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some("readback"),
-                    size: buf.size(),
-                    usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                    mapped_at_creation: false,
-                });
+                let staging = g.staging("readback", buf.size())?;
                 let enc = self.encoder.as_mut().expect("GPU recorder has an encoder");
                 enc.copy_buffer_to_buffer(buf, 0, &staging, 0, buf.size());
                 ReadbackInner::Gpu {
@@ -586,7 +611,10 @@ impl<'c> Recorder<'c> {
         let buf = self.alloc_words(what, bytes.div_ceil(4))?;
         Ok(DeviceBuffer {
             len,
-            storage: Arc::new(SliceStorage::Gpu(buf)),
+            storage: Arc::new(SliceStorage::Gpu(crate::context::SerialBuffer::new(
+                buf,
+                &self.gpu().expect("alloc on a GPU context").gl_lock,
+            ))),
         })
     }
 
@@ -598,6 +626,7 @@ impl<'c> Recorder<'c> {
         };
         let out = self.alloc_slice::<T>("uploaded list (bytes)", values.len())?;
         let bytes: &[u8] = bytemuck::cast_slice(values);
+        let _g = g.gl_serial();
         if bytes.len().is_multiple_of(4) {
             g.queue.write_buffer(out.buffer().unwrap(), 0, bytes);
         } else {
@@ -617,12 +646,7 @@ impl<'c> Recorder<'c> {
     ) -> Result<SliceReadback<T>> {
         let inner = match (self.gpu(), buf.buffer()) {
             (Some(g), Some(b)) => {
-                let staging = g.device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some("list readback"),
-                    size: b.size(),
-                    usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                    mapped_at_creation: false,
-                });
+                let staging = g.staging("list readback", b.size())?;
                 let enc = self.encoder.as_mut().expect("GPU recorder has an encoder");
                 enc.copy_buffer_to_buffer(b, 0, &staging, 0, b.size());
                 SliceInner::Gpu {
@@ -650,6 +674,7 @@ impl<'c> Recorder<'c> {
         g.check_lost()?;
         // Errors of the recording (which opens no scope) surface at this check.
         g.check_lost()?;
+        let _g = g.gl_serial();
         let oom = g.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let val = g.device.push_error_scope(wgpu::ErrorFilter::Validation);
         self.uniforms.flush(&g.queue);
@@ -658,6 +683,11 @@ impl<'c> Recorder<'c> {
         let oom = pollster::block_on(oom.pop());
         if let Some(e) = oom {
             return Err(Error::OutOfMemory(e.to_string()));
+        }
+        if g.gl_out_of_memory() {
+            return Err(Error::OutOfMemory(
+                "GL_OUT_OF_MEMORY during the submission".into(),
+            ));
         }
         if let Some(e) = val {
             return Err(Error::Shader(e.to_string()));
@@ -689,7 +719,7 @@ impl<'c> Recorder<'c> {
 enum ReadbackInner<T> {
     Gpu {
         gpu: Arc<Gpu>,
-        staging: wgpu::Buffer,
+        staging: crate::context::SerialBuffer,
         width: u32,
         height: u32,
     },
@@ -720,6 +750,7 @@ impl<T: Pixel> Readback<T> {
     }
 
     fn finish(gpu: &Gpu, staging: &wgpu::Buffer, width: u32, height: u32) -> Result<Image<T>> {
+        let _g = gpu.gl_serial();
         let data = staging
             .get_mapped_range(..)
             .map_err(|e| Error::DeviceLost(format!("mapping the readback failed: {e}")))?;
@@ -762,17 +793,23 @@ impl<T: Pixel> Readback<T> {
 fn map_blocking(gpu: &Gpu, staging: &wgpu::Buffer) -> Result<()> {
     let state = Arc::new((Mutex::new(MapState::default()), std::sync::Condvar::new()));
     let s2 = state.clone();
-    staging.map_async(wgpu::MapMode::Read, .., move |r| {
-        s2.0.lock().unwrap().done = Some(r.map_err(|e| e.to_string()));
-        s2.1.notify_all();
-    });
+    {
+        let _g = gpu.gl_serial();
+        staging.map_async(wgpu::MapMode::Read, .., move |r| {
+            s2.0.lock().unwrap().done = Some(r.map_err(|e| e.to_string()));
+            s2.1.notify_all();
+        });
+    }
     // Another thread polling the same device may be the one that runs our
     // callback, after our own poll returns: wait for it, polling again now and then.
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
     let done = loop {
-        gpu.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| Error::DeviceLost(format!("waiting for the GPU: {e}")))?;
+        {
+            let _g = gpu.gl_serial();
+            gpu.device
+                .poll(wgpu::PollType::wait_indefinitely())
+                .map_err(|e| Error::DeviceLost(format!("waiting for the GPU: {e}")))?;
+        }
         let st = state.0.lock().unwrap();
         let (mut st, _) = state
             .1
@@ -797,7 +834,7 @@ fn map_blocking(gpu: &Gpu, staging: &wgpu::Buffer) -> Result<()> {
 enum SliceInner<T> {
     Gpu {
         gpu: Arc<Gpu>,
-        staging: wgpu::Buffer,
+        staging: crate::context::SerialBuffer,
         len: usize,
     },
     Cpu(Vec<T>),
@@ -822,6 +859,7 @@ impl<T: bytemuck::Pod> SliceReadback<T> {
             SliceInner::Cpu(v) => Ok(v),
             SliceInner::Gpu { gpu, staging, len } => {
                 map_blocking(&gpu, &staging)?;
+                let _g = gpu.gl_serial();
                 let data = staging
                     .get_mapped_range(..)
                     .map_err(|e| Error::DeviceLost(format!("mapping the readback failed: {e}")))?;
@@ -886,17 +924,24 @@ impl<T: Pixel> Future for ReadbackFuture<T> {
             this.started = true;
             if let ReadbackInner::Gpu { gpu, staging, .. } = &rb.inner {
                 let s2 = this.state.clone();
-                staging.map_async(wgpu::MapMode::Read, .., move |r| {
-                    let mut st = s2.lock().unwrap();
-                    st.done = Some(r.map_err(|e| e.to_string()));
-                    if let Some(w) = st.waker.take() {
-                        w.wake();
-                    }
-                });
-                let device = gpu.device.clone();
+                {
+                    let _g = gpu.gl_serial();
+                    staging.map_async(wgpu::MapMode::Read, .., move |r| {
+                        let mut st = s2.lock().unwrap();
+                        st.done = Some(r.map_err(|e| e.to_string()));
+                        if let Some(w) = st.waker.take() {
+                            w.wake();
+                        }
+                    });
+                }
+                let gpu = gpu.clone();
                 let s3 = this.state.clone();
                 std::thread::spawn(move || {
-                    if let Err(e) = device.poll(wgpu::PollType::wait_indefinitely()) {
+                    let polled = {
+                        let _g = gpu.gl_serial();
+                        gpu.device.poll(wgpu::PollType::wait_indefinitely())
+                    };
+                    if let Err(e) = polled {
                         let mut st = s3.lock().unwrap();
                         if st.done.is_none() {
                             st.done = Some(Err(e.to_string()));

@@ -198,11 +198,130 @@ pub(crate) struct Gpu {
     pub pool: Arc<crate::buffers::BufferPool>,
     /// Constant host-built tables (HSV divisors, trig tables, ...), uploaded once.
     pub tables: Mutex<HashMap<&'static str, wgpu::Buffer>>,
+    /// The device is wgpu's GL backend, whose buffer creation does not check for
+    /// `GL_OUT_OF_MEMORY` (see [`Gpu::gl_out_of_memory`]).
+    pub gl: bool,
+    /// On GL, the lock that serialises this context's calls into wgpu (see
+    /// [`Gpu::gl_serial`]); `None` elsewhere.
+    pub gl_lock: Option<GlSerial>,
+}
+
+/// The lock of [`Gpu::gl_serial`], shared with the buffer pool and the buffers that destroy
+/// themselves.
+pub(crate) type GlSerial = Arc<parking_lot::ReentrantMutex<()>>;
+
+/// Holds `lock` (if any) while a GL call runs.
+pub(crate) fn gl_serial(
+    lock: &Option<GlSerial>,
+) -> Option<parking_lot::ReentrantMutexGuard<'_, ()>> {
+    lock.as_ref().map(|l| l.lock())
+}
+
+/// A wgpu buffer that, on GL, is destroyed under the context's [`GlSerial`] lock.
+pub(crate) struct SerialBuffer {
+    buf: std::mem::ManuallyDrop<wgpu::Buffer>,
+    lock: Option<GlSerial>,
+}
+
+impl SerialBuffer {
+    pub(crate) fn new(buf: wgpu::Buffer, lock: &Option<GlSerial>) -> Self {
+        SerialBuffer {
+            buf: std::mem::ManuallyDrop::new(buf),
+            lock: lock.clone(),
+        }
+    }
+}
+
+impl std::ops::Deref for SerialBuffer {
+    type Target = wgpu::Buffer;
+    fn deref(&self) -> &wgpu::Buffer {
+        &self.buf
+    }
+}
+
+impl Drop for SerialBuffer {
+    fn drop(&mut self) {
+        let _g = gl_serial(&self.lock);
+        // SAFETY: dropped once, here; the field is not used after.
+        unsafe { std::mem::ManuallyDrop::drop(&mut self.buf) };
+    }
+}
+
+impl Gpu {
+    /// On GL, holds this context's lock while the caller is inside wgpu; `None` elsewhere.
+    ///
+    /// wgpu's GL backend makes its GL context current under a lock that panics after 6 s of
+    /// waiting ("Could not lock adapter context"), and on llvmpipe a submission runs its
+    /// kernels inside that lock, as does a wait for the device: a second thread that touched
+    /// the device during a long submission (in CI: a GTSDB frame on GL beside other tests on
+    /// the same context) panicked. Every call of this crate into a GL device (buffers made,
+    /// written, mapped and destroyed, pipelines compiled, submissions, waits) takes this lock
+    /// first, which waits without a limit, so wgpu's own lock is never contended. It is
+    /// re-entrant, and taken before any other lock of the context.
+    pub fn gl_serial(&self) -> Option<parking_lot::ReentrantMutexGuard<'_, ()>> {
+        gl_serial(&self.gl_lock)
+    }
+
+    /// A host-readable buffer of `bytes` that copies land in; out of memory is
+    /// [`Error::OutOfMemory`] naming `what`.
+    pub fn staging(&self, what: &str, bytes: u64) -> Result<SerialBuffer> {
+        let _g = self.gl_serial();
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let buf = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(what),
+            size: bytes,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::OutOfMemory(format!("{what} ({bytes} bytes): {e}")));
+        }
+        if self.gl_out_of_memory() {
+            return Err(Error::OutOfMemory(format!(
+                "{what} ({bytes} bytes): GL_OUT_OF_MEMORY"
+            )));
+        }
+        Ok(SerialBuffer::new(buf, &self.gl_lock))
+    }
+
+    /// On GL: whether the driver raised `GL_OUT_OF_MEMORY` since the last check (the error
+    /// flags are read, and so cleared). wgpu's GL backend creates buffers without reading
+    /// them, so a buffer the driver could not allocate would come back with no storage and
+    /// the kernels writing it would give wrong results in silence; the allocations and the
+    /// submissions check here instead. Always false on other backends.
+    pub fn gl_out_of_memory(&self) -> bool {
+        if !self.gl {
+            return false;
+        }
+        #[cfg(any(windows, all(unix, not(target_vendor = "apple"))))]
+        {
+            use glow::HasContext;
+            // SAFETY: only the GL error flags are read, under wgpu's own context lock (which
+            // makes the context current on this thread); no wgpu object is touched.
+            let Some(dev) = (unsafe { self.device.as_hal::<wgpu::hal::api::Gles>() }) else {
+                return false;
+            };
+            let gl = dev.context().lock();
+            let mut oom = false;
+            // Each call returns and clears one flag; a context has at most a few.
+            for _ in 0..16 {
+                match unsafe { gl.get_error() } {
+                    glow::NO_ERROR => break,
+                    glow::OUT_OF_MEMORY => oom = true,
+                    _ => {}
+                }
+            }
+            oom
+        }
+        #[cfg(not(any(windows, all(unix, not(target_vendor = "apple")))))]
+        false
+    }
 }
 
 impl Gpu {
     /// The device copy of the constant table `name`, made from `words()` on first use.
     pub fn table(&self, name: &'static str, words: impl FnOnce() -> Vec<u32>) -> wgpu::Buffer {
+        let _g = self.gl_serial();
         let mut tables = self.tables.lock().unwrap_or_else(|e| e.into_inner());
         tables
             .entry(name)
@@ -581,6 +700,7 @@ impl Context {
                 backend: info.backend.to_string(),
                 reason: format!("request_device failed: {e}"),
             })?;
+        let gl_lock = (info.backend == Backend::Gl).then(GlSerial::default);
         let lost = Arc::new(Mutex::new(None));
         let lost_cb = lost.clone();
         device.set_device_lost_callback(move |reason, msg| {
@@ -604,7 +724,9 @@ impl Context {
                 pipelines: Mutex::new(HashMap::new()),
                 modules: Mutex::new(HashMap::new()),
                 tables: Mutex::new(HashMap::new()),
-                pool: Default::default(),
+                pool: Arc::new(crate::buffers::BufferPool::new(gl_lock.clone())),
+                gl: info.backend == Backend::Gl,
+                gl_lock,
             })),
             info,
             threads,
@@ -676,6 +798,7 @@ impl Context {
     /// Blocks until all submitted GPU work has finished (no-op on the CPU reference).
     pub fn wait_idle(&self) -> Result<()> {
         if let Inner::Gpu(g) = &self.inner {
+            let _g = g.gl_serial();
             g.device
                 .poll(wgpu::PollType::wait_indefinitely())
                 .map_err(|e| Error::DeviceLost(format!("waiting for the GPU: {e}")))?;

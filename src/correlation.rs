@@ -154,7 +154,8 @@ impl Recorder<'_> {
                 linear_groups(npix * k),
             )?;
             if k == 1 {
-                out[idx[0]] = Some(DeviceImage::from_buffer(ow, oh, PixelFormat::I32, res));
+                let g = self.gpu().expect("a GPU recorder");
+                out[idx[0]] = Some(DeviceImage::from_buffer(ow, oh, PixelFormat::I32, res, g));
             } else {
                 // One image per template: copies out of the stacked maps, still on the device.
                 for (j, &i) in idx.iter().enumerate() {

@@ -66,6 +66,8 @@ impl Gpu {
         if let Some(p) = self.pipelines.lock().unwrap().get(&(k.family, k.entry)) {
             return Ok(p.clone());
         }
+        // Compiling takes the GL context: the lock comes before the caches' locks.
+        let _g = self.gl_serial();
         let module = {
             let mut modules = self.modules.lock().unwrap();
             match modules.get(k.family) {
@@ -192,6 +194,7 @@ impl UniformArena {
         let fits =
             |data: &Vec<u8>| (data.len() as u64).next_multiple_of(align) + size <= Self::CHUNK;
         if !self.chunks.last().is_some_and(|(_, d)| fits(d)) {
+            let _g = g.gl_serial();
             let buf = g.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("params"),
                 size: Self::CHUNK.max(size),

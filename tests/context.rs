@@ -264,9 +264,13 @@ fn recorders_dropped_unsubmitted_leave_nothing_behind() {
             "{}: counters not read",
             ctx.adapter_info()
         );
-        assert_eq!(
-            (after.buffers, after.buffer_bytes, after.command_encoders),
-            (warm.buffers, warm.buffer_bytes, warm.command_encoders),
+        // Buffers exactly; wgpu keeps finished command encoders for reuse, and whether the
+        // queue's last one is back in that pool when the next is taken depends on timing
+        // (seen under load: 4, then 5), so encoders may differ by one, not grow with the
+        // count (a leak was one a recorder: 30 more).
+        assert!(
+            (after.buffers, after.buffer_bytes) == (warm.buffers, warm.buffer_bytes)
+                && after.command_encoders <= warm.command_encoders + 1,
             "{}: {warm:?} after 3 dropped recorders, {after:?} after 30 more",
             ctx.adapter_info()
         );
@@ -340,6 +344,191 @@ fn an_allocation_over_the_device_limit_fails_cleanly_and_the_context_goes_on() {
             want,
             "{}",
             ctx.adapter_info()
+        );
+    }
+}
+
+/// The child half of
+/// [`allocating_until_the_device_fails_gives_out_of_memory_and_the_context_goes_on`]: in its
+/// own process, on `backend`, with the address space capped `headroom` bytes above what the
+/// context already maps (lavapipe's device memory is host memory: the cap makes its
+/// allocations fail as a full device would, without waking the kernel's OOM killer).
+#[cfg(target_os = "linux")]
+fn allocate_until_failure(backend: Backend, headroom: u64) {
+    use vehicle_vision::morphology::{erode, StructuringElement};
+    let se = StructuringElement::rect(3, 3);
+    let small = vehicle_vision::Image::<u8>::from_fn(40, 30, |x, y| (x * 9 + y) as u8).unwrap();
+    let want = erode(&Context::cpu(), &small, se, 1).unwrap();
+    let ctx = Context::new(backend).unwrap();
+    // Shaders compiled and pools warm before the cap.
+    assert_eq!(erode(&ctx, &small, se, 1).unwrap(), want);
+    let side = 4096u32;
+    let src = vehicle_vision::Image::<u8>::from_fn(side, side, |x, y| (x ^ y) as u8).unwrap();
+    let src_copy = src.clone();
+    let mut rec = ctx.recorder();
+    let d = rec.upload(&src).unwrap();
+    let first = rec.erode(&d, se, 1).unwrap();
+    rec.submit().unwrap();
+    drop(first);
+    ctx.wait_idle().unwrap();
+    let before = ctx.device_objects();
+    let vm_kib: u64 = std::fs::read_to_string("/proc/self/status")
+        .unwrap()
+        .lines()
+        .find_map(|l| l.strip_prefix("VmSize:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap();
+    let cap = vm_kib * 1024 + headroom;
+    let lim = libc::rlimit {
+        rlim_cur: cap as libc::rlim_t,
+        rlim_max: libc::RLIM_INFINITY,
+    };
+    // SAFETY: setrlimit reads the struct it is given and changes only this process.
+    assert_eq!(unsafe { libc::setrlimit(libc::RLIMIT_AS, &lim) }, 0);
+    // Kernel outputs of 16 MiB each, all kept alive, until the device says no.
+    let mut kept = Vec::new();
+    let err = loop {
+        let mut rec = ctx.recorder();
+        let out = rec.erode(&d, se, 1).and_then(|o| rec.submit().map(|()| o));
+        match out {
+            Ok(o) => kept.push(o),
+            Err(e) => break e,
+        }
+        // Twice what the cap holds: past that the allocations cannot all be real.
+        assert!(
+            (kept.len() as u64) < 2 * (headroom >> 24) + 8,
+            "{}: {} images of 16 MiB under a cap {headroom} bytes above the start",
+            ctx.adapter_info(),
+            kept.len()
+        );
+    };
+    eprintln!(
+        "{}: {} images of 16 MiB held, then: {err}",
+        ctx.adapter_info(),
+        kept.len()
+    );
+    assert!(
+        matches!(err, Error::OutOfMemory(_)),
+        "{}: {err}",
+        ctx.adapter_info()
+    );
+    drop(kept);
+    ctx.wait_idle().unwrap();
+    // Everything alive now was alive before, or is a freed image kept in the pool.
+    // (GL counts buffers, not their bytes.)
+    let after = ctx.device_objects();
+    let pooled = after.pooled_bytes - before.pooled_bytes;
+    assert_eq!(
+        (after.buffers, after.buffer_bytes, pooled % (16 << 20)),
+        (
+            before.buffers + pooled / (16 << 20),
+            before.buffer_bytes + pooled * u64::from(before.buffer_bytes > 0),
+            0
+        ),
+        "{}: device memory left behind ({before:?} -> {after:?})",
+        ctx.adapter_info()
+    );
+    // Still usable, with the cap still in force, for smaller work and for the big image.
+    assert_eq!(erode(&ctx, &small, se, 1).unwrap(), want);
+    let mut rec = ctx.recorder();
+    let again = rec.erode(&d, se, 1).unwrap();
+    let rb = rec.readback::<u8>(&again).unwrap();
+    rec.submit().unwrap();
+    assert_eq!(
+        rb.wait().unwrap(),
+        erode(&Context::cpu(), &src, se, 1).unwrap()
+    );
+    assert_eq!(src, src_copy, "the input was written to");
+}
+
+/// Device out of memory (the "allocate until it fails"): in a child process whose
+/// address space is capped 384 MiB above the context's, kernel outputs are kept until an
+/// allocation fails. The failure is `Error::OutOfMemory` (no panic, no lost device), nothing
+/// is left on the device once the images are dropped, and the context still runs kernels.
+#[cfg(target_os = "linux")]
+#[test]
+fn allocating_until_the_device_fails_gives_out_of_memory_and_the_context_goes_on() {
+    const NAME: &str =
+        "allocating_until_the_device_fails_gives_out_of_memory_and_the_context_goes_on";
+    if let Ok(b) = std::env::var("VV_OOM_CHILD") {
+        allocate_until_failure(b.parse().unwrap(), 384 << 20);
+        return;
+    }
+    for ctx in common::gpu_contexts() {
+        let out = std::process::Command::new(std::env::current_exe().unwrap())
+            .args(["--exact", NAME, "--nocapture", "--test-threads", "1"])
+            .env("VV_OOM_CHILD", ctx.backend().to_string())
+            .output()
+            .unwrap();
+        let log = String::from_utf8_lossy(&out.stderr);
+        eprintln!("{log}");
+        assert!(
+            out.status.success(),
+            "{}: the child failed ({}):\n{log}",
+            ctx.adapter_info(),
+            out.status
+        );
+    }
+}
+
+/// wgpu's GL backend panics ("Could not lock adapter context") when a thread waits over 6 s
+/// for its GL context lock, and on llvmpipe a submission runs its kernels inside that lock:
+/// in CI a GTSDB frame on GL beside other tests on the same context tripped it. One thread
+/// runs a submission of several seconds (a `VV_LONG_SUBMIT_TEMPLATE`-px square template,
+/// default 36, matched over a 1024x768 image by direct sums: about 8 s on llvmpipe GL)
+/// while another keeps running small kernels on the same context; both must finish, with
+/// the CPU reference's results.
+#[test]
+fn a_long_submission_does_not_stop_other_threads_on_the_same_context() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use vehicle_vision::correlation::{match_template, Method};
+    use vehicle_vision::morphology::{erode, StructuringElement};
+    let side: u32 = std::env::var("VV_LONG_SUBMIT_TEMPLATE")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(36);
+    let se = StructuringElement::rect(3, 3);
+    let img = vehicle_vision::Image::<u8>::from_fn(1024, 768, |x, y| {
+        ((x * 7919 + y * 104_729) % 251) as u8
+    })
+    .unwrap();
+    let templ =
+        vehicle_vision::Image::<u8>::from_fn(side, side, |x, y| (x * 5 + y * 3) as u8).unwrap();
+    let small = vehicle_vision::Image::<u8>::from_fn(64, 48, |x, y| (x ^ (y * 3)) as u8).unwrap();
+    let cpu = Context::cpu();
+    let t0 = std::time::Instant::now();
+    let want_big = match_template(&cpu, &img, &templ, Method::SqDiff, None).unwrap();
+    eprintln!("CPU reference: {:.1} s", t0.elapsed().as_secs_f64());
+    let want_small = erode(&cpu, &small, se, 2).unwrap();
+    for ctx in common::gpu_contexts()
+        .iter()
+        .filter(|c| c.backend() == Backend::Gl)
+    {
+        // Shaders compiled first, so the long call is the submission itself.
+        assert_eq!(erode(ctx, &small, se, 2).unwrap(), want_small);
+        let tiny = vehicle_vision::Image::<u8>::new(8, 8).unwrap();
+        match_template(ctx, &small, &tiny, Method::SqDiff, None).unwrap();
+        let done = AtomicBool::new(false);
+        let start = std::time::Instant::now();
+        let small_runs = std::thread::scope(|s| {
+            let long = s.spawn(|| {
+                let got = match_template(ctx, &img, &templ, Method::SqDiff, None);
+                done.store(true, Ordering::Release);
+                got
+            });
+            let mut n = 0;
+            while !done.load(Ordering::Acquire) {
+                assert_eq!(erode(ctx, &small, se, 2).unwrap(), want_small);
+                n += 1;
+                std::thread::sleep(std::time::Duration::from_millis(50));
+            }
+            assert!(long.join().unwrap().unwrap() == want_big);
+            n
+        });
+        eprintln!(
+            "{}: a {side}-px template over 1024x768 in {:.1} s, {small_runs} small runs beside",
+            ctx.adapter_info(),
+            start.elapsed().as_secs_f64()
         );
     }
 }
