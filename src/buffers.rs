@@ -442,25 +442,11 @@ impl<'c> Recorder<'c> {
                 limit,
             });
         }
-        let scope = g.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let buf = g.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some(what),
-            size: bytes,
-            usage: wgpu::BufferUsages::STORAGE
-                | wgpu::BufferUsages::COPY_SRC
-                | wgpu::BufferUsages::COPY_DST
-                | extra,
-            mapped_at_creation: false,
-        });
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::OutOfMemory(format!("{what} ({bytes} bytes): {e}")));
-        }
-        if g.gl_out_of_memory() {
-            return Err(Error::OutOfMemory(format!(
-                "{what} ({bytes} bytes): GL_OUT_OF_MEMORY"
-            )));
-        }
-        Ok(buf)
+        let usage = wgpu::BufferUsages::STORAGE
+            | wgpu::BufferUsages::COPY_SRC
+            | wgpu::BufferUsages::COPY_DST
+            | extra;
+        g.new_buffer(what, bytes, usage)
     }
 
     /// A new image of the given size and format on the device, zeroed: a buffer from the

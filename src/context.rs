@@ -265,23 +265,34 @@ impl Gpu {
     /// A host-readable buffer of `bytes` that copies land in; out of memory is
     /// [`Error::OutOfMemory`] naming `what`.
     pub fn staging(&self, what: &str, bytes: u64) -> Result<SerialBuffer> {
+        let usage = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
+        let buf = self.new_buffer(what, bytes, usage)?;
+        Ok(SerialBuffer::new(buf, &self.gl_lock))
+    }
+
+    /// A new buffer of `bytes` (unmapped) under the GL lock; a failed allocation is
+    /// [`Error::OutOfMemory`] naming `what`, on every backend (GL's flag read as well).
+    pub fn new_buffer(
+        &self,
+        what: &str,
+        bytes: u64,
+        usage: wgpu::BufferUsages,
+    ) -> Result<wgpu::Buffer> {
         let _g = self.gl_serial();
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let buf = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some(what),
             size: bytes,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            usage,
             mapped_at_creation: false,
         });
-        if let Some(e) = pollster::block_on(scope.pop()) {
+        let failed = pollster::block_on(scope.pop()).map(|e| e.to_string());
+        if let Some(e) =
+            failed.or_else(|| self.gl_out_of_memory().then(|| "GL_OUT_OF_MEMORY".into()))
+        {
             return Err(Error::OutOfMemory(format!("{what} ({bytes} bytes): {e}")));
         }
-        if self.gl_out_of_memory() {
-            return Err(Error::OutOfMemory(format!(
-                "{what} ({bytes} bytes): GL_OUT_OF_MEMORY"
-            )));
-        }
-        Ok(SerialBuffer::new(buf, &self.gl_lock))
+        Ok(buf)
     }
 
     /// On GL: whether the driver raised `GL_OUT_OF_MEMORY` since the last check (the error

@@ -10,15 +10,7 @@ use vehicle_vision::cpu::synthetic::floor_line_frame;
 use vehicle_vision::morphology::{BackgroundParams, Extremum, MorphOp, Shape, StructuringElement};
 use vehicle_vision::{Context, Error, Image};
 
-const OPS: [MorphOp; 7] = [
-    MorphOp::Erode,
-    MorphOp::Dilate,
-    MorphOp::Open,
-    MorphOp::Close,
-    MorphOp::TopHat,
-    MorphOp::BlackHat,
-    MorphOp::Gradient,
-];
+const OPS: [MorphOp; 7] = MorphOp::ALL;
 
 /// One randomly drawn morphology call.
 #[derive(Debug, Clone, Copy)]

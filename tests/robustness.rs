@@ -219,15 +219,7 @@ fn untouched<T: Pixel>(
 }
 
 use vehicle_vision::morphology::MorphOp;
-const MORPH_OPS: [MorphOp; 7] = [
-    MorphOp::Erode,
-    MorphOp::Dilate,
-    MorphOp::Open,
-    MorphOp::Close,
-    MorphOp::TopHat,
-    MorphOp::BlackHat,
-    MorphOp::Gradient,
-];
+const MORPH_OPS: [MorphOp; 7] = MorphOp::ALL;
 
 proptest! {
     #![proptest_config(config(24))]

@@ -139,6 +139,19 @@ pub enum MorphOp {
     Gradient,
 }
 
+impl MorphOp {
+    /// Every operation, in declaration order.
+    pub const ALL: [MorphOp; 7] = [
+        MorphOp::Erode,
+        MorphOp::Dilate,
+        MorphOp::Open,
+        MorphOp::Close,
+        MorphOp::TopHat,
+        MorphOp::BlackHat,
+        MorphOp::Gradient,
+    ];
+}
+
 /// Parameters of PISALA's background compensation (see [`background_compensation`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct BackgroundParams {
