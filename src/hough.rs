@@ -198,6 +198,7 @@ impl<'c> Recorder<'c> {
         subset: Option<&Subset>,
     ) -> Result<PendingSegments<'c>> {
         self.check_inputs(PixelFormat::U8, &[("edges", edges)])?;
+        sp.validate()?;
         let (w, h) = edges.dimensions();
         let table = HoughTable::new(&sp.hough, w, h)?;
         if let Some(e) = edges.cpu::<u8>() {
@@ -249,6 +250,7 @@ impl<'c> Recorder<'c> {
         lines: Lines<'_>,
         capacity: u32,
     ) -> Result<(DeviceBuffer<u32>, DeviceBuffer<u32>)> {
+        sp.validate()?;
         let (w, h) = edges.dimensions();
         let trig = self.upload_slice(&table.to_words())?;
         let out = self.alloc_slice::<u32>("segment list (bytes)", 6 * capacity as usize)?;

@@ -302,6 +302,22 @@ fn bad_input() {
                 "{who} {p:?}: {r:?}"
             );
         }
+        // A corridor of 10^8 px held a CPU for minutes (robustness, in CI): refused.
+        let wide = SegmentParams {
+            corridor: 100_000_000,
+            ..SegmentParams::new(base, 10, 2)
+        };
+        let r = gpu::hough_segments(ctx, &edges, &wide, None);
+        assert!(
+            matches!(
+                r,
+                Err(Error::InvalidInput {
+                    arg: "corridor",
+                    ..
+                })
+            ),
+            "{who}: {r:?}"
+        );
         let huge = HoughParams {
             theta_step: 1e-6,
             ..base

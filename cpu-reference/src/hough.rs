@@ -386,11 +386,27 @@ pub struct SegmentParams {
     pub max_line_gap: u32,
     /// Half-width, pixels, of the corridor searched across the line at each step (the line's
     /// angle is quantised, so a long straight edge drifts off it): offsets 0, -1, +1, -2, ...
-    /// up to this, the first edge pixel found counts. Default 2.
+    /// up to this, the first edge pixel found counts. Default 2, at most [`MAX_CORRIDOR`].
     pub corridor: u32,
 }
 
+/// The widest corridor, pixels either side of the line: every step of every line may scan
+/// `2 * corridor + 1` pixels, and a corridor of 10^8 px held one CPU for over nine minutes
+/// (found by tests/robustness.rs in CI). A 1° bin drifts under 9 px over a 2000-px line.
+pub const MAX_CORRIDOR: u32 = 64;
+
 impl SegmentParams {
+    /// Checks what [`HoughTable::new`] does not: the corridor is at most [`MAX_CORRIDOR`].
+    pub fn validate(&self) -> Result<()> {
+        if self.corridor > MAX_CORRIDOR {
+            return Err(Error::invalid(
+                "corridor",
+                format!("{} px is over {MAX_CORRIDOR}", self.corridor),
+            ));
+        }
+        Ok(())
+    }
+
     /// Segments of at least `min_line_length` px with gaps up to `max_line_gap` px, along the
     /// lines of `hough`, in a corridor of +-2 px.
     pub fn new(hough: HoughParams, min_line_length: u32, max_line_gap: u32) -> Self {
@@ -486,7 +502,8 @@ pub fn walk_len(table: &HoughTable, line: &Line, width: u32, height: u32) -> i32
 /// Close to `cv2.HoughLinesP` in what it returns, not in how: OpenCV samples pixels at random
 /// and removes the pixels of each segment it finds; here every peak of the (standard or
 /// probabilistic) accumulator is walked, pixels may serve several lines, and the result is
-/// deterministic.
+/// deterministic. A corridor over [`MAX_CORRIDOR`] is taken as that (the callers that can
+/// fail refuse it: [`SegmentParams::validate`]).
 pub fn segments_of(
     edges: &Image<u8>,
     table: &HoughTable,
@@ -515,7 +532,7 @@ pub fn segments_of(
             }
         };
         for t in 0..walk_len(table, line, w, h) {
-            match corridor_hit(edges, table, line, t, sp.corridor) {
+            match corridor_hit(edges, table, line, t, sp.corridor.min(MAX_CORRIDOR)) {
                 Some(p) => {
                     run = Some(match run {
                         Some((a, _, v)) => (a, p, v + 1),
@@ -561,6 +578,7 @@ pub fn hough_segments(
     subset: Option<&Subset>,
 ) -> Result<Vec<Segment>> {
     ensure_not_empty("edges", edges)?;
+    sp.validate()?;
     let table = HoughTable::new(&sp.hough, edges.width(), edges.height())?;
     let acc = hough_accumulate(edges, &table, subset)?;
     let lines = peaks(&acc, &table);
@@ -618,6 +636,23 @@ mod tests {
             ..sp
         };
         assert_eq!(hough_segments(&edges, &sp, None).unwrap().len(), 1);
+        // The widest corridor is accepted, one pixel more is refused (a corridor of 10^8 px
+        // ran for minutes).
+        let widest = SegmentParams {
+            corridor: MAX_CORRIDOR,
+            ..sp
+        };
+        assert_eq!(hough_segments(&edges, &widest, None).unwrap().len(), 1);
+        for corridor in [MAX_CORRIDOR + 1, 100_000_000, u32::MAX] {
+            let wide = SegmentParams { corridor, ..sp };
+            assert!(matches!(
+                hough_segments(&edges, &wide, None),
+                Err(Error::InvalidInput {
+                    arg: "corridor",
+                    ..
+                })
+            ));
+        }
     }
 
     use super::*;
