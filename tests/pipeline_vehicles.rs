@@ -138,7 +138,7 @@ fn rendered_rears_are_found() {
     let cam = road_camera(640, 480);
     let mut rng = rng("vehicles::rendered");
     let ctx = Context::cpu();
-    let n = 30;
+    let n = 60;
     let (mut found, mut ious) = (0, Vec::new());
     for k in 0..n {
         let (img, gt) = render_rear(&mut rng, &cam).unwrap();
@@ -162,7 +162,11 @@ fn rendered_rears_are_found() {
 /// was mirrored about cy), the rig's sky meets the road at the true horizon, across the upper
 /// part of every rear taller than the camera: 191 of 240 found over eight seeds (20-27 of 30
 /// a run; 93 % before, against the wrong horizon). The misses are boxes cut at the horizon.
-const FLOOR_RENDERED_PERCENT: u32 = 65;
+/// The scenes are random each run: over 31 seeds of 30 scenes the count ran 19 to 27 (mean
+/// 24, sd 2.4), so a floor of 65 % of 30 failed about one run in fifteen (CI seed
+/// 1797942671771480782: 19 of 30). Now 60 scenes a run (over 17 seeds: 41 to 54, mean 47.5,
+/// sd 3.8) and the floor at 55 % (33 of 60), 3.8 sd under that mean.
+const FLOOR_RENDERED_PERCENT: u32 = 55;
 
 #[test]
 fn bad_input_is_refused() {
