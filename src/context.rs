@@ -198,10 +198,8 @@ pub(crate) struct Gpu {
     pub pool: Arc<crate::buffers::BufferPool>,
     /// Constant host-built tables (HSV divisors, trig tables, ...), uploaded once.
     pub tables: Mutex<HashMap<&'static str, wgpu::Buffer>>,
-    /// The device is wgpu's GL backend, whose buffer creation does not check for
-    /// `GL_OUT_OF_MEMORY` (see [`Gpu::gl_out_of_memory`]).
-    pub gl: bool,
-    /// On GL, the lock that serialises this context's calls into wgpu (see
+    /// On GL (whose buffer creation in wgpu does not check for `GL_OUT_OF_MEMORY`, see
+    /// [`Gpu::gl_out_of_memory`]), the lock that serialises this context's calls into wgpu (see
     /// [`Gpu::gl_serial`]); `None` elsewhere.
     pub gl_lock: Option<GlSerial>,
 }
@@ -301,7 +299,7 @@ impl Gpu {
     /// the kernels writing it would give wrong results in silence; the allocations and the
     /// submissions check here instead. Always false on other backends.
     pub fn gl_out_of_memory(&self) -> bool {
-        if !self.gl {
+        if self.gl_lock.is_none() {
             return false;
         }
         #[cfg(any(windows, all(unix, not(target_vendor = "apple"))))]
@@ -736,7 +734,6 @@ impl Context {
                 modules: Mutex::new(HashMap::new()),
                 tables: Mutex::new(HashMap::new()),
                 pool: Arc::new(crate::buffers::BufferPool::new(gl_lock.clone())),
-                gl: info.backend == Backend::Gl,
                 gl_lock,
             })),
             info,
