@@ -429,6 +429,36 @@ fn count_le<T: Acc>(v: &[T], t: T) -> usize {
     v.iter().fold(0u32, |c, &s| c + (s <= t) as u32) as usize
 }
 
+/// `sad += add - sub`, lane by lane, and the least of the new sums.
+#[inline(always)]
+fn update_min<T: Acc>(sad: &mut [T], add: &[T], sub: &[T]) -> T {
+    sad.iter_mut()
+        .zip(add.iter().zip(sub))
+        .fold(T::MAX, |m, (s, (&a, &b))| {
+            *s = s.add(a).sub(b);
+            m.min(*s)
+        })
+}
+
+/// The first index of `t` in `v` (which holds it), 16 lanes at a time: each chunk's
+/// matches as a bit mask, so the comparison vectorises.
+#[inline(always)]
+fn first_index_of<T: Acc>(v: &[T], t: T) -> usize {
+    let mut chunks = v.chunks_exact(16);
+    let mut base = 0;
+    for ch in &mut chunks {
+        let m = ch
+            .iter()
+            .enumerate()
+            .fold(0u32, |m, (i, &s)| m | (((s == t) as u32) << i));
+        if m != 0 {
+            return base + m.trailing_zeros() as usize;
+        }
+        base += 16;
+    }
+    base + chunks.remainder().iter().position(|&s| s == t).unwrap_or(0)
+}
+
 /// The disparity and winning SAD of every pixel before the left-right check, the valid
 /// rectangle and the speckle filter: rows outside `y0..y1` and columns outside
 /// `lofs..lofs + cols` hold the invalid value (cost 0). Inputs are prefiltered.
@@ -466,13 +496,85 @@ fn match_with<T: Acc>(
         w,
         // A pixel costs about one unit a disparity.
         g.ndisp.max(1) as usize,
-        |first, drows, crows| match_rows::<T>(lp, rp, params, g, first, drows, crows),
+        |first, drows, crows| {
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: AVX2 is present, checked just above.
+                return unsafe { match_rows_avx2::<T>(lp, rp, params, g, first, drows, crows) };
+            }
+            match_rows::<T>(lp, rp, params, g, first, drows, crows)
+        },
     );
     (disp, cost)
 }
 
+/// [`match_rows`] compiled for AVX2 (integer arithmetic: the same result).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn match_rows_avx2<T: Acc>(
+    lp: &Image<u8>,
+    rp: &Image<u8>,
+    params: &StereoBmParams,
+    g: &Geometry,
+    first: usize,
+    drows: &mut [i32],
+    crows: &mut [i32],
+) {
+    match_rows::<T>(lp, rp, params, g, first, drows, crows)
+}
+
+/// The source columns of the matcher's extended columns, its disparity count and the
+/// prefilter cap.
+struct ColumnIndex<'a> {
+    lcol: &'a [usize],
+    rcol: &'a [usize],
+    nd: usize,
+    cap: i32,
+}
+
+/// Adds row `add` to the column sums (and their texture sums) and, with `sub`, takes that
+/// row away. A function, not a closure, so that it inlines into the AVX2 build.
+#[inline(always)]
+fn update_columns<T: Acc>(
+    lp: &Image<u8>,
+    rp: &Image<u8>,
+    ci: &ColumnIndex<'_>,
+    vcol: &mut [T],
+    vtex: &mut [i32],
+    add: usize,
+    sub: Option<usize>,
+) {
+    let nd = ci.nd;
+    let tex = |v: u8| (v as i32 - ci.cap).abs();
+    let (la, ra) = (lp.row(add as u32), rp.row(add as u32));
+    for (c, (vs, vt)) in vcol.chunks_exact_mut(nd).zip(vtex.iter_mut()).enumerate() {
+        let lv = la[ci.lcol[c]];
+        let rs = &ra[ci.rcol[c]..ci.rcol[c] + nd];
+        match sub {
+            None => {
+                vs.iter_mut()
+                    .zip(rs)
+                    .for_each(|(v, &p)| *v = v.add(T::of(lv.abs_diff(p))));
+                *vt += tex(lv);
+            }
+            Some(sub) => {
+                let (ls, rsub) = (lp.row(sub as u32), rp.row(sub as u32));
+                let lsv = ls[ci.lcol[c]];
+                let rss = &rsub[ci.rcol[c]..ci.rcol[c] + nd];
+                vs.iter_mut()
+                    .zip(rs.iter().zip(rss))
+                    .for_each(|(v, (&p, &q))| {
+                        *v = v.add(T::of(lv.abs_diff(p))).sub(T::of(lsv.abs_diff(q)))
+                    });
+                *vt += tex(lv) - tex(lsv);
+            }
+        }
+    }
+}
+
 /// [`match_with`] for the output rows `first .. first + drows.len() / width` (`drows`,
 /// `crows` those rows of the disparity and cost images).
+#[inline(always)]
 fn match_rows<T: Acc>(
     lp: &Image<u8>,
     rp: &Image<u8>,
@@ -496,42 +598,23 @@ fn match_rows<T: Acc>(
     let mut vcol = vec![T::default(); ncols * nd];
     let mut vtex = vec![0i32; ncols];
     let mut sad = vec![T::default(); nd];
-    let tex = |v: u8| (v as i32 - cap).abs();
-    let update = |vcol: &mut [T], vtex: &mut [i32], add: usize, sub: Option<usize>| {
-        let (la, ra) = (lp.row(add as u32), rp.row(add as u32));
-        for c in 0..ncols {
-            let vs = &mut vcol[c * nd..(c + 1) * nd];
-            let lv = la[lcol[c]];
-            let rs = &ra[rcol[c]..rcol[c] + nd];
-            match sub {
-                None => {
-                    vs.iter_mut()
-                        .zip(rs)
-                        .for_each(|(v, &p)| *v = v.add(T::of(lv.abs_diff(p))));
-                    vtex[c] += tex(lv);
-                }
-                Some(sub) => {
-                    let (ls, rsub) = (lp.row(sub as u32), rp.row(sub as u32));
-                    let lsv = ls[lcol[c]];
-                    let rss = &rsub[rcol[c]..rcol[c] + nd];
-                    vs.iter_mut()
-                        .zip(rs.iter().zip(rss))
-                        .for_each(|(v, (&p, &q))| {
-                            *v = v.add(T::of(lv.abs_diff(p))).sub(T::of(lsv.abs_diff(q)))
-                        });
-                    vtex[c] += tex(lv) - tex(lsv);
-                }
-            }
-        }
+    let cols = ColumnIndex {
+        lcol: &lcol,
+        rcol: &rcol,
+        nd,
+        cap,
     };
     let uniq = params.uniqueness_ratio;
     for y in y0..y1 {
         if y == y0 {
             for j in (y - r)..=(y + r) {
-                update(&mut vcol, &mut vtex, j as usize, None);
+                update_columns(lp, rp, &cols, &mut vcol, &mut vtex, j as usize, None);
             }
         } else {
-            update(
+            update_columns(
+                lp,
+                rp,
+                &cols,
                 &mut vcol,
                 &mut vtex,
                 (y + r) as usize,
@@ -548,23 +631,22 @@ fn match_rows<T: Acc>(
         let ry = (y - by0) as usize;
         let drow = &mut drows[ry * w..(ry + 1) * w];
         let crow_start = ry * w;
+        let mut min_t = min_of(&sad);
         for x in 0..g.cols as usize {
             if x > 0 {
                 let (add, sub) = (
                     &vcol[(x + wsz - 1) * nd..][..nd],
                     &vcol[(x - 1) * nd..][..nd],
                 );
-                sad.iter_mut()
-                    .zip(add.iter().zip(sub))
-                    .for_each(|(s, (&a, &b))| *s = s.add(a).sub(b));
+                // The update and the least sum in one pass.
+                min_t = update_min(&mut sad, add, sub);
                 tsum += vtex[x + wsz - 1] - vtex[x - 1];
             }
             let out_x = g.lofs as usize + x;
             if tsum < params.texture_threshold {
                 continue;
             }
-            let min_t = min_of(&sad);
-            let mind = sad.iter().position(|&s| s == min_t).unwrap();
+            let mind = first_index_of(&sad, min_t);
             let minsad = min_t.get();
             if uniq > 0 {
                 let thresh = T::clamp_from(minsad + (minsad * uniq / 100));
