@@ -4,7 +4,8 @@
 //!
 //! Maps are built once on the host ([`birdseye_map`], [`undistort_map`], [`perspective_map`]
 //! from the camera model in [`vehicle_vision_cpu::camera`]), uploaded once
-//! ([`Recorder::upload_map`]) and reused for every frame.
+//! ([`Recorder::upload_map`]) and reused for every frame. [`valid_mask`] says where maps see
+//! their source, from the maps alone.
 //!
 //! # Example
 //! ```
@@ -28,7 +29,8 @@ use crate::{Context, Error, Image, PixelFormat, Result};
 use std::sync::Arc;
 use vehicle_vision_cpu::remap as cpu;
 pub use vehicle_vision_cpu::remap::{
-    birdseye_map, perspective_map, undistort_map, BirdseyeRegion, Interp, RemapBorder, RemapMap,
+    birdseye_map, perspective_map, undistort_map, valid_mask, BirdseyeRegion, Interp, RemapBorder,
+    RemapMap,
 };
 
 crate::dispatch::uniform!(

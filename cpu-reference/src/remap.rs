@@ -13,6 +13,7 @@ use crate::camera::{Camera, Intrinsics};
 use crate::error::{Error, Result};
 use crate::image::{ensure_not_empty, Image, MAX_SIDE};
 use glam::{DMat3, DVec2, DVec3};
+use std::sync::Arc;
 
 /// Sub-pixel bits of a map coordinate (1/32 px).
 pub const SUBPIXEL_BITS: u32 = 5;
@@ -49,7 +50,8 @@ impl Default for RemapBorder {
 pub struct RemapMap {
     width: u32,
     height: u32,
-    xy: Vec<[i32; 2]>,
+    // Shared, so that a clone (a CPU "upload") copies no pixels.
+    xy: Arc<Vec<[i32; 2]>>,
 }
 
 fn check_size(width: u32, height: u32) -> Result<()> {
@@ -71,6 +73,7 @@ fn check_size(width: u32, height: u32) -> Result<()> {
 
 /// Rounds a source coordinate in pixels to 1/32 px as OpenCV's `convertMaps` (round half to
 /// even), clamped far outside any image; non-finite positions map far outside.
+#[inline(always)]
 pub fn to_fixed(v: f64) -> i32 {
     if !v.is_finite() {
         return COORD_LIMIT as i32;
@@ -96,7 +99,11 @@ impl RemapMap {
                 });
             }
         }
-        Ok(RemapMap { width, height, xy })
+        Ok(RemapMap {
+            width,
+            height,
+            xy: Arc::new(xy),
+        })
     }
 
     /// From raw 1/32-px coordinates, row-major `[x32, y32]`.
@@ -105,7 +112,7 @@ impl RemapMap {
         if xy.len() != width as usize * height as usize {
             return Err(Error::invalid("xy", "length differs from width * height"));
         }
-        let xy = xy
+        let xy: Vec<[i32; 2]> = xy
             .into_iter()
             .map(|[x, y]| {
                 [
@@ -114,7 +121,11 @@ impl RemapMap {
                 ]
             })
             .collect();
-        Ok(RemapMap { width, height, xy })
+        Ok(RemapMap {
+            width,
+            height,
+            xy: Arc::new(xy),
+        })
     }
 
     /// From OpenCV's fixed-point pair (`cv2.convertMaps(..., cv2.CV_16SC2)`): integer parts
@@ -128,7 +139,7 @@ impl RemapMap {
                 "lengths differ from width * height",
             ));
         }
-        let xy = map16
+        let xy: Vec<[i32; 2]> = map16
             .iter()
             .zip(frac)
             .map(|(m, &f)| {
@@ -136,7 +147,11 @@ impl RemapMap {
                 [m[0] as i32 * 32 + (f & 31), m[1] as i32 * 32 + (f >> 5)]
             })
             .collect();
-        Ok(RemapMap { width, height, xy })
+        Ok(RemapMap {
+            width,
+            height,
+            xy: Arc::new(xy),
+        })
     }
 
     /// From float maps (OpenCV's `CV_32FC1` pair), rounded as `convertMaps` does.
@@ -149,12 +164,16 @@ impl RemapMap {
                 "lengths differ from width * height",
             ));
         }
-        let xy = map_x
+        let xy: Vec<[i32; 2]> = map_x
             .iter()
             .zip(map_y)
             .map(|(&x, &y)| [to_fixed_f32(x), to_fixed_f32(y)])
             .collect();
-        Ok(RemapMap { width, height, xy })
+        Ok(RemapMap {
+            width,
+            height,
+            xy: Arc::new(xy),
+        })
     }
 
     /// Output width, pixels.
@@ -178,6 +197,18 @@ impl RemapMap {
             .iter()
             .flat_map(|[x, y]| [*x as u32, *y as u32])
             .collect()
+    }
+}
+
+/// [`to_fixed`] without branches: the same value for every `v`.
+#[inline(always)]
+fn fixed_select(v: f64) -> i32 {
+    let lim = COORD_LIMIT as f64;
+    let r = (v * 32.0).round_ties_even().clamp(-lim, lim);
+    if v.is_finite() {
+        r as i32
+    } else {
+        COORD_LIMIT as i32
     }
 }
 
@@ -243,7 +274,12 @@ pub fn remap(
     match interp {
         Interp::Bilinear => crate::par::map(&map.xy, out.as_mut_slice(), mw, 4, |&[x, y]| {
             let (xi, yi) = (x >> 5, y >> 5);
-            if xi >= 0 && yi >= 0 && xi + 1 < w && yi + 1 < h {
+            if let (RemapBorder::Constant(v), true) =
+                (border, xi < -1 || yi < -1 || xi >= w || yi >= h)
+            {
+                // The whole 2x2 neighbourhood is outside: its weights sum to 1024.
+                v
+            } else if xi >= 0 && yi >= 0 && xi + 1 < w && yi + 1 < h {
                 // The whole 2x2 neighbourhood is inside: no border logic.
                 let i = yi as usize * wu + xi as usize;
                 let (fx, fy) = ((x & 31) as u32, (y & 31) as u32);
@@ -255,9 +291,53 @@ pub fn remap(
             }
         }),
         Interp::Nearest => crate::par::map(&map.xy, out.as_mut_slice(), mw, 4, |&[x, y]| {
-            remap_pixel(src, x, y, interp, border)
+            let (xi, yi) = ((x + 16) >> 5, (y + 16) >> 5);
+            if xi >= 0 && yi >= 0 && xi < w && yi < h {
+                s[yi as usize * wu + xi as usize]
+            } else {
+                remap_pixel(src, x, y, interp, border)
+            }
         }),
     }
+    Ok(out)
+}
+
+/// Where every one of `maps` sees its source: 255 at the output pixels whose nearest source
+/// pixel lies inside a `src_width` x `src_height` source in each map, else 0. Equals the
+/// AND of `remap(all-255 source, map, Interp::Nearest, RemapBorder::Constant(0))` over the
+/// maps, without a source image or a remap. The maps must share one size.
+pub fn valid_mask(maps: &[&RemapMap], src_width: u32, src_height: u32) -> Result<Image<u8>> {
+    let Some(first) = maps.first() else {
+        return Err(Error::invalid("maps", "no map given"));
+    };
+    if src_width == 0 || src_height == 0 {
+        return Err(Error::invalid(
+            "src_width, src_height",
+            "the source is empty",
+        ));
+    }
+    for m in &maps[1..] {
+        crate::image::ensure_same_size(
+            "maps",
+            (m.width, m.height),
+            "maps[0]",
+            (first.width, first.height),
+        )?;
+    }
+    let (w, h) = (src_width as i32, src_height as i32);
+    let mw = first.width as usize;
+    let mut out = Image::<u8>::new(first.width, first.height)?;
+    crate::par::row_bands(out.as_mut_slice(), mw, |y0, band| {
+        for (i, o) in band.iter_mut().enumerate() {
+            let k = y0 * mw + i;
+            let inside = maps.iter().all(|m| {
+                let [x, y] = m.xy[k];
+                let (xi, yi) = ((x + 16) >> 5, (y + 16) >> 5);
+                xi >= 0 && yi >= 0 && xi < w && yi < h
+            });
+            *o = if inside { 255 } else { 0 };
+        }
+    });
     Ok(out)
 }
 
@@ -385,7 +465,40 @@ pub fn undistort_map(intrinsics: &Intrinsics, width: u32, height: u32) -> Result
             xy.push([to_fixed_f32(mx), to_fixed_f32(my)]);
         }
     }
-    Ok(RemapMap { width, height, xy })
+    Ok(RemapMap {
+        width,
+        height,
+        xy: Arc::new(xy),
+    })
+}
+
+/// [`perspective_rows`] compiled for AVX2, where rounding is one instruction (the same
+/// IEEE arithmetic, so the same map).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn perspective_rows_avx2(inv: DMat3, width: usize, y0: usize, band: &mut [[i32; 2]]) {
+    perspective_rows(inv, width, y0, band)
+}
+
+/// The rows from `y0` of a perspective map whose output pixels sample `inv (x, y, 1)`.
+#[inline(always)]
+fn perspective_rows(inv: DMat3, width: usize, y0: usize, band: &mut [[i32; 2]]) {
+    for (k, row) in band.chunks_exact_mut(width).enumerate() {
+        let y = (y0 + k) as f64;
+        for (x, o) in row.iter_mut().enumerate() {
+            let p = inv * DVec3::new(x as f64, y, 1.0);
+            // Both sides of every choice are computed and then selected, so the loop
+            // vectorises; the values are those of `to_fixed(p.x / p.z)`.
+            let seen = p.z.abs() > 1e-300;
+            let fx = fixed_select(p.x / p.z);
+            let fy = fixed_select(p.y / p.z);
+            *o = if seen {
+                [fx, fy]
+            } else {
+                [COORD_LIMIT as i32, COORD_LIMIT as i32]
+            };
+        }
+    }
 }
 
 /// The map of a perspective warp: `h` maps source pixels to destination pixels (as
@@ -402,19 +515,18 @@ pub fn perspective_map(h: DMat3, width: u32, height: u32) -> Result<RemapMap> {
     // Rows in parallel (each pixel is computed alone, so any schedule gives the same map).
     let mut xy = vec![[0i32; 2]; width as usize * height as usize];
     crate::par::row_bands_costing(&mut xy, width as usize, 8, |y0, band| {
-        for (k, row) in band.chunks_exact_mut(width as usize).enumerate() {
-            let y = (y0 + k) as f64;
-            for (x, o) in row.iter_mut().enumerate() {
-                let p = inv * DVec3::new(x as f64, y, 1.0);
-                *o = if p.z.abs() > 1e-300 {
-                    [to_fixed(p.x / p.z), to_fixed(p.y / p.z)]
-                } else {
-                    [COORD_LIMIT as i32, COORD_LIMIT as i32]
-                };
-            }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is present, checked just above.
+            return unsafe { perspective_rows_avx2(inv, width as usize, y0, band) };
         }
+        perspective_rows(inv, width as usize, y0, band)
     });
-    Ok(RemapMap { width, height, xy })
+    Ok(RemapMap {
+        width,
+        height,
+        xy: Arc::new(xy),
+    })
 }
 
 #[cfg(test)]
@@ -439,6 +551,75 @@ mod tests {
         let map = RemapMap::from_fn(3, 1, |x, _| Some(DVec2::new(x as f64 + 0.5, 0.0))).unwrap();
         let out = remap(&img, &map, Interp::Bilinear, RemapBorder::Replicate).unwrap();
         assert_eq!(out.as_slice(), &[50, 150, 125]);
+    }
+
+    #[test]
+    fn valid_mask_is_the_and_of_nearest_remaps_of_a_white_source() {
+        let (sw, sh) = (9u32, 6u32);
+        let ones = Image::<u8>::from_vec(sw, sh, vec![255; (sw * sh) as usize]).unwrap();
+        // Positions around every border, at and beside the rounding half-way points.
+        let a = RemapMap::from_fn(11, 8, |x, y| {
+            Some(DVec2::new(x as f64 * 0.97 - 1.0, y as f64 * 0.9 - 0.5))
+        })
+        .unwrap();
+        let b = RemapMap::from_fn(11, 8, |x, y| {
+            (x != 3).then(|| DVec2::new(8.6 - x as f64 * 0.8, y as f64 - 0.52))
+        })
+        .unwrap();
+        let want: Vec<u8> = remap(&ones, &a, Interp::Nearest, RemapBorder::Constant(0))
+            .unwrap()
+            .as_slice()
+            .iter()
+            .zip(
+                remap(&ones, &b, Interp::Nearest, RemapBorder::Constant(0))
+                    .unwrap()
+                    .as_slice(),
+            )
+            .map(|(p, q)| p & q)
+            .collect();
+        let got = valid_mask(&[&a, &b], sw, sh).unwrap();
+        assert_eq!(got.as_slice(), &want[..]);
+        assert!(want.contains(&0) && want.contains(&255));
+        assert!(valid_mask(&[], sw, sh).is_err());
+        assert!(valid_mask(&[&a], 0, sh).is_err());
+        let c = RemapMap::from_fn(4, 4, |x, y| Some(DVec2::new(x as f64, y as f64))).unwrap();
+        assert!(valid_mask(&[&a, &c], sw, sh).is_err());
+    }
+
+    #[test]
+    fn the_branch_free_rounding_is_to_fixed() {
+        let lim = COORD_LIMIT as f64 / 32.0;
+        let mut vs = vec![
+            0.0,
+            -0.0,
+            1.0 / 64.0,
+            -1.0 / 64.0,
+            3.0 / 64.0,
+            -3.0 / 64.0,
+            lim,
+            -lim,
+            lim + 1.0 / 64.0,
+            -lim - 1.0 / 64.0,
+            1e300,
+            -1e300,
+            f64::MAX,
+            f64::MIN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            f64::MIN_POSITIVE,
+        ];
+        let mut x = 0x9e3779b97f4a7c15u64;
+        for _ in 0..20_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            vs.push(f64::from_bits(x));
+            vs.push((x % 4_000_000) as f64 / 64.0 - 31_250.0);
+        }
+        for v in vs {
+            assert_eq!(fixed_select(v), to_fixed(v), "{v:e}");
+        }
     }
 
     #[test]
