@@ -358,26 +358,26 @@ pub fn candidates(resp: &Image<u32>, quality_q16: u32) -> (u32, Vec<Corner>) {
             &s[y * w..(y + 1) * w],
             &s[(y + 1) * w..(y + 2) * w],
         );
-        for x in 1..w - 1 {
-            let c = mid[x];
-            if c == 0 || c <= thr {
-                continue;
-            }
-            let n = up[x - 1]
-                .max(up[x])
-                .max(up[x + 1])
-                .max(mid[x - 1])
-                .max(mid[x + 1])
-                .max(down[x - 1])
-                .max(down[x])
-                .max(down[x + 1]);
-            if n <= c {
-                v.push(Corner {
-                    x: x as u32,
-                    y: y as u32,
-                    score: c,
-                });
-            }
+        // A candidate is above the threshold (so not 0) and the maximum of its 3x3
+        // neighbourhood: the column maxima, then their maxima in threes (plain slices, which
+        // vectorise), then one pass for the flags.
+        let col: Vec<u32> = up
+            .iter()
+            .zip(mid)
+            .zip(down)
+            .map(|((a, b), c)| (*a).max(*b).max(*c))
+            .collect();
+        let win = col.iter().zip(&col[1..]).zip(&col[2..]);
+        let keep: Vec<bool> = win
+            .zip(&mid[1..w - 1])
+            .map(|(((a, b), c), &m)| m > thr && m >= (*a).max(*b).max(*c))
+            .collect();
+        for (i, _) in keep.iter().enumerate().filter(|(_, &k)| k) {
+            v.push(Corner {
+                x: (i + 1) as u32,
+                y: y as u32,
+                score: mid[i + 1],
+            });
         }
         v
     });
@@ -391,7 +391,25 @@ pub fn candidates(resp: &Image<u32>, quality_q16: u32) -> (u32, Vec<Corner>) {
 /// the image's, for the raster index).
 pub fn sort_candidates(cands: &mut [Corner], width: u32) {
     let key = |c: &Corner| c.y as u64 * width as u64 + c.x as u64;
-    cands.sort_unstable_by(|a, b| b.score.cmp(&a.score).then(key(b).cmp(&key(a))));
+    let fits = cands.iter().all(|c| c.x < width && key(c) < 1 << 32);
+    if width == 0 || !fits {
+        cands.sort_unstable_by(|a, b| b.score.cmp(&a.score).then(key(b).cmp(&key(a))));
+        return;
+    }
+    // Score and raster index packed in one word: the same order, sorted as plain integers.
+    let mut keys: Vec<u64> = cands
+        .iter()
+        .map(|c| ((c.score as u64) << 32) | key(c))
+        .collect();
+    keys.sort_unstable_by(|a, b| b.cmp(a));
+    for (c, k) in cands.iter_mut().zip(keys) {
+        let i = k & 0xffff_ffff;
+        *c = Corner {
+            x: (i % width as u64) as u32,
+            y: (i / width as u64) as u32,
+            score: (k >> 32) as u32,
+        };
+    }
 }
 
 /// goodFeaturesToTrack's greedy selection over candidates already in [`sort_candidates`]

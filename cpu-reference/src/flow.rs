@@ -241,33 +241,57 @@ pub fn scharr(img: &Image<u8>) -> Result<(Image<i16>, Image<i16>)> {
     ensure_not_empty("img", img)?;
     let (w, h) = (img.width() as usize, img.height() as usize);
     let s = img.as_slice();
-    let mut out = vec![[0i16; 2]; w * h];
-    par::row_bands_costing(&mut out, w, 4, |y0, band| {
-        let mut t0 = vec![0i32; w];
-        let mut t1 = vec![0i32; w];
-        for (r, row) in band.chunks_exact_mut(w).enumerate() {
-            let y = (y0 + r) as i64;
-            let r0 = &s[Border::Reflect101.index(y - 1, h) * w..][..w];
-            let r1 = &s[y as usize * w..][..w];
-            let r2 = &s[Border::Reflect101.index(y + 1, h) * w..][..w];
-            for x in 0..w {
-                t0[x] = (r0[x] as i32 + r2[x] as i32) * 3 + r1[x] as i32 * 10;
-                t1[x] = r2[x] as i32 - r0[x] as i32;
+    let mut dx = Image::<i16>::new(w as u32, h as u32)?;
+    let mut dy = Image::<i16>::new(w as u32, h as u32)?;
+    par::row_bands2(
+        dx.as_mut_slice(),
+        w,
+        dy.as_mut_slice(),
+        w,
+        4,
+        |y0, bx, by| {
+            let mut t0 = vec![0i32; w];
+            let mut t1 = vec![0i32; w];
+            let rows = bx.chunks_exact_mut(w).zip(by.chunks_exact_mut(w));
+            for (r, (ox, oy)) in rows.enumerate() {
+                let y = (y0 + r) as i64;
+                let r0 = &s[Border::Reflect101.index(y - 1, h) * w..][..w];
+                let r1 = &s[y as usize * w..][..w];
+                let r2 = &s[Border::Reflect101.index(y + 1, h) * w..][..w];
+                for (((a, b), c), (p, q)) in
+                    r0.iter().zip(r1).zip(r2).zip(t0.iter_mut().zip(&mut t1))
+                {
+                    *p = (*a as i32 + *c as i32) * 3 + *b as i32 * 10;
+                    *q = *c as i32 - *a as i32;
+                }
+                let at = |x: usize| {
+                    let xl = Border::Reflect101.index(x as i64 - 1, w);
+                    let xr = Border::Reflect101.index(x as i64 + 1, w);
+                    (
+                        (t0[xr] - t0[xl]) as i16,
+                        ((t1[xr] + t1[xl]) * 3 + t1[x] * 10) as i16,
+                    )
+                };
+                (ox[0], oy[0]) = at(0);
+                if w > 1 {
+                    (ox[w - 1], oy[w - 1]) = at(w - 1);
+                }
+                if w > 2 {
+                    // The interior: both neighbours inside, plain slices (vectorised).
+                    let inner = ox[1..w - 1].iter_mut().zip(&mut oy[1..w - 1]);
+                    let taps = t0
+                        .iter()
+                        .zip(&t0[2..])
+                        .zip(t1.iter().zip(&t1[1..]).zip(&t1[2..]));
+                    for ((o, q), ((l0, r0), ((l1, m1), r1))) in inner.zip(taps) {
+                        *o = (r0 - l0) as i16;
+                        *q = ((r1 + l1) * 3 + m1 * 10) as i16;
+                    }
+                }
             }
-            for (x, o) in row.iter_mut().enumerate() {
-                let xl = Border::Reflect101.index(x as i64 - 1, w);
-                let xr = Border::Reflect101.index(x as i64 + 1, w);
-                o[0] = (t0[xr] - t0[xl]) as i16;
-                o[1] = ((t1[xr] + t1[xl]) * 3 + t1[x] * 10) as i16;
-            }
-        }
-    });
-    let dx = out.iter().map(|v| v[0]).collect();
-    let dy = out.iter().map(|v| v[1]).collect();
-    Ok((
-        Image::from_vec(w as u32, h as u32, dx)?,
-        Image::from_vec(w as u32, h as u32, dy)?,
-    ))
+        },
+    );
+    Ok((dx, dy))
 }
 
 /// The four bilinear weights (sum 16384) of a fraction `(fx, fy)` in 1/16384.
