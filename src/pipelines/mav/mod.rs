@@ -689,15 +689,32 @@ pub fn record_colour(
     rgb: &DeviceImage,
     f: &ColourFilter,
 ) -> Result<DeviceImage> {
+    record_colour_of(rec, rgb, None, f)
+}
+
+/// [`record_colour`] with the frame's HSV image when it is already recorded.
+fn record_colour_of(
+    rec: &mut Recorder<'_>,
+    rgb: &DeviceImage,
+    hsv: Option<&DeviceImage>,
+    f: &ColourFilter,
+) -> Result<DeviceImage> {
     f.validate()?;
     match *f {
         ColourFilter::Hsv { lo, hi } => {
-            let hsv = rec.to_hsv(rgb)?;
+            let own;
+            let hsv = match hsv {
+                Some(h) => h,
+                None => {
+                    own = rec.to_hsv(rgb)?;
+                    &own
+                }
+            };
             if lo[0] <= hi[0] {
-                rec.in_range(&hsv, lo, hi)
+                rec.in_range(hsv, lo, hi)
             } else {
-                let a = rec.in_range(&hsv, lo, [179, hi[1], hi[2]])?;
-                let b = rec.in_range(&hsv, [0, lo[1], lo[2]], hi)?;
+                let a = rec.in_range(hsv, lo, [179, hi[1], hi[2]])?;
+                let b = rec.in_range(hsv, [0, lo[1], lo[2]], hi)?;
                 rec.mask_logic(MaskOp::Or, &a, &b)
             }
         }
@@ -725,15 +742,27 @@ pub fn record_colour(
 
 /// Records Canny of the smoothed grey image of `rgb`, OR Canny of its smoothed saturation
 /// with [`EdgeParams::saturation_edges`].
-fn record_canny(rec: &mut Recorder<'_>, rgb: &DeviceImage, p: &EdgeParams) -> Result<DeviceImage> {
+fn record_canny(
+    rec: &mut Recorder<'_>,
+    rgb: &DeviceImage,
+    hsv: Option<&DeviceImage>,
+    p: &EdgeParams,
+) -> Result<DeviceImage> {
     let grey = rec.to_gray(rgb)?;
     let blur = rec.gaussian_blur(&grey, p.blur_ksize, p.blur_sigma)?;
     let edges = rec.canny(&blur, p.canny_low, p.canny_high, false)?;
     if !p.saturation_edges {
         return Ok(edges);
     }
-    let hsv = rec.to_hsv(rgb)?;
-    let sat = rec.channel(&hsv, 1)?;
+    let own;
+    let hsv = match hsv {
+        Some(h) => h,
+        None => {
+            own = rec.to_hsv(rgb)?;
+            &own
+        }
+    };
+    let sat = rec.channel(hsv, 1)?;
     let sblur = rec.gaussian_blur(&sat, p.blur_ksize, p.blur_sigma)?;
     let sedges = rec.canny(&sblur, p.canny_low, p.canny_high, false)?;
     rec.mask_logic(MaskOp::Or, &edges, &sedges)
@@ -745,13 +774,18 @@ pub fn record_edge_mask(
     rgb: &DeviceImage,
     p: &EdgeParams,
 ) -> Result<DeviceImage> {
-    let colour = record_colour(rec, rgb, &p.colour)?;
+    // One HSV image for the colour filter and the saturation edges.
+    let hsv = match p.colour {
+        ColourFilter::Hsv { .. } if p.saturation_edges => Some(rec.to_hsv(rgb)?),
+        _ => None,
+    };
+    let colour = record_colour_of(rec, rgb, hsv.as_ref(), &p.colour)?;
     let colour = if p.dilate_px > 0 {
         rec.dilate(&colour, square(p.dilate_px), 1)?
     } else {
         colour
     };
-    let edges = record_canny(rec, rgb, p)?;
+    let edges = record_canny(rec, rgb, hsv.as_ref(), p)?;
     rec.mask_logic(MaskOp::And, &edges, &colour)
 }
 
@@ -1136,11 +1170,9 @@ pub fn motion_on(
     let right = rec.remap(prev_grey, &mr, Interp::Bilinear, RemapBorder::Constant(0))?;
     let d = rec.stereo_bm(&left, &right, &sp)?;
     let above = rec.disparity_above_plane(&d, &gplane, min_d * DISP_SCALE)?;
-    // Only where both rectified frames see their source, away from the fill's edges.
-    let ones = rec.upload(&Image::<u8>::from_vec(w, h, vec![255; (w * h) as usize])?)?;
-    let vl = rec.remap(&ones, &ml, Interp::Nearest, RemapBorder::Constant(0))?;
-    let vr = rec.remap(&ones, &mr, Interp::Nearest, RemapBorder::Constant(0))?;
-    let valid = rec.mask_logic(MaskOp::And, &vl, &vr)?;
+    // Only where both rectified frames see their source, away from the fill's edges (the
+    // maps' own coverage, computed where they are built).
+    let valid = rec.upload(&crate::remap::valid_mask(&[&map_l, &map_r], w, h)?)?;
     let r = (sp.block_size / 2) as u32 + 1;
     let valid = rec.erode(&valid, square(r), 1)?;
     let above = rec.mask_logic(MaskOp::And, &above, &valid)?;
@@ -1169,7 +1201,7 @@ pub fn motion_on(
             canny_high: p.joint_canny.1,
             ..p.edge
         };
-        let edges = record_canny(&mut rec, cur_rgb, &jp)?;
+        let edges = record_canny(&mut rec, cur_rgb, None, &jp)?;
         let both = rec.mask_logic(MaskOp::And, &edges, &gate)?;
         Some(rec.hough_segments(&both, &p.tail.segments, p.tail.subset.as_ref())?)
     } else {
