@@ -360,6 +360,55 @@ pub fn window_sums(img: &Image<u8>, t: &Template) -> Result<Vec<[u32; 3]>> {
     Ok(out)
 }
 
+/// The cross term `X = ΣT·I` at every valid position, row-major, of a template without a
+/// mask (the box sums give `S1` and `S2`): [`window_sums`]' third sum alone.
+fn cross_sums(img: &Image<u8>, t: &Template) -> Result<Vec<u32>> {
+    ensure_not_empty("img", img)?;
+    if t.mask.is_some() {
+        return Ok(window_sums(img, t)?.iter().map(|s| s[2]).collect());
+    }
+    let (ow, oh) = t.output_size(img)?;
+    let mut out = vec![0u32; ow as usize * oh as usize];
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 is present, checked just above.
+        unsafe { cross_rows_avx2(img, t, ow as usize, &mut out) };
+        return Ok(out);
+    }
+    cross_rows(img, t, ow as usize, &mut out);
+    Ok(out)
+}
+
+/// [`cross_rows`] compiled for AVX2 (integer arithmetic: the same sums).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn cross_rows_avx2(img: &Image<u8>, t: &Template, ow: usize, out: &mut [u32]) {
+    cross_rows(img, t, ow, out)
+}
+
+/// The cross sums of every output row of `out` (`ow` wide): each template pixel adds its
+/// weight times a row of the image, as whole slices.
+#[inline(always)]
+fn cross_rows(img: &Image<u8>, t: &Template, ow: usize, out: &mut [u32]) {
+    let (tw, th) = (t.width() as usize, t.height() as usize);
+    for (y, acc) in out.chunks_exact_mut(ow).enumerate() {
+        for j in 0..th {
+            let row = img.row((y + j) as u32);
+            let trow = t.pixels.row(j as u32);
+            for (i, &tv) in trow[..tw].iter().enumerate() {
+                if tv == 0 {
+                    continue;
+                }
+                // Products of two bytes fit 16 bits exactly.
+                let tv = tv as u16;
+                acc.iter_mut()
+                    .zip(&row[i..i + ow])
+                    .for_each(|(a, &p)| *a = a.wrapping_add(tv.wrapping_mul(p as u16) as u32));
+            }
+        }
+    }
+}
+
 /// `matchTemplate(img, templ, method, mask)` as the module docs define it: the
 /// `(W - w + 1) x (H - h + 1)` score map.
 pub fn match_template(
@@ -427,7 +476,7 @@ pub fn match_templates(
         };
         let x = match x {
             Some(x) => x,
-            None => window_sums(img, t)?.iter().map(|s| s[2]).collect(),
+            None => cross_sums(img, t)?,
         };
         let mut v = Vec::with_capacity(x.len());
         for y in 0..oh {
