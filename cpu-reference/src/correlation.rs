@@ -433,6 +433,120 @@ pub fn match_templates(
     templates: &[Template],
     method: Method,
 ) -> Result<Vec<Image<i32>>> {
+    match_templates_with(img, templates, method, None)
+}
+
+/// [`match_templates`] for a caller that keeps only the scores of at least `threshold` (as
+/// [`find_peaks`] with that threshold does): every score of at least `threshold` is the exact
+/// one, and every other position holds a value below `threshold` (the exact score, or
+/// `threshold - 1` where it was not computed). So the peaks above `threshold` are those of
+/// the exact maps.
+///
+/// For [`Method::CCoeffNormed`] with a positive threshold, a window is scored exactly only
+/// when an upper bound of its score reaches the threshold. The bound is computed in `f64`
+/// from the exact sums, with the rounding of the definition's shifts, root and quotient
+/// allowed for (see [`ccoeff_normed_bound`]), so no window at or above the threshold is
+/// skipped. Other methods and masked templates give the exact maps.
+pub fn match_templates_above(
+    img: &Image<u8>,
+    templates: &[Template],
+    method: Method,
+    threshold: i32,
+) -> Result<Vec<Image<i32>>> {
+    let floor = (method == Method::CCoeffNormed && threshold > 0).then_some(threshold);
+    match_templates_with(img, templates, method, floor)
+}
+
+/// An upper bound of the `CCoeffNormed` score (Q15) of a window with sums `s1`, `s2`, `x`,
+/// for a template of `n` pixels with `b = n T2 - T1²` (> 0); `None` when no useful bound
+/// holds (the sums are too small for the bound's slack), or `Some(q)` with the exact score
+/// `<= q`.
+///
+/// The definition's `q = ((q2 + 1) >> 1)` with `q2 = floor(num / D)`: `num <= |a| 2^(16 - e)`,
+/// `D >= sqrt(b' c') - 1`, and `b' = b >> sb >= (b / 2^sb)(1 - 2^-29)` (exact when `sb = 0`,
+/// else `b' >= 2^29`), likewise `c'`. With `sb + sc = 2e` this gives
+/// `q <= (R / (1 - 2^-29 - 1/Dmin) + 1) / 2`, where `R = 2^16 |a| / sqrt(b c)` and
+/// `Dmin = sqrt(min(b, 2^29) min(c, 2^29))`. A negative or zero `a`, or `c = 0`, scores at
+/// most 0. Every input is an integer below `2^53`, exact in `f64`; the float error of the
+/// bound is far below the 1/2 of slack the caller leaves.
+#[inline(always)]
+pub fn ccoeff_normed_bound(n: f64, t1: f64, b: f64, s1: f64, s2: f64, x: f64) -> Option<f64> {
+    const LIM: f64 = (1u64 << 29) as f64;
+    let a = n * x - t1 * s1;
+    let c = n * s2 - s1 * s1;
+    if a <= 0.0 || c <= 0.0 {
+        return Some(0.0);
+    }
+    let dmin = (b.min(LIM) * c.min(LIM)).sqrt();
+    if dmin < 4.0 {
+        return None;
+    }
+    let r = 65536.0 * a / (b * c).sqrt();
+    Some((r / (1.0 - 1.0 / LIM - 1.0 / dmin) + 1.0) / 2.0)
+}
+
+/// The rows of [`match_templates_above`]'s `CCoeffNormed` maps: which windows of output row
+/// `y` need their exact score (`need`), from the box sums and cross terms `xr`.
+fn windows_needed(b: &BoxSums, t: &Template, y: usize, xr: &[u32], thr: i32, need: &mut [bool]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 is present, checked just above.
+        return unsafe { windows_needed_avx2(b, t, y, xr, thr, need) };
+    }
+    windows_needed_impl(b, t, y, xr, thr, need)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn windows_needed_avx2(
+    b: &BoxSums,
+    t: &Template,
+    y: usize,
+    xr: &[u32],
+    thr: i32,
+    need: &mut [bool],
+) {
+    windows_needed_impl(b, t, y, xr, thr, need)
+}
+
+#[inline(always)]
+fn windows_needed_impl(
+    bs: &BoxSums,
+    t: &Template,
+    y: usize,
+    xr: &[u32],
+    thr: i32,
+    need: &mut [bool],
+) {
+    let (tw, th) = (t.width() as usize, t.height() as usize);
+    let b = (t.n as u64 * t.t2 as u64 - t.t1 as u64 * t.t1 as u64) as f64;
+    let (n, t1) = (t.n as f64, t.t1 as f64);
+    // Rows y and y + th of the integral images (each `ow + tw` wide).
+    let span = need.len() + tw;
+    let (top, bot) = (y * bs.w, (y + th) * bs.w);
+    let (top1, bot1) = (&bs.s1[top..top + span], &bs.s1[bot..bot + span]);
+    let (top2, bot2) = (&bs.s2[top..top + span], &bs.s2[bot..bot + span]);
+    let window = |top: &[u32], bot: &[u32], i: usize| {
+        bot[i + tw]
+            .wrapping_sub(bot[i])
+            .wrapping_sub(top[i + tw])
+            .wrapping_add(top[i])
+    };
+    let least = thr as f64 - 0.5;
+    for (i, (nd, &xv)) in need.iter_mut().zip(xr).enumerate() {
+        // Every sum is below 2^31 (MAX_TEMPLATE_AREA), so the i32 conversions are exact.
+        let s1 = window(top1, bot1, i) as i32 as f64;
+        let s2 = window(top2, bot2, i) as i32 as f64;
+        *nd = ccoeff_normed_bound(n, t1, b, s1, s2, xv as i32 as f64).is_none_or(|q| q >= least);
+    }
+}
+
+fn match_templates_with(
+    img: &Image<u8>,
+    templates: &[Template],
+    method: Method,
+    floor: Option<i32>,
+) -> Result<Vec<Image<i32>>> {
     ensure_not_empty("img", img)?;
     if templates.is_empty() {
         return Err(Error::invalid("templates", "no template given"));
@@ -479,11 +593,19 @@ pub fn match_templates(
             None => cross_sums(img, t)?,
         };
         let mut v = Vec::with_capacity(x.len());
+        let mut need = vec![true; ow as usize];
         for y in 0..oh {
             let xr = &x[(y * ow) as usize..((y + 1) * ow) as usize];
-            v.extend(xr.iter().enumerate().map(|(xx, &xv)| {
-                let (s1, s2) = b.window(xx as u32, y, tw, th);
-                score(method, t, s1, s2, xv)
+            if let Some(thr) = floor {
+                windows_needed(b, t, y as usize, xr, thr, &mut need);
+            }
+            v.extend(xr.iter().zip(&need).enumerate().map(|(xx, (&xv, &nd))| {
+                if nd {
+                    let (s1, s2) = b.window(xx as u32, y, tw, th);
+                    score(method, t, s1, s2, xv)
+                } else {
+                    floor.unwrap_or(i32::MIN + 1) - 1
+                }
             }));
         }
         Image::from_vec(ow, oh, v)
@@ -784,6 +906,88 @@ mod tests {
         assert_eq!(s.get(11, 5), Some(SCORE_ONE));
         let s = match_template(&img, &templ, Method::SqDiff, None).unwrap();
         assert_eq!(s.get(11, 5), Some(0));
+    }
+
+    #[test]
+    fn thresholded_maps_keep_every_score_at_or_above_the_threshold() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+        let mut skipped = 0usize;
+        let mut total = 0usize;
+        for case in 0..200 {
+            let (w, h) = (rng.random_range(6..80u32), rng.random_range(6..60u32));
+            // Noise, ramps, near-flat patches (tiny variances: the bound's slack) and
+            // two-level images.
+            let kind = case % 4;
+            let img = Image::from_fn(w, h, |x, y| match kind {
+                0 => rng.random::<u8>(),
+                1 => ((x * 7 + y * 3) % 256) as u8,
+                2 => 100 + rng.random_range(0..2u8) * ((x + y) % 2) as u8,
+                _ => [10u8, 240][(rng.random::<u8>() > 120) as usize],
+            })
+            .unwrap();
+            let (tw, th) = (
+                rng.random_range(1..=w.min(36)),
+                rng.random_range(1..=h.min(36)),
+            );
+            let (ox, oy) = (rng.random_range(0..=w - tw), rng.random_range(0..=h - th));
+            let templ = Image::from_fn(tw, th, |x, y| {
+                let v = img.get(ox + x, oy + y).unwrap();
+                if case % 3 == 0 {
+                    v.saturating_add(rng.random_range(0..40))
+                } else {
+                    v
+                }
+            })
+            .unwrap();
+            let t = Template::new(&templ, None).unwrap();
+            let exact = match_templates(&img, std::slice::from_ref(&t), Method::CCoeffNormed)
+                .unwrap()
+                .remove(0);
+            for thr in [1, 3000, 9830, 20000, SCORE_ONE] {
+                let got = match_templates_above(
+                    &img,
+                    std::slice::from_ref(&t),
+                    Method::CCoeffNormed,
+                    thr,
+                )
+                .unwrap()
+                .remove(0);
+                for (&g, &e) in got.as_slice().iter().zip(exact.as_slice()) {
+                    if e >= thr {
+                        assert_eq!(g, e, "case {case}, threshold {thr}");
+                    } else {
+                        assert!(g < thr, "case {case}, threshold {thr}: {g} for {e}");
+                    }
+                    skipped += (g == thr - 1 && e != thr - 1) as usize;
+                    total += 1;
+                }
+                assert_eq!(
+                    find_peaks(&got, Method::CCoeffNormed, thr, 2, 50),
+                    find_peaks(&exact, Method::CCoeffNormed, thr, 2, 50)
+                );
+            }
+        }
+        // The bound does its work: most windows are not scored exactly.
+        assert!(skipped * 2 > total, "{skipped} of {total} skipped");
+        // Other methods, and non-positive thresholds, give the exact maps.
+        let img = Image::from_fn(30, 20, |x, y| (x * 9 + y * 17) as u8).unwrap();
+        let t = Template::new(
+            &Image::from_fn(5, 4, |x, y| (x * y * 11) as u8).unwrap(),
+            None,
+        )
+        .unwrap();
+        for m in Method::ALL {
+            for thr in [-5, 0, 9830] {
+                if m == Method::CCoeffNormed && thr > 0 {
+                    continue;
+                }
+                assert_eq!(
+                    match_templates_above(&img, std::slice::from_ref(&t), m, thr).unwrap(),
+                    match_templates(&img, std::slice::from_ref(&t), m).unwrap()
+                );
+            }
+        }
     }
 
     #[test]

@@ -33,6 +33,9 @@
 //!    the border ([`model`]), 12 sizes of 20..=136 px on the frame: those up to
 //!    [`QUARTER_FROM`] on the half-resolution map, larger ones on the quarter-resolution
 //!    one; `TM_CCOEFF_NORMED` on each region (all regions and models in one submission).
+//!    The CPU reference scores exactly only the windows whose score bound reaches the
+//!    detection threshold ([`match_templates_above`]): the same peaks, in a fraction of
+//!    the time.
 //! 4. **Suppression across shapes and sizes.** A part of a large sign matches a small model
 //!    well (a triangle's corner, an arc of a ring), which is why the paper takes large
 //!    models first; here each shape keeps its distinct places ([`proposals`]), and shapes
@@ -54,6 +57,7 @@
 //! speed over the last limit seen and a warning sign passed while above a threshold speed.
 //!
 //! [`proposals`]: SignDetector::proposals
+//! [`match_templates_above`]: crate::cpu::correlation::match_templates_above
 
 pub mod baseline;
 pub mod eval;
@@ -936,10 +940,16 @@ impl SignDetector {
         } else {
             // The CPU reference: the same sums (`match_templates` is what its recorder runs), the
             // regions shared out over the context's threads, so the result does not depend on
-            // the thread count.
+            // the thread count. Only scores of at least the threshold make peaks, so the maps
+            // need only those exact (`match_templates_above`: the same peaks).
             let one = |(meta, crop, fits): &((u32, u32, u32), Image<u8>, Vec<&ModelEntry>)| -> Result<Vec<Detection>> {
                 let ts: Vec<Template> = fits.iter().map(|m| m.template.clone()).collect();
-                let maps = crate::cpu::correlation::match_templates(crop, &ts, Method::CCoeffNormed)?;
+                let maps = crate::cpu::correlation::match_templates_above(
+                    crop,
+                    &ts,
+                    Method::CCoeffNormed,
+                    thr,
+                )?;
                 Ok(fits.iter().zip(&maps).flat_map(|(m, map)| peaks(*meta, m, map)).collect())
             };
             // Regions on the context's threads (rayon balances their very different sizes);
