@@ -156,6 +156,25 @@ pub struct LinearClassifier {
     pub weights: Vec<Vec<f64>>,
 }
 
+/// `Σ a_i b_i` with eight running sums (lane `i % 8`), added in a fixed order at the end:
+/// vectorised, and the same value on every machine and thread count.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7])) + tail
+}
+
 impl LinearClassifier {
     /// Trains on `(class id, descriptor)` samples (at least two classes): `epochs` passes of
     /// SGD in an order shuffled by `seed`.
@@ -245,7 +264,7 @@ impl LinearClassifier {
         let z: Vec<f64> = self
             .weights
             .iter()
-            .map(|row| row[DIMS] + row[..DIMS].iter().zip(x).map(|(w, v)| w * v).sum::<f64>())
+            .map(|row| row[DIMS] + dot(&row[..DIMS], x))
             .collect();
         let m = z.iter().copied().fold(f64::MIN, f64::max);
         let e: Vec<f64> = z.iter().map(|v| (v - m).exp()).collect();
