@@ -692,6 +692,18 @@ pub fn record_colour(
     record_colour_of(rec, rgb, None, f)
 }
 
+/// The frame's HSV image: `hsv` when it is already recorded, else recorded now.
+fn hsv_or(
+    rec: &mut Recorder<'_>,
+    rgb: &DeviceImage,
+    hsv: Option<&DeviceImage>,
+) -> Result<DeviceImage> {
+    match hsv {
+        Some(h) => Ok(h.clone()),
+        None => rec.to_hsv(rgb),
+    }
+}
+
 /// [`record_colour`] with the frame's HSV image when it is already recorded.
 fn record_colour_of(
     rec: &mut Recorder<'_>,
@@ -702,14 +714,7 @@ fn record_colour_of(
     f.validate()?;
     match *f {
         ColourFilter::Hsv { lo, hi } => {
-            let own;
-            let hsv = match hsv {
-                Some(h) => h,
-                None => {
-                    own = rec.to_hsv(rgb)?;
-                    &own
-                }
-            };
+            let hsv = &hsv_or(rec, rgb, hsv)?;
             if lo[0] <= hi[0] {
                 rec.in_range(hsv, lo, hi)
             } else {
@@ -754,15 +759,8 @@ fn record_canny(
     if !p.saturation_edges {
         return Ok(edges);
     }
-    let own;
-    let hsv = match hsv {
-        Some(h) => h,
-        None => {
-            own = rec.to_hsv(rgb)?;
-            &own
-        }
-    };
-    let sat = rec.channel(hsv, 1)?;
+    let hsv = hsv_or(rec, rgb, hsv)?;
+    let sat = rec.channel(&hsv, 1)?;
     let sblur = rec.gaussian_blur(&sat, p.blur_ksize, p.blur_sigma)?;
     let sedges = rec.canny(&sblur, p.canny_low, p.canny_high, false)?;
     rec.mask_logic(MaskOp::Or, &edges, &sedges)
