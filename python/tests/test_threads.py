@@ -12,9 +12,18 @@ from conftest import ALL
 
 def test_gil_is_released_during_a_call():
     rng = np.random.default_rng(3)
-    left = rng.integers(0, 256, (480, 640), dtype=np.uint8)
-    right = np.roll(left, -7, axis=1)
     ctx = vv.Context("cpu", threads=1)
+    # A pair wide enough that a call lasts well over the 5 ms switch interval on this
+    # machine (the width doubles until one call takes 40 ms).
+    width = 640
+    while True:
+        left = rng.integers(0, 256, (480, width), dtype=np.uint8)
+        right = np.roll(left, -7, axis=1)
+        t0 = time.monotonic()
+        vv.stereo_bm(ctx, left, right, num_disparities=64, block_size=21)
+        if time.monotonic() - t0 > 0.04 or width >= 16 * 640:
+            break
+        width *= 2
     calls, spins = [], []
     done = threading.Event()
 
