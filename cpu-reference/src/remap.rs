@@ -73,15 +73,28 @@ fn check_size(width: u32, height: u32) -> Result<()> {
 
 /// Rounds a source coordinate in pixels to 1/32 px as OpenCV's `convertMaps` (round half to
 /// even), clamped far outside any image; non-finite positions map far outside.
+/// Written without branches (both sides computed, then selected), so that map loops
+/// vectorise.
 #[inline(always)]
 pub fn to_fixed(v: f64) -> i32 {
-    if !v.is_finite() {
-        return COORD_LIMIT as i32;
+    let lim = COORD_LIMIT as f64;
+    let r = (v * 32.0).round_ties_even().clamp(-lim, lim);
+    if v.is_finite() {
+        r as i32
+    } else {
+        COORD_LIMIT as i32
     }
-    ((v * 32.0).round_ties_even() as i64).clamp(-COORD_LIMIT, COORD_LIMIT) as i32
 }
 
 impl RemapMap {
+    fn from_parts(width: u32, height: u32, xy: Vec<[i32; 2]>) -> RemapMap {
+        RemapMap {
+            width,
+            height,
+            xy: Arc::new(xy),
+        }
+    }
+
     /// A `width` x `height` map whose pixel (x, y) samples `f(x, y)` (source pixels; `None`
     /// means nothing is seen there, which reads the border far outside the source).
     pub fn from_fn(
@@ -99,11 +112,7 @@ impl RemapMap {
                 });
             }
         }
-        Ok(RemapMap {
-            width,
-            height,
-            xy: Arc::new(xy),
-        })
+        Ok(RemapMap::from_parts(width, height, xy))
     }
 
     /// From raw 1/32-px coordinates, row-major `[x32, y32]`.
@@ -121,11 +130,7 @@ impl RemapMap {
                 ]
             })
             .collect();
-        Ok(RemapMap {
-            width,
-            height,
-            xy: Arc::new(xy),
-        })
+        Ok(RemapMap::from_parts(width, height, xy))
     }
 
     /// From OpenCV's fixed-point pair (`cv2.convertMaps(..., cv2.CV_16SC2)`): integer parts
@@ -147,11 +152,7 @@ impl RemapMap {
                 [m[0] as i32 * 32 + (f & 31), m[1] as i32 * 32 + (f >> 5)]
             })
             .collect();
-        Ok(RemapMap {
-            width,
-            height,
-            xy: Arc::new(xy),
-        })
+        Ok(RemapMap::from_parts(width, height, xy))
     }
 
     /// From float maps (OpenCV's `CV_32FC1` pair), rounded as `convertMaps` does.
@@ -169,11 +170,7 @@ impl RemapMap {
             .zip(map_y)
             .map(|(&x, &y)| [to_fixed_f32(x), to_fixed_f32(y)])
             .collect();
-        Ok(RemapMap {
-            width,
-            height,
-            xy: Arc::new(xy),
-        })
+        Ok(RemapMap::from_parts(width, height, xy))
     }
 
     /// Output width, pixels.
@@ -200,16 +197,10 @@ impl RemapMap {
     }
 }
 
-/// [`to_fixed`] without branches: the same value for every `v`.
+/// The source pixel nearest to a position in 1/32 px.
 #[inline(always)]
-fn fixed_select(v: f64) -> i32 {
-    let lim = COORD_LIMIT as f64;
-    let r = (v * 32.0).round_ties_even().clamp(-lim, lim);
-    if v.is_finite() {
-        r as i32
-    } else {
-        COORD_LIMIT as i32
-    }
+fn nearest(x32: i32, y32: i32) -> (i32, i32) {
+    ((x32 + 16) >> 5, (y32 + 16) >> 5)
 }
 
 /// `cvRound(x * 32)` in `f32`, as `convertMaps` on float maps.
@@ -238,12 +229,10 @@ fn sample(src: &Image<u8>, x: i64, y: i64, border: RemapBorder) -> u32 {
 #[inline]
 pub fn remap_pixel(src: &Image<u8>, x32: i32, y32: i32, interp: Interp, border: RemapBorder) -> u8 {
     match interp {
-        Interp::Nearest => sample(
-            src,
-            ((x32 + 16) >> 5) as i64,
-            ((y32 + 16) >> 5) as i64,
-            border,
-        ) as u8,
+        Interp::Nearest => {
+            let (xi, yi) = nearest(x32, y32);
+            sample(src, xi as i64, yi as i64, border) as u8
+        }
         Interp::Bilinear => {
             let (xi, yi) = ((x32 >> 5) as i64, (y32 >> 5) as i64);
             let (fx, fy) = ((x32 & 31) as u32, (y32 & 31) as u32);
@@ -291,7 +280,7 @@ pub fn remap(
             }
         }),
         Interp::Nearest => crate::par::map(&map.xy, out.as_mut_slice(), mw, 4, |&[x, y]| {
-            let (xi, yi) = ((x + 16) >> 5, (y + 16) >> 5);
+            let (xi, yi) = nearest(x, y);
             if xi >= 0 && yi >= 0 && xi < w && yi < h {
                 s[yi as usize * wu + xi as usize]
             } else {
@@ -332,7 +321,7 @@ pub fn valid_mask(maps: &[&RemapMap], src_width: u32, src_height: u32) -> Result
             let k = y0 * mw + i;
             let inside = maps.iter().all(|m| {
                 let [x, y] = m.xy[k];
-                let (xi, yi) = ((x + 16) >> 5, (y + 16) >> 5);
+                let (xi, yi) = nearest(x, y);
                 xi >= 0 && yi >= 0 && xi < w && yi < h
             });
             *o = if inside { 255 } else { 0 };
@@ -465,11 +454,7 @@ pub fn undistort_map(intrinsics: &Intrinsics, width: u32, height: u32) -> Result
             xy.push([to_fixed_f32(mx), to_fixed_f32(my)]);
         }
     }
-    Ok(RemapMap {
-        width,
-        height,
-        xy: Arc::new(xy),
-    })
+    Ok(RemapMap::from_parts(width, height, xy))
 }
 
 /// [`perspective_rows`] compiled for AVX2, where rounding is one instruction (the same
@@ -487,11 +472,11 @@ fn perspective_rows(inv: DMat3, width: usize, y0: usize, band: &mut [[i32; 2]]) 
         let y = (y0 + k) as f64;
         for (x, o) in row.iter_mut().enumerate() {
             let p = inv * DVec3::new(x as f64, y, 1.0);
-            // Both sides of every choice are computed and then selected, so the loop
-            // vectorises; the values are those of `to_fixed(p.x / p.z)`.
+            // Both sides of the choice are computed and then selected, so the loop
+            // vectorises.
             let seen = p.z.abs() > 1e-300;
-            let fx = fixed_select(p.x / p.z);
-            let fy = fixed_select(p.y / p.z);
+            let fx = to_fixed(p.x / p.z);
+            let fy = to_fixed(p.y / p.z);
             *o = if seen {
                 [fx, fy]
             } else {
@@ -522,11 +507,7 @@ pub fn perspective_map(h: DMat3, width: u32, height: u32) -> Result<RemapMap> {
         }
         perspective_rows(inv, width as usize, y0, band)
     });
-    Ok(RemapMap {
-        width,
-        height,
-        xy: Arc::new(xy),
-    })
+    Ok(RemapMap::from_parts(width, height, xy))
 }
 
 #[cfg(test)]
@@ -587,7 +568,7 @@ mod tests {
     }
 
     #[test]
-    fn the_branch_free_rounding_is_to_fixed() {
+    fn to_fixed_rounds_half_to_even_and_clamps() {
         let lim = COORD_LIMIT as f64 / 32.0;
         let mut vs = vec![
             0.0,
@@ -618,7 +599,14 @@ mod tests {
             vs.push((x % 4_000_000) as f64 / 64.0 - 31_250.0);
         }
         for v in vs {
-            assert_eq!(fixed_select(v), to_fixed(v), "{v:e}");
+            // The rule written with branches: non-finite far outside, else rounded and
+            // clamped.
+            let want = if v.is_finite() {
+                ((v * 32.0).round_ties_even() as i64).clamp(-COORD_LIMIT, COORD_LIMIT) as i32
+            } else {
+                COORD_LIMIT as i32
+            };
+            assert_eq!(to_fixed(v), want, "{v:e}");
         }
     }
 
