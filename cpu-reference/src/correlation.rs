@@ -363,10 +363,7 @@ pub fn window_sums(img: &Image<u8>, t: &Template) -> Result<Vec<[u32; 3]>> {
 /// The cross term `X = ΣT·I` at every valid position, row-major, of a template without a
 /// mask (the box sums give `S1` and `S2`): [`window_sums`]' third sum alone.
 fn cross_sums(img: &Image<u8>, t: &Template) -> Result<Vec<u32>> {
-    ensure_not_empty("img", img)?;
-    if t.mask.is_some() {
-        return Ok(window_sums(img, t)?.iter().map(|s| s[2]).collect());
-    }
+    debug_assert!(t.mask.is_none(), "masked templates take window_sums");
     let (ow, oh) = t.output_size(img)?;
     let mut out = vec![0u32; ow as usize * oh as usize];
     #[cfg(target_arch = "x86_64")]
@@ -526,17 +523,11 @@ fn windows_needed_impl(
     let (top, bot) = (y * bs.w, (y + th) * bs.w);
     let (top1, bot1) = (&bs.s1[top..top + span], &bs.s1[bot..bot + span]);
     let (top2, bot2) = (&bs.s2[top..top + span], &bs.s2[bot..bot + span]);
-    let window = |top: &[u32], bot: &[u32], i: usize| {
-        bot[i + tw]
-            .wrapping_sub(bot[i])
-            .wrapping_sub(top[i + tw])
-            .wrapping_add(top[i])
-    };
     let least = thr as f64 - 0.5;
     for (i, (nd, &xv)) in need.iter_mut().zip(xr).enumerate() {
         // Every sum is below 2^31 (MAX_TEMPLATE_AREA), so the i32 conversions are exact.
-        let s1 = window(top1, bot1, i) as i32 as f64;
-        let s2 = window(top2, bot2, i) as i32 as f64;
+        let s1 = rect(top1, bot1, i, tw) as i32 as f64;
+        let s2 = rect(top2, bot2, i, tw) as i32 as f64;
         *nd = ccoeff_normed_bound(n, t1, b, s1, s2, xv as i32 as f64).is_none_or(|q| q >= least);
     }
 }
@@ -600,11 +591,13 @@ fn match_templates_with(
                 windows_needed(b, t, y as usize, xr, thr, &mut need);
             }
             v.extend(xr.iter().zip(&need).enumerate().map(|(xx, (&xv, &nd))| {
-                if nd {
-                    let (s1, s2) = b.window(xx as u32, y, tw, th);
-                    score(method, t, s1, s2, xv)
-                } else {
-                    floor.unwrap_or(i32::MIN + 1) - 1
+                match (nd, floor) {
+                    // Not scored: below the threshold, so any value under it will do.
+                    (false, Some(thr)) => thr - 1,
+                    _ => {
+                        let (s1, s2) = b.window(xx as u32, y, tw, th);
+                        score(method, t, s1, s2, xv)
+                    }
                 }
             }));
         }
@@ -642,15 +635,22 @@ impl BoxSums {
 
     fn window(&self, x: u32, y: u32, tw: u32, th: u32) -> (u32, u32) {
         let (x, y, tw, th) = (x as usize, y as usize, tw as usize, th as usize);
-        let at = |s: &[u32]| {
-            let (a, b) = (y * self.w + x, (y + th) * self.w + x);
-            s[b + tw]
-                .wrapping_sub(s[b])
-                .wrapping_sub(s[a + tw])
-                .wrapping_add(s[a])
-        };
-        (at(&self.s1), at(&self.s2))
+        let (a, b) = (y * self.w, (y + th) * self.w);
+        (
+            rect(&self.s1[a..], &self.s1[b..], x, tw),
+            rect(&self.s2[a..], &self.s2[b..], x, tw),
+        )
     }
+}
+
+/// The sum over columns `x .. x + tw` between two rows of an integral image (`top`, `bot`
+/// from the rows' starts; wrapping, exact for windows under `2^32`).
+#[inline(always)]
+fn rect(top: &[u32], bot: &[u32], x: usize, tw: usize) -> u32 {
+    bot[x + tw]
+        .wrapping_sub(bot[x])
+        .wrapping_sub(top[x + tw])
+        .wrapping_add(top[x])
 }
 
 /// The exact cross term `X = ΣT·I` by a 2-D real FFT in `f64`, rounded: the round-off is
