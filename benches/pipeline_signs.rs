@@ -54,12 +54,7 @@ fn signs(c: &mut Criterion) {
             );
             g.bench_function(
                 BenchmarkId::new(format!("{name} baseline"), "1 frame"),
-                |b| {
-                    b.iter(|| {
-                        base.detect(ctx, &frame, Some(db), det.params().class_threshold)
-                            .unwrap()
-                    })
-                },
+                |b| b.iter(|| base.detect(ctx, &frame, Some(db), det.params()).unwrap()),
             );
         }
     }

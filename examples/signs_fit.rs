@@ -12,6 +12,11 @@ use vehicle_vision::Image;
 
 fn main() -> vehicle_vision::Result<()> {
     let dir = std::path::PathBuf::from(std::env::args().nth(1).expect("DIR"));
+    if dir.as_os_str() == "--classify" {
+        return classify(&std::path::PathBuf::from(
+            std::env::args().nth(2).expect("DB"),
+        ));
+    }
     if std::env::args().nth(2).as_deref() == Some("--diagnose") {
         return diagnose(&dir);
     }
@@ -315,5 +320,66 @@ pub fn stages(dir: &std::path::Path, file: &str) -> vehicle_vision::Result<()> {
         regions.len(),
         r2.width()
     );
+    Ok(())
+}
+
+/// Two-fold cross-validation of the learned classifier inside a database built from the
+/// design half (`vv signs db`): the GTSDB rows (crops, detector proposals, mined
+/// non-signs) of even frames train with every GTSRB crop and the odd frames' proposals
+/// test, then the other way round. Prints top-1 of the proposals on signs, the share of
+/// sign proposals and of non-signs whose sign probability reaches 0.85, and the commonest
+/// confusions. `WARPS` and `ONE_STAGE` (environment) change the [`Training`].
+fn classify(db: &std::path::Path) -> vehicle_vision::Result<()> {
+    use vehicle_vision::pipelines::signs::linear::descriptor;
+    use vehicle_vision::pipelines::signs::linear::BACKGROUND;
+    use vehicle_vision::pipelines::signs::{load_rows, load_rows_from, LabelledImage};
+    let rows = load_rows(db)?;
+    let mined = load_rows_from(db, MINED_FILE)?;
+    let fold = |r: &LabelledImage| -> Option<u32> {
+        let stem = r.file.rsplit('/').next()?;
+        stem.get(..5)?.parse::<u32>().ok().map(|n| n % 2)
+    };
+    let mut training = Training::default();
+    if let Some(w) = std::env::var("WARPS").ok().and_then(|v| v.parse().ok()) {
+        training.warps = w;
+    }
+    training.two_stage = std::env::var("ONE_STAGE").is_err();
+    let (mut top, mut n, mut pass, mut negpass, mut negs) = (0, 0, 0, 0, 0);
+    let mut confusion = std::collections::BTreeMap::<(u32, u32), usize>::new();
+    for test in 0..2 {
+        let pick = |v: &[LabelledImage]| -> Vec<LabelledImage> {
+            v.iter()
+                .filter(|r| fold(r) != Some(test))
+                .cloned()
+                .collect()
+        };
+        let samples = training.samples(&pick(&rows), &pick(&mined), 1)?;
+        let c = training.fit(&samples, 1)?;
+        for r in mined.iter().filter(|r| fold(r) == Some(test)) {
+            let (k, p) = c.sign_class(&descriptor(&r.image, r.roi)?).unwrap();
+            if r.class_id == BACKGROUND {
+                negs += 1;
+                negpass += (p >= 0.85) as usize;
+            } else {
+                n += 1;
+                pass += (p >= 0.85) as usize;
+                top += (k == r.class_id) as usize;
+                if k != r.class_id {
+                    *confusion.entry((r.class_id, k)).or_default() += 1;
+                }
+            }
+        }
+    }
+    println!(
+        "sign proposals {n}: top-1 {:.1}%, pass {:.1}%; non-signs {negs}: pass {:.2}%",
+        100.0 * top as f64 / n as f64,
+        100.0 * pass as f64 / n as f64,
+        100.0 * negpass as f64 / negs as f64
+    );
+    let mut worst: Vec<_> = confusion.into_iter().collect();
+    worst.sort_by_key(|e| std::cmp::Reverse(e.1));
+    for ((g, k), m) in worst.iter().take(12) {
+        println!("  {g} taken for {k}: {m}");
+    }
     Ok(())
 }

@@ -596,9 +596,7 @@ fn gtsdb_report_slice_beats_the_baseline() {
     for (file, signs) in &frames {
         let frame = Image::<[u8; 3]>::open_rgb(dir.join(file)).unwrap();
         let found = det.detect(&ctx, &frame, Some(&db)).unwrap();
-        let bfound = base
-            .detect(&ctx, &frame, Some(&db), det.params().class_threshold)
-            .unwrap();
+        let bfound = base.detect(&ctx, &frame, Some(&db), det.params()).unwrap();
         sum.add(0, file, signs, &found);
         sum.add(1, file, signs, &bfound);
     }
@@ -622,11 +620,12 @@ fn gtsdb_report_slice_beats_the_baseline() {
     );
 }
 
-/// The slice reached recall 0.629, 0.28 false detections a frame and top-1 0.50 (baseline
-/// recall 0.371) on this machine when the floors were set.
-const RECALL_FLOOR: f64 = 0.58;
-const FALSE_CEILING: f64 = 0.36;
-const TOP1_FLOOR: f64 = 0.42;
+/// The slice reached recall 0.600, 0.12 false detections a frame and top-1 0.905 (baseline
+/// recall 0.371) on this machine when the floors were set (with the pictogram stage and
+/// warped training crops; before them 0.629, 0.28 and 0.50).
+const RECALL_FLOOR: f64 = 0.57;
+const FALSE_CEILING: f64 = 0.2;
+const TOP1_FLOOR: f64 = 0.85;
 
 /// The real frames on every backend: the same proposals (the correlation kernels on the
 /// regions of the red map) and the same classified detections (the paper's correlation
@@ -701,11 +700,30 @@ fn gtsdb_bad_input_is_named() {
         "Filename;Width;Height;Roi.X1;Roi.Y1;Roi.X2;Roi.Y2;ClassId\nb.png;20;20;1;1;18;18;3\n",
     )
     .unwrap();
-    std::fs::write(
-        tmp.join(CLASSIFIER_FILE),
-        "vehicle-vision sign classifier v1 3\n",
-    )
-    .unwrap();
-    assert!(SignDatabase::load(&tmp).is_err());
+    let dims = vehicle_vision::pipelines::signs::linear::DIMS;
+    for (text, why) in [
+        (
+            "vehicle-vision sign classifier v1 3\n".to_string(),
+            "not a v2",
+        ),
+        (
+            format!("vehicle-vision sign classifier v2 {dims} 9 3\n"),
+            "feature range",
+        ),
+        (
+            format!("vehicle-vision sign classifier v2 {dims} 0 2\n1 2\n0 0\n"),
+            "truncated",
+        ),
+        (
+            format!(
+                "vehicle-vision sign classifier v2 {dims} 0 2\n1 2\n0 0\n1 1\n0 0 0\n0 0 0\nrest\n"
+            ),
+            "not a v2",
+        ),
+    ] {
+        std::fs::write(tmp.join(CLASSIFIER_FILE), text).unwrap();
+        let e = SignDatabase::load(&tmp).unwrap_err().to_string();
+        assert!(e.contains(why), "{e}");
+    }
     std::fs::remove_dir_all(&tmp).unwrap();
 }

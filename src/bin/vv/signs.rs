@@ -165,6 +165,12 @@ pub struct DbArgs {
     /// Its L2 penalty.
     #[arg(long, default_value_t = vehicle_vision::pipelines::signs::linear::TRAIN_LAMBDA)]
     lambda: f64,
+    /// Warped variants of each labelled crop among its training samples.
+    #[arg(long, default_value_t = 9)]
+    warps: usize,
+    /// Train one stage only (no pictogram classifier).
+    #[arg(long)]
+    one_stage: bool,
     #[command(flatten)]
     backend: BackendArg,
 }
@@ -180,6 +186,8 @@ impl DbArgs {
             negatives,
             epochs,
             lambda,
+            warps,
+            one_stage,
             backend,
         } = self;
 
@@ -209,7 +217,13 @@ impl DbArgs {
         println!("{n} entries written to {}", out.display());
         if negatives > 0 {
             let t = Instant::now();
-            let c = train_classifier_with(&out, 1, epochs, lambda)?;
+            let training = Training {
+                epochs,
+                lambda,
+                warps,
+                two_stage: !one_stage,
+            };
+            let c = train_classifier_with(&out, 1, &training)?;
             let p = out.join(CLASSIFIER_FILE);
             vehicle_vision::write_atomic(&p, c.to_text().as_bytes())?;
             println!(
@@ -229,9 +243,12 @@ pub struct SignTuneArgs {
     /// Least correlation of a detection (0..1).
     #[arg(long)]
     pub threshold: Option<f64>,
-    /// Least correlation of a classification (0..1).
+    /// Least correlation of a classification by the paper's correlation classifier (0..1).
     #[arg(long)]
     pub class_threshold: Option<f64>,
+    /// Least probability that a proposal is a sign, by the learned classifier (0..1).
+    #[arg(long)]
+    pub sign_probability: Option<f64>,
     /// The gate's least red level on the half-resolution map.
     #[arg(long)]
     pub gate: Option<u8>,
@@ -264,6 +281,9 @@ impl SignTuneArgs {
         }
         if let Some(v) = self.class_threshold {
             p.class_threshold = v;
+        }
+        if let Some(v) = self.sign_probability {
+            p.sign_probability = v;
         }
         if let Some(v) = self.gate {
             p.gate = v;

@@ -97,20 +97,32 @@ impl EvalArgs {
             let found = det.detect(&ctx, &frame, db.as_ref())?;
             t_det += t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let bfound = base.detect(&ctx, &frame, db.as_ref(), det.params().class_threshold)?;
+            let bfound = base.detect(&ctx, &frame, db.as_ref(), det.params())?;
             t_base += t.elapsed().as_secs_f64();
             let m = sum.add(0, file, signs, &found);
             let bm = sum.add(1, file, signs, &bfound);
             if failures {
                 for (name, dets, mm) in [("detector", &found, &m), ("baseline", &bfound, &bm)] {
                     for (g, f) in signs.iter().zip(&mm.found) {
-                        if is_red(g.class_id) && f.is_none() {
-                            fails.push_str(&format!(
+                        if !is_red(g.class_id) {
+                            continue;
+                        }
+                        match f.and_then(|d| dets[d].class.as_ref()) {
+                            None if f.is_none() => fails.push_str(&format!(
                                 "{file} {name}: missed class {} {:?} ({} px)\n",
                                 g.class_id,
                                 g.bbox,
                                 g.size()
-                            ));
+                            )),
+                            Some(c) if c.class_id != g.class_id => fails.push_str(&format!(
+                                "{file} {name}: class {} {:?} ({} px) taken for {} ({:.2})\n",
+                                g.class_id,
+                                g.bbox,
+                                g.size(),
+                                c.class_id,
+                                c.confidence
+                            )),
+                            _ => {}
                         }
                     }
                     for (d, &f) in dets.iter().zip(&mm.false_detection) {

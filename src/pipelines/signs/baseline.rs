@@ -178,18 +178,19 @@ impl Baseline {
         Ok(out)
     }
 
-    /// Candidates, classified with `db` when given (unaccepted ones dropped).
+    /// Candidates, classified with `db` when given (unaccepted ones dropped), with the
+    /// classifiers' thresholds of `params`.
     pub fn detect(
         &self,
         ctx: &Context,
         frame: &Image<[u8; 3]>,
         db: Option<&SignDatabase>,
-        class_threshold: f64,
+        params: &super::SignParams,
     ) -> Result<Vec<Detection>> {
         let mut found = self.candidates(frame)?;
         if let Some(db) = db {
             let gray = crate::cpu::color::to_gray(frame)?;
-            super::classify_detections(ctx, frame, &gray, db, class_threshold, &mut found)?;
+            super::classify_detections(ctx, frame, &gray, db, params, &mut found)?;
             found.retain(|d| d.class.is_some());
         }
         Ok(found)

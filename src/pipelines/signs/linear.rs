@@ -1,21 +1,35 @@
 //! The learned verifier and classifier of sign candidates: a HOG and colour descriptor of
-//! the candidate's patch and a linear softmax over the sign classes plus
-//! [`BACKGROUND`] (not a sign), trained on the database folder.
+//! the candidate's patch, a linear softmax over the sign classes plus [`BACKGROUND`] (not
+//! a sign) that decides whether a proposal is a sign, and a second linear softmax over the
+//! sign classes alone, on the pictogram inside the border, that names its class; both
+//! trained on the database folder.
 //!
 //! Why a stage the paper does not have: on GTSDB's design half the paper's correlation
 //! classifier (a 32x32 grey patch against every database entry) could not tell signs from
 //! the red clutter the shape models also match (about 10 false detections a frame were
 //! left at any threshold that kept the signs), and its top-1 fell to about 45% on the report
 //! half because a detection box a few pixels off moves every pixel of the patch. Histograms
-//! of gradient orientation over 8x8-pixel cells tolerate such shifts, and negatives mined
-//! from the design half teach what is not a sign. The figures are in the note.
+//! of gradient orientation over cells tolerate such shifts, and negatives mined from the
+//! design half teach what is not a sign. The figures are in the note.
 //!
-//! The descriptor of a box: the box enlarged by 1/8 of its side each way (clamped to the
-//! image), reduced by area averaging to [`SIDE`]² in grey and in two chromaticities; then
-//! - HOG: central-difference gradients, 9 unsigned orientation bins (linear between bins),
-//!   4x4 cells of 8x8 px, 2x2-cell blocks (9 of them) normalised L2-Hys (clip 0.2): 324;
-//! - colour: the mean of `R / (R + G + B)` and `B / (R + G + B)` in each cell, less their
-//!   patch means (so a white balance of the whole scene does not matter): 32.
+//! Why the pictogram has its own patch and stage: the classes that were confused are those
+//! that differ only inside the border (speed limits 80 / 100 / 120, the warning triangles'
+//! symbols). On the whole box's patch the pictogram of a 30 px sign spans a few HOG cells;
+//! a second patch cut [`INNER_MARGIN`] inside the box resolves it. On GTSDB's report half
+//! the inner patch raised top-1 of the found signs from 67.1% to 80.9%, and naming the class
+//! by a stage trained on the signs alone, on that patch alone, to 91.2%.
+//!
+//! The descriptor of a box ([`DIMS`] values), in this order:
+//! - the box enlarged by 1/8 of its side each way (clamped to the image), resampled to
+//!   [`SIDE`]² (area averaging when reducing, linear interpolation when enlarging) in grey
+//!   and two chromaticities; its HOG: central-difference gradients, 9 unsigned orientation
+//!   bins (linear between bins), cells of [`CELL`]² px, 2x2-cell blocks normalised L2-Hys
+//!   (clip 0.2): [`HOG_DIMS`] values;
+//! - colour: the mean of `R / (R + G + B)` and `B / (R + G + B)` in each 8x8 cell of that
+//!   patch, less their patch means (so a white balance of the whole scene does not
+//!   matter): 32 values;
+//! - the [`PICTOGRAM`]: the HOG of the box shrunk by [`INNER_MARGIN`] of its side each way,
+//!   resampled the same way.
 //!
 //! Host code in `f64`, the same on every backend. Training is deterministic (a fixed seed
 //! and order): plain SGD on the cross-entropy with an L2 penalty, features standardised.
@@ -31,7 +45,11 @@ pub const BACKGROUND: u32 = 255;
 /// The side of a HOG cell, px.
 pub const CELL: usize = 4;
 /// The descriptor's length: the HOG values (2x2-cell blocks of 9 bins) and 32 colour values.
-pub const DIMS: usize = (SIDE / CELL - 1) * (SIDE / CELL - 1) * 36 + 32;
+pub const DIMS: usize = 2 * HOG_DIMS + 32;
+/// The length of one patch's HOG: 2x2-cell blocks of 9 bins.
+pub const HOG_DIMS: usize = (SIDE / CELL - 1) * (SIDE / CELL - 1) * 36;
+/// The pictogram part of the descriptor: the HOG of the inner patch (the last values).
+pub const PICTOGRAM: std::ops::Range<usize> = HOG_DIMS + 32..DIMS;
 
 /// The descriptor of the box `(x0, y0, x1, y1)` (exclusive ends) of `rgb` (see the module
 /// docs).
@@ -45,39 +63,25 @@ pub fn descriptor(rgb: &Image<[u8; 3]>, bbox: (u32, u32, u32, u32)) -> Result<Ve
         ));
     }
     let (mx, my) = ((x1 - x0).div_ceil(8), (y1 - y0).div_ceil(8));
-    let (x0, y0) = (x0.saturating_sub(mx), y0.saturating_sub(my));
-    let (x1, y1) = ((x1 + mx).min(w), (y1 + my).min(h));
-    let (bw, bh) = ((x1 - x0) as usize, (y1 - y0) as usize);
-    // Area reduction of grey and chromaticities to SIDE x SIDE (each output pixel the mean
-    // of the source pixels whose centre falls in it; at least one).
-    let mut grey = vec![0f64; SIDE * SIDE];
-    let mut cr = vec![0f64; SIDE * SIDE];
-    let mut cb = vec![0f64; SIDE * SIDE];
-    let span = |u: usize, n: usize| {
-        let a = u * n / SIDE;
-        let b = ((u + 1) * n / SIDE).max(a + 1).min(n);
-        (a.min(n - 1), b)
-    };
-    for v in 0..SIDE {
-        let (ya, yb) = span(v, bh);
-        for u in 0..SIDE {
-            let (xa, xb) = span(u, bw);
-            let (mut g, mut r, mut b, mut n) = (0.0, 0.0, 0.0, 0.0);
-            for y in ya..yb {
-                let row = rgb.row(y0 + y as u32);
-                for p in &row[x0 as usize + xa..x0 as usize + xb] {
-                    let s = (p[0] as f64 + p[1] as f64 + p[2] as f64).max(1.0);
-                    g += crate::cpu::color::gray_of(*p) as f64;
-                    r += p[0] as f64 / s;
-                    b += p[2] as f64 / s;
-                    n += 1.0;
-                }
-            }
-            grey[v * SIDE + u] = g / n;
-            cr[v * SIDE + u] = r / n;
-            cb[v * SIDE + u] = b / n;
-        }
-    }
+    let outer = (
+        x0.saturating_sub(mx),
+        y0.saturating_sub(my),
+        (x1 + mx).min(w),
+        (y1 + my).min(h),
+    );
+    let (grey, cr, cb) = reduce(rgb, outer);
+    let (bw, bh) = (x1.min(w) - x0, y1.min(h) - y0);
+    let (ix, iy) = (
+        (bw as f64 * INNER_MARGIN) as u32,
+        (bh as f64 * INNER_MARGIN) as u32,
+    );
+    let inner = (
+        x0 + ix,
+        y0 + iy,
+        (x1.min(w) - ix).max(x0 + ix + 1),
+        (y1.min(h) - iy).max(y0 + iy + 1),
+    );
+    let (inner_grey, _, _) = reduce(rgb, inner);
     let mut out = Vec::with_capacity(DIMS);
     hog(&grey, &mut out);
     let cells = SIDE / 8;
@@ -95,7 +99,82 @@ pub fn descriptor(rgb: &Image<[u8; 3]>, bbox: (u32, u32, u32, u32)) -> Result<Ve
             }
         }
     }
+    hog(&inner_grey, &mut out);
     Ok(out)
+}
+
+/// The share of a box's side cut from each side for the inner (pictogram) patch. Chosen on
+/// a two-fold split of the design half (`signs_fit --classify`, two stages, no warps):
+/// 0.12, 0.2, 0.25, 0.3 gave 65.0, 68.6, 59.7, 56.8% top-1 of the proposals on signs.
+pub const INNER_MARGIN: f64 = 0.2;
+
+type Planes = (Vec<f64>, Vec<f64>, Vec<f64>);
+
+/// The source pixels and weights of each of the [`SIDE`] output pixels along an axis of
+/// `n` source pixels: when reducing (`n >= SIDE`), the mean of the pixels whose centre falls
+/// in the output pixel (at least one); when enlarging, linear interpolation at the output
+/// pixel's centre (so a small sign is not made of blocks whose edges HOG would see).
+fn axis_weights(n: usize) -> Vec<Vec<(usize, f64)>> {
+    (0..SIDE)
+        .map(|u| {
+            if n >= SIDE {
+                let a = u * n / SIDE;
+                let b = ((u + 1) * n / SIDE).max(a + 1).min(n);
+                let a = a.min(n - 1);
+                let k = 1.0 / (b - a) as f64;
+                (a..b).map(|i| (i, k)).collect()
+            } else {
+                let x =
+                    ((u as f64 + 0.5) * n as f64 / SIDE as f64 - 0.5).clamp(0.0, (n - 1) as f64);
+                let i = x.floor() as usize;
+                let f = x - i as f64;
+                if i + 1 < n && f > 0.0 {
+                    vec![(i, 1.0 - f), (i + 1, f)]
+                } else {
+                    vec![(i, 1.0)]
+                }
+            }
+        })
+        .collect()
+}
+
+/// The box `b` (exclusive ends, inside the image) of `rgb` resampled to [`SIDE`]² (see
+/// [`axis_weights`]) in grey and the two chromaticities `R / (R + G + B)`, `B / (R + G + B)`.
+fn reduce(rgb: &Image<[u8; 3]>, b: (u32, u32, u32, u32)) -> Planes {
+    let (bw, bh) = ((b.2 - b.0) as usize, (b.3 - b.1) as usize);
+    // The three planes of the box, then a separable resampling of each.
+    let mut planes = [
+        vec![0f64; bw * bh],
+        vec![0f64; bw * bh],
+        vec![0f64; bw * bh],
+    ];
+    for y in 0..bh {
+        let row = &rgb.row(b.1 + y as u32)[b.0 as usize..b.2 as usize];
+        for (x, p) in row.iter().enumerate() {
+            let s = (p[0] as f64 + p[1] as f64 + p[2] as f64).max(1.0);
+            planes[0][y * bw + x] = crate::cpu::color::gray_of(*p) as f64;
+            planes[1][y * bw + x] = p[0] as f64 / s;
+            planes[2][y * bw + x] = p[2] as f64 / s;
+        }
+    }
+    let (wx, wy) = (axis_weights(bw), axis_weights(bh));
+    let resample = |src: &[f64]| {
+        let mut rows = vec![0f64; bh * SIDE];
+        for y in 0..bh {
+            for (u, ws) in wx.iter().enumerate() {
+                rows[y * SIDE + u] = ws.iter().map(|&(i, k)| k * src[y * bw + i]).sum();
+            }
+        }
+        let mut out = vec![0f64; SIDE * SIDE];
+        for (v, ws) in wy.iter().enumerate() {
+            for u in 0..SIDE {
+                out[v * SIDE + u] = ws.iter().map(|&(i, k)| k * rows[i * SIDE + u]).sum();
+            }
+        }
+        out
+    };
+    let [g, r, bl] = &planes;
+    (resample(g), resample(r), resample(bl))
 }
 
 fn hog(img: &[f64], out: &mut Vec<f64>) {
@@ -143,17 +222,22 @@ fn hog(img: &[f64], out: &mut Vec<f64>) {
     }
 }
 
-/// A linear softmax classifier over standardised descriptors.
+/// A linear softmax classifier over standardised descriptor values.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LinearClassifier {
     /// The class ids, in the order of the weight rows.
     pub classes: Vec<u32>,
-    /// The training mean of each feature.
+    /// The descriptor values it reads: `0..DIMS` (all) or [`PICTOGRAM`].
+    pub features: std::ops::Range<usize>,
+    /// The training mean of each feature read.
     pub mean: Vec<f64>,
-    /// 1 / the training standard deviation of each feature (1 where it is 0).
+    /// 1 / the training standard deviation of each feature read (1 where it is 0).
     pub scale: Vec<f64>,
-    /// One row a class: [`DIMS`] weights, then the bias.
+    /// One row a class: a weight a feature read, then the bias.
     pub weights: Vec<Vec<f64>>,
+    /// The second stage: a classifier of the sign classes alone on the [`PICTOGRAM`], which
+    /// names the class of what this one calls a sign (see [`LinearClassifier::sign_class`]).
+    pub pictogram: Option<Box<LinearClassifier>>,
 }
 
 /// `Σ a_i b_i` with eight running sums (lane `i % 8`), added in a fixed order at the end:
@@ -176,8 +260,8 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 impl LinearClassifier {
-    /// Trains on `(class id, descriptor)` samples (at least two classes): `epochs` passes of
-    /// SGD in an order shuffled by `seed`.
+    /// Trains on `(class id, descriptor)` samples (at least two classes) over all the
+    /// descriptor's values: `epochs` passes of SGD in an order shuffled by `seed`.
     pub fn train(samples: &[(u32, Vec<f64>)], epochs: usize, seed: u64) -> Result<Self> {
         Self::train_with(samples, epochs, seed, TRAIN_LAMBDA)
     }
@@ -185,6 +269,37 @@ impl LinearClassifier {
     /// [`LinearClassifier::train`] with the L2 penalty `lambda`.
     pub fn train_with(
         samples: &[(u32, Vec<f64>)],
+        epochs: usize,
+        seed: u64,
+        lambda: f64,
+    ) -> Result<Self> {
+        Self::train_on(samples, 0..DIMS, epochs, seed, lambda)
+    }
+
+    /// The two-stage classifier: [`LinearClassifier::train_with`] on all samples, then its
+    /// [`LinearClassifier::pictogram`] stage trained on the [`PICTOGRAM`] values of the sign
+    /// samples alone (those not of class [`BACKGROUND`]; at least two sign classes).
+    pub fn train_two_stage(
+        samples: &[(u32, Vec<f64>)],
+        epochs: usize,
+        seed: u64,
+        lambda: f64,
+    ) -> Result<Self> {
+        let mut c = Self::train_with(samples, epochs, seed, lambda)?;
+        let signs: Vec<(u32, Vec<f64>)> = samples
+            .iter()
+            .filter(|s| s.0 != BACKGROUND)
+            .cloned()
+            .collect();
+        c.pictogram = Some(Box::new(Self::train_on(
+            &signs, PICTOGRAM, epochs, seed, lambda,
+        )?));
+        Ok(c)
+    }
+
+    fn train_on(
+        samples: &[(u32, Vec<f64>)],
+        features: std::ops::Range<usize>,
         epochs: usize,
         seed: u64,
         lambda: f64,
@@ -201,16 +316,20 @@ impl LinearClassifier {
                 format!("descriptors must have {DIMS} values"),
             ));
         }
+        if !lambda.is_finite() || lambda < 0.0 {
+            return Err(Error::invalid("lambda", format!("{lambda} is not >= 0")));
+        }
+        let d = features.len();
         let n = samples.len() as f64;
-        let mut mean = vec![0f64; DIMS];
+        let mut mean = vec![0f64; d];
         for s in samples {
-            for (m, v) in mean.iter_mut().zip(&s.1) {
+            for (m, v) in mean.iter_mut().zip(&s.1[features.clone()]) {
                 *m += v / n;
             }
         }
-        let mut var = vec![0f64; DIMS];
+        let mut var = vec![0f64; d];
         for s in samples {
-            for ((q, v), m) in var.iter_mut().zip(&s.1).zip(&mean) {
+            for ((q, v), m) in var.iter_mut().zip(&s.1[features.clone()]).zip(&mean) {
                 *q += (v - m) * (v - m) / n;
             }
         }
@@ -222,21 +341,23 @@ impl LinearClassifier {
             .iter()
             .map(|s| {
                 let k = classes.binary_search(&s.0).unwrap();
-                let x =
-                    s.1.iter()
-                        .zip(&mean)
-                        .zip(&scale)
-                        .map(|((v, m), c)| (v - m) * c)
-                        .collect();
+                let x = s.1[features.clone()]
+                    .iter()
+                    .zip(&mean)
+                    .zip(&scale)
+                    .map(|((v, m), c)| (v - m) * c)
+                    .collect();
                 (k, x)
             })
             .collect();
-        let weights = vec![vec![0f64; DIMS + 1]; classes.len()];
+        let weights = vec![vec![0f64; d + 1]; classes.len()];
         let mut c = LinearClassifier {
             classes,
+            features,
             mean,
             scale,
             weights,
+            pictogram: None,
         };
         let mut order: Vec<usize> = (0..xs.len()).collect();
         let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
@@ -250,10 +371,10 @@ impl LinearClassifier {
                 let p = c.probabilities_std(x);
                 for (j, row) in c.weights.iter_mut().enumerate() {
                     let g = p[j] - (j == *k) as u8 as f64;
-                    for (wv, xv) in row[..DIMS].iter_mut().zip(x) {
+                    for (wv, xv) in row[..d].iter_mut().zip(x) {
                         *wv -= lr * (g * xv + lambda * *wv);
                     }
-                    row[DIMS] -= lr * g;
+                    row[d] -= lr * g;
                 }
             }
         }
@@ -261,10 +382,11 @@ impl LinearClassifier {
     }
 
     fn probabilities_std(&self, x: &[f64]) -> Vec<f64> {
+        let d = x.len();
         let z: Vec<f64> = self
             .weights
             .iter()
-            .map(|row| row[DIMS] + dot(&row[..DIMS], x))
+            .map(|row| row[d] + dot(&row[..d], x))
             .collect();
         let m = z.iter().copied().fold(f64::MIN, f64::max);
         let e: Vec<f64> = z.iter().map(|v| (v - m).exp()).collect();
@@ -272,9 +394,10 @@ impl LinearClassifier {
         e.into_iter().map(|v| v / s).collect()
     }
 
-    /// The class probabilities of a descriptor, in the order of [`LinearClassifier::classes`].
+    /// The class probabilities of a descriptor (all [`DIMS`] values; this stage reads its
+    /// [`LinearClassifier::features`]), in the order of [`LinearClassifier::classes`].
     pub fn probabilities(&self, f: &[f64]) -> Vec<f64> {
-        let x: Vec<f64> = f
+        let x: Vec<f64> = f[self.features.clone()]
             .iter()
             .zip(&self.mean)
             .zip(&self.scale)
@@ -283,7 +406,7 @@ impl LinearClassifier {
         self.probabilities_std(&x)
     }
 
-    /// The most probable class and its probability (ties: the smaller id).
+    /// The most probable class and its probability (ties: the smaller id), of this stage.
     pub fn predict(&self, f: &[f64]) -> (u32, f64) {
         let p = self.probabilities(f);
         let mut best = 0;
@@ -295,9 +418,10 @@ impl LinearClassifier {
         (self.classes[best], p[best])
     }
 
-    /// The most probable sign class (not [`BACKGROUND`]; ties: the smaller id) and the
-    /// probability that the descriptor is a sign at all (`1 - P(BACKGROUND)`); `None` when
-    /// the classifier knows no sign class.
+    /// The probability that the descriptor is a sign at all (`1 - P(BACKGROUND)`) and its
+    /// most probable sign class (not [`BACKGROUND`]; ties: the smaller id): the
+    /// [`LinearClassifier::pictogram`] stage's class when there is one, else this stage's.
+    /// `None` when the classifier knows no sign class.
     pub fn sign_class(&self, f: &[f64]) -> Option<(u32, f64)> {
         let p = self.probabilities(f);
         let mut best: Option<usize> = None;
@@ -309,12 +433,17 @@ impl LinearClassifier {
                 best = Some(i);
             }
         }
-        best.map(|b| (self.classes[b], 1.0 - background))
+        let class = match &self.pictogram {
+            Some(s) => s.predict(f).0,
+            None => self.classes[best?],
+        };
+        Some((class, 1.0 - background))
     }
 
-    /// The classifier as text: a header line, the classes, the means, the scales, then one
-    /// line of weights a class (Rust's shortest round-trip floats: reading it back gives the
-    /// same classifier bit for bit).
+    /// The classifier as text: a header line (the format, [`DIMS`] and the features read),
+    /// the classes, the means, the scales, one line of weights a class, then the
+    /// pictogram stage the same way (Rust's shortest round-trip floats: reading it back
+    /// gives the same classifier bit for bit).
     pub fn to_text(&self) -> String {
         let line = |v: &[f64]| {
             v.iter()
@@ -322,7 +451,10 @@ impl LinearClassifier {
                 .collect::<Vec<_>>()
                 .join(" ")
         };
-        let mut s = format!("vehicle-vision sign classifier v1 {DIMS}\n");
+        let mut s = format!(
+            "vehicle-vision sign classifier v2 {DIMS} {} {}\n",
+            self.features.start, self.features.end
+        );
         s.push_str(
             &self
                 .classes
@@ -340,16 +472,46 @@ impl LinearClassifier {
             s.push_str(&line(row));
             s.push('\n');
         }
+        if let Some(p) = &self.pictogram {
+            s.push_str(&p.to_text());
+        }
         s
     }
 
     /// Reads [`LinearClassifier::to_text`]'s format.
     pub fn from_text(text: &str) -> Result<Self> {
-        let bad = |why: &str| Error::Io(format!("sign classifier: {why}"));
         let mut lines = text.lines();
-        if lines.next() != Some(&format!("vehicle-vision sign classifier v1 {DIMS}")) {
-            return Err(bad("not a v1 classifier of this descriptor"));
+        let c = Self::read(&mut lines)?;
+        let mut c = c.ok_or_else(|| Error::Io("sign classifier: empty".into()))?;
+        if let Some(p) = Self::read(&mut lines)? {
+            c.pictogram = Some(Box::new(p));
         }
+        if lines.any(|l| !l.trim().is_empty()) {
+            return Err(Error::Io(
+                "sign classifier: lines after the last stage".into(),
+            ));
+        }
+        Ok(c)
+    }
+
+    /// One stage of the text format, or `None` at the end of the text.
+    fn read<'a>(lines: &mut impl Iterator<Item = &'a str>) -> Result<Option<Self>> {
+        let bad = |why: &str| Error::Io(format!("sign classifier: {why}"));
+        let Some(head) = lines.next() else {
+            return Ok(None);
+        };
+        let prefix = format!("vehicle-vision sign classifier v2 {DIMS} ");
+        let range: Vec<usize> = head
+            .strip_prefix(&prefix)
+            .ok_or_else(|| bad("not a v2 classifier of this descriptor"))?
+            .split_whitespace()
+            .map(|x| x.parse::<usize>().map_err(|_| bad("not a feature range")))
+            .collect::<Result<_>>()?;
+        let features = match range[..] {
+            [a, b] if a < b && b <= DIMS => a..b,
+            _ => return Err(bad("not a feature range")),
+        };
+        let d = features.len();
         let nums = |l: Option<&str>, n: usize| -> Result<Vec<f64>> {
             let v: Vec<f64> = l
                 .ok_or_else(|| bad("truncated"))?
@@ -367,17 +529,19 @@ impl LinearClassifier {
             .split_whitespace()
             .map(|x| x.parse::<u32>().map_err(|_| bad("not a class id")))
             .collect::<Result<_>>()?;
-        let mean = nums(lines.next(), DIMS)?;
-        let scale = nums(lines.next(), DIMS)?;
+        let mean = nums(lines.next(), d)?;
+        let scale = nums(lines.next(), d)?;
         let weights = (0..classes.len())
-            .map(|_| nums(lines.next(), DIMS + 1))
+            .map(|_| nums(lines.next(), d + 1))
             .collect::<Result<Vec<_>>>()?;
-        Ok(LinearClassifier {
+        Ok(Some(LinearClassifier {
             classes,
+            features,
             mean,
             scale,
             weights,
-        })
+            pictogram: None,
+        }))
     }
 }
 
@@ -410,4 +574,99 @@ pub fn jitter(b: (u32, u32, u32, u32), j: (f64, f64, f64), w: u32, h: u32) -> (u
     let c = |v: f64, n: u32| v.round().clamp(0.0, n as f64) as u32;
     let (x0, y0) = (c(cx - hw, w - 1), c(cy - hh, h - 1));
     (x0, y0, c(cx + hw, w).max(x0 + 1), c(cy + hh, h).max(y0 + 1))
+}
+
+/// A photometric and geometric variant of a labelled crop: the crop warped by a rotation of
+/// up to ±`10°`, a shear of up to ±0.12 and scales of 0.9–1.1 per axis about the box's
+/// centre (bilinear, the border replicated), then a gamma of 0.6–1.6 and a contrast of
+/// 0.55–1.0 about the mean. Returns the image and the box; `rng` fixes the variant. An
+/// error when `roi` is not a box inside the image.
+pub fn warped(
+    image: &Image<[u8; 3]>,
+    roi: (u32, u32, u32, u32),
+    rng: &mut rand_pcg::Pcg64,
+) -> Result<(Image<[u8; 3]>, (u32, u32, u32, u32))> {
+    use rand::Rng;
+    let (w, h) = image.dimensions();
+    if roi.2 <= roi.0 || roi.3 <= roi.1 || roi.2 > w || roi.3 > h {
+        return Err(Error::invalid(
+            "roi",
+            format!("{roi:?} is not a box of the {w}x{h} image"),
+        ));
+    }
+    let a = rng.random_range(-10.0f64..10.0).to_radians();
+    let sh = rng.random_range(-0.12..0.12);
+    let (sx, sy) = (rng.random_range(0.9..1.1), rng.random_range(0.9..1.1));
+    let gamma = rng.random_range(0.6f64..1.6);
+    let contrast = rng.random_range(0.55..1.0);
+    // Forward map M = R · Sh · S about the centre; the inverse samples the source.
+    let (c, s) = (a.cos(), a.sin());
+    let m = [[c * sx, (c * sh - s) * sy], [s * sx, (s * sh + c) * sy]];
+    let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+    let inv = [
+        [m[1][1] / det, -m[0][1] / det],
+        [-m[1][0] / det, m[0][0] / det],
+    ];
+    let (cx, cy) = ((roi.0 + roi.2) as f64 / 2.0, (roi.1 + roi.3) as f64 / 2.0);
+    let lut: Vec<f64> = (0..256)
+        .map(|v| 255.0 * (v as f64 / 255.0).powf(gamma))
+        .collect();
+    let at = |x: i64, y: i64| {
+        image
+            .get(
+                x.clamp(0, w as i64 - 1) as u32,
+                y.clamp(0, h as i64 - 1) as u32,
+            )
+            .unwrap()
+    };
+    let mut mean = 0.0;
+    let mut px = Vec::with_capacity((w * h) as usize);
+    for y in 0..h {
+        for x in 0..w {
+            let (dx, dy) = (x as f64 + 0.5 - cx, y as f64 + 0.5 - cy);
+            let u = inv[0][0] * dx + inv[0][1] * dy + cx - 0.5;
+            let v = inv[1][0] * dx + inv[1][1] * dy + cy - 0.5;
+            let (x0, y0) = (u.floor(), v.floor());
+            let (fx, fy) = (u - x0, v - y0);
+            let (x0, y0) = (x0 as i64, y0 as i64);
+            let mut p = [0f64; 3];
+            for (ox, oy, k) in [
+                (0, 0, (1.0 - fx) * (1.0 - fy)),
+                (1, 0, fx * (1.0 - fy)),
+                (0, 1, (1.0 - fx) * fy),
+                (1, 1, fx * fy),
+            ] {
+                let q = at(x0 + ox, y0 + oy);
+                for ch in 0..3 {
+                    p[ch] += k * lut[q[ch] as usize];
+                }
+            }
+            mean += (p[0] + p[1] + p[2]) / 3.0;
+            px.push(p);
+        }
+    }
+    mean /= px.len().max(1) as f64;
+    let px: Vec<[u8; 3]> = px
+        .into_iter()
+        .map(|p| p.map(|v| (mean + contrast * (v - mean)).round().clamp(0.0, 255.0) as u8))
+        .collect();
+    // The box: the warped corners' extent, clamped.
+    let (hw, hh) = ((roi.2 - roi.0) as f64 / 2.0, (roi.3 - roi.1) as f64 / 2.0);
+    let (mut ex, mut ey) = (0f64, 0f64);
+    for (qx, qy) in [(hw, hh), (hw, -hh)] {
+        ex = ex.max((m[0][0] * qx + m[0][1] * qy).abs());
+        ey = ey.max((m[1][0] * qx + m[1][1] * qy).abs());
+    }
+    // A round sign's box grows less under rotation than its corners say: take the mean of
+    // the corners' extent and the scaled box.
+    let (ex, ey) = ((ex + hw * sx) / 2.0, (ey + hh * sy) / 2.0);
+    let cl = |v: f64, n: u32| v.round().clamp(0.0, n as f64) as u32;
+    let (bx0, by0) = (cl(cx - ex, w - 1), cl(cy - ey, h - 1));
+    let b = (
+        bx0,
+        by0,
+        cl(cx + ex, w).max(bx0 + 1),
+        cl(cy + ey, h).max(by0 + 1),
+    );
+    Ok((Image::from_vec(w, h, px)?, b))
 }

@@ -44,7 +44,7 @@
 //! 5. **Verification and classification.** With a learned classifier in the database
 //!    ([`linear`]: HOG and colour, softmax over the classes and "not a sign", trained by
 //!    `vv signs db` on the design half with mined non-signs), a proposal is kept when the
-//!    probability that it is a sign reaches [`SignParams::class_threshold`] and its class has
+//!    probability that it is a sign reaches [`SignParams::sign_probability`] and its class has
 //!    the shape of its model ([`class_shape`]). Without one, the paper's classifier: the grey
 //!    patch reduced by area averaging to [`PATCH`]² and correlated with every database
 //!    entry ([`ENTRY`]², ± [`SHIFT`] px) in one submission.
@@ -107,8 +107,14 @@ pub struct SignParams {
     pub sigma: f64,
     /// Least normalised correlation of a detection, in (0, 1].
     pub detect_threshold: f64,
-    /// Least correlation of a classification, in (0, 1]; below it the sign is rejected.
+    /// Least correlation of a classification by the paper's correlation classifier, in
+    /// (0, 1]; below it the sign is rejected.
     pub class_threshold: f64,
+    /// Least probability that a proposal is a sign (`1 - P(not a sign)`) by the learned
+    /// classifier, in (0, 1]; below it the proposal is rejected. The default, 0.85, is the
+    /// lowest of 0.5, 0.6, …, 0.8, 0.85, 0.9 with at most 0.1 false detections a frame on
+    /// the design half of GTSDB (0.6: 0.21, 0.7: 0.16, 0.8: 0.12, 0.85: 0.07).
+    pub sign_probability: f64,
     /// The red enhancement.
     pub red: RedParams,
     /// Correlate circles with the achromatic mask too (end-of-prohibition signs).
@@ -151,6 +157,7 @@ impl Default for SignParams {
             sigma: 0.035,
             detect_threshold: 0.3,
             class_threshold: 0.6,
+            sign_probability: 0.85,
             red: RedParams {
                 hue_window: 18,
                 sat_min: 25,
@@ -186,6 +193,7 @@ impl SignParams {
             ("sigma", self.sigma, 0.0, 0.5),
             ("detect_threshold", self.detect_threshold, 1e-6, 1.0),
             ("class_threshold", self.class_threshold, 1e-6, 1.0),
+            ("sign_probability", self.sign_probability, 1e-6, 1.0),
         ] {
             if !(v.is_finite() && v >= lo && v <= hi) {
                 return Err(Error::invalid(
@@ -1041,7 +1049,7 @@ impl SignDetector {
             return Ok(found);
         };
         let (mut props, g) = self.proposals(ctx, frame)?;
-        classify_detections(ctx, frame, &g, db, p.class_threshold, &mut props)?;
+        classify_detections(ctx, frame, &g, db, p, &mut props)?;
         props.retain(|d| {
             d.class
                 .as_ref()
@@ -1250,16 +1258,17 @@ pub fn suppress_where(
 }
 
 /// Classifies detections in place with [`SignDatabase::classifier`]: `class` is `None`
-/// where the confidence is below `threshold` (the correlation classifier: the best entry's
-/// correlation; the learned one: the probability that it is a sign at all, `1 -
-/// P(BACKGROUND)`, its class the most probable sign class). The correlation classifier runs in one submission on the grey
-/// frame; the learned one on the host on the RGB frame.
+/// where the confidence is below its threshold in `params`. The correlation classifier:
+/// the best entry's correlation against [`SignParams::class_threshold`], in one submission
+/// on the grey frame. The learned one, on the host on the RGB frame: the probability that
+/// it is a sign at all (`1 - P(BACKGROUND)`) against [`SignParams::sign_probability`], its
+/// class from the pictogram stage when the classifier has one (see [`linear`]).
 pub fn classify_detections(
     ctx: &Context,
     frame: &Image<[u8; 3]>,
     gray: &Image<u8>,
     db: &SignDatabase,
-    threshold: f64,
+    params: &SignParams,
     found: &mut [Detection],
 ) -> Result<()> {
     if found.is_empty() {
@@ -1270,7 +1279,7 @@ pub fn classify_detections(
             let f = linear::descriptor(frame, d.bbox())?;
             d.class = lc
                 .sign_class(&f)
-                .filter(|c| c.1 >= threshold)
+                .filter(|c| c.1 >= params.sign_probability)
                 .map(|(class_id, p)| Classification {
                     class_id,
                     confidence: p,
@@ -1288,7 +1297,7 @@ pub fn classify_detections(
             candidate_patch(gray, x0, y0, x1 - x0, y1 - y0)
         })
         .collect::<Result<Vec<_>>>()?;
-    let classes = db.classify(ctx, &patches, threshold)?;
+    let classes = db.classify(ctx, &patches, params.class_threshold)?;
     for (d, c) in found.iter_mut().zip(classes) {
         d.class = c;
     }
