@@ -266,6 +266,7 @@ pub fn time(dir: &std::path::Path, n: usize) -> vehicle_vision::Result<()> {
     let gt = load_gt(&dir.join("gt.txt"))?;
     let frames = frames_of(dir, &gt)?;
     let (mut tc, mut tp, mut td, mut nc, mut nr) = (0.0, 0.0, 0.0, 0, 0);
+    let (mut tcls, mut np) = (0.0, 0);
     for (file, _) in frames.iter().take(n) {
         let frame = Image::<[u8; 3]>::open_rgb(dir.join(file))?;
         let t = Instant::now();
@@ -274,13 +275,25 @@ pub fn time(dir: &std::path::Path, n: usize) -> vehicle_vision::Result<()> {
         nc += c.len();
         nr += r.len();
         let t = Instant::now();
-        det.proposals(&ctx, &frame)?;
+        let (props, _) = det.proposals(&ctx, &frame)?;
         tp += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        for d in &props {
+            let c = db.linear().unwrap().classify_box(&frame, d.bbox(), 0.85)?;
+            std::hint::black_box(c);
+        }
+        tcls += t.elapsed().as_secs_f64();
+        np += props.len();
         let t = Instant::now();
         det.detect(&ctx, &frame, Some(&db))?;
         td += t.elapsed().as_secs_f64();
     }
     let k = 1e3 / n as f64;
+    println!(
+        "{} proposals a frame: learned classifier {:.1} ms",
+        np / n,
+        tcls * k
+    );
     println!("candidates {:.1} ms ({} regions, {} candidates a frame), proposals {:.1} ms, detect {:.1} ms", tc * k, nr / n, nc / n, tp * k, td * k);
     Ok(())
 }

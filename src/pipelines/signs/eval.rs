@@ -643,7 +643,8 @@ pub struct Training {
     pub lambda: f64,
     /// Warped variants of each labelled crop ([`warped`](super::linear::warped)), added to
     /// its [`JITTERS`](super::linear::JITTERS). Measured on GTSDB's report half, two
-    /// stages, the sign probability fitted on the design half each time (the rule of
+    /// stages (both on the whole descriptor, before the first stage was limited to the
+    /// box's values), the sign probability fitted on the design half each time (the rule of
     /// [`SignParams::sign_probability`](super::SignParams::sign_probability)): 0 warps gave
     /// 66.3% of the signs >= 20 px at 0.11 false detections a frame (threshold 0.7), 9 gave
     /// 70.3% at 0.09 (threshold 0.85).

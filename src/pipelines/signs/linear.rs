@@ -19,14 +19,21 @@
 //! the inner patch raised top-1 of the found signs from 67.1% to 80.9%, and naming the class
 //! by a stage trained on the signs alone, on that patch alone, to 91.2%.
 //!
+//! Why the first stage reads only the whole box's values ([`BOX_DIMS`]): most proposals
+//! (about 190 a frame) are clutter it rejects, so the pictogram's patch is resampled and
+//! its HOG computed only for the few it accepts ([`LinearClassifier::classify_box`]). That
+//! took the learned classifier from about 42 to 20 ms a 1360x800 frame on the CPU; on the
+//! report half the signs >= 20 px found went from 70.3% to 68.3% (two signs) at the same
+//! 0.09 false detections a frame, top-1 from 90.1% to 89.9%.
+//!
 //! The descriptor of a box ([`DIMS`] values), in this order:
 //! - the box enlarged by 1/8 of its side each way (clamped to the image), resampled to
-//!   [`SIDE`]² (area averaging when reducing, linear interpolation when enlarging) in grey
-//!   and two chromaticities; its HOG: central-difference gradients, 9 unsigned orientation
+//!   [`SIDE`]² (area averaging when reducing, linear interpolation when enlarging) in R, G
+//!   and B; the HOG of its grey (`0.299 R + 0.587 G + 0.114 B`): central-difference gradients, 9 unsigned orientation
 //!   bins (linear between bins), cells of [`CELL`]² px, 2x2-cell blocks normalised L2-Hys
 //!   (clip 0.2): [`HOG_DIMS`] values;
-//! - colour: the mean of `R / (R + G + B)` and `B / (R + G + B)` in each 8x8 cell of that
-//!   patch, less their patch means (so a white balance of the whole scene does not
+//! - colour: `R / (R + G + B)` and `B / (R + G + B)` of the resampled patch, averaged in
+//!   each 8x8 cell, less their patch means (so a white balance of the whole scene does not
 //!   matter): 32 values;
 //! - the [`PICTOGRAM`]: the HOG of the box shrunk by [`INNER_MARGIN`] of its side each way,
 //!   resampled the same way.
@@ -48,12 +55,21 @@ pub const CELL: usize = 4;
 pub const DIMS: usize = 2 * HOG_DIMS + 32;
 /// The length of one patch's HOG: 2x2-cell blocks of 9 bins.
 pub const HOG_DIMS: usize = (SIDE / CELL - 1) * (SIDE / CELL - 1) * 36;
+/// The values of the [`box_descriptor`]: the whole box's HOG and colour.
+pub const BOX_DIMS: usize = HOG_DIMS + 32;
 /// The pictogram part of the descriptor: the HOG of the inner patch (the last values).
-pub const PICTOGRAM: std::ops::Range<usize> = HOG_DIMS + 32..DIMS;
+pub const PICTOGRAM: std::ops::Range<usize> = BOX_DIMS..DIMS;
 
 /// The descriptor of the box `(x0, y0, x1, y1)` (exclusive ends) of `rgb` (see the module
-/// docs).
+/// docs): [`DIMS`] values.
 pub fn descriptor(rgb: &Image<[u8; 3]>, bbox: (u32, u32, u32, u32)) -> Result<Vec<f64>> {
+    let mut out = box_descriptor(rgb, bbox)?;
+    push_pictogram(rgb, bbox, &mut out);
+    Ok(out)
+}
+
+/// The first [`BOX_DIMS`] values of the [`descriptor`]: the whole box's HOG and colour.
+pub fn box_descriptor(rgb: &Image<[u8; 3]>, bbox: (u32, u32, u32, u32)) -> Result<Vec<f64>> {
     let (w, h) = rgb.dimensions();
     let (x0, y0, x1, y1) = bbox;
     if x1 <= x0 || y1 <= y0 || x0 >= w || y0 >= h {
@@ -69,19 +85,16 @@ pub fn descriptor(rgb: &Image<[u8; 3]>, bbox: (u32, u32, u32, u32)) -> Result<Ve
         (x1 + mx).min(w),
         (y1 + my).min(h),
     );
-    let (grey, cr, cb) = reduce(rgb, outer);
-    let (bw, bh) = (x1.min(w) - x0, y1.min(h) - y0);
-    let (ix, iy) = (
-        (bw as f64 * INNER_MARGIN) as u32,
-        (bh as f64 * INNER_MARGIN) as u32,
-    );
-    let inner = (
-        x0 + ix,
-        y0 + iy,
-        (x1.min(w) - ix).max(x0 + ix + 1),
-        (y1.min(h) - iy).max(y0 + iy + 1),
-    );
-    let (inner_grey, _, _) = reduce(rgb, inner);
+    let [r, g, b] = resample(rgb, outer, |p| p.map(f64::from));
+    let grey: Vec<f64> = (0..SIDE * SIDE)
+        .map(|i| grey_of(r[i], g[i], b[i]))
+        .collect();
+    let chroma = |c: &[f64]| -> Vec<f64> {
+        (0..SIDE * SIDE)
+            .map(|i| c[i] / (r[i] + g[i] + b[i]).max(1.0))
+            .collect()
+    };
+    let (cr, cb) = (chroma(&r), chroma(&b));
     let mut out = Vec::with_capacity(DIMS);
     hog(&grey, &mut out);
     let cells = SIDE / 8;
@@ -99,16 +112,33 @@ pub fn descriptor(rgb: &Image<[u8; 3]>, bbox: (u32, u32, u32, u32)) -> Result<Ve
             }
         }
     }
-    hog(&inner_grey, &mut out);
     Ok(out)
+}
+
+/// Appends the [`PICTOGRAM`] values of a box that [`box_descriptor`] accepted.
+fn push_pictogram(rgb: &Image<[u8; 3]>, bbox: (u32, u32, u32, u32), out: &mut Vec<f64>) {
+    let (w, h) = rgb.dimensions();
+    let (x0, y0, x1, y1) = (bbox.0, bbox.1, bbox.2.min(w), bbox.3.min(h));
+    let (ix, iy) = (
+        ((x1 - x0) as f64 * INNER_MARGIN) as u32,
+        ((y1 - y0) as f64 * INNER_MARGIN) as u32,
+    );
+    let inner = (
+        x0 + ix,
+        y0 + iy,
+        (x1 - ix).max(x0 + ix + 1),
+        (y1 - iy).max(y0 + iy + 1),
+    );
+    let [inner_grey] = resample(rgb, inner, |p| {
+        [grey_of(p[0] as f64, p[1] as f64, p[2] as f64)]
+    });
+    hog(&inner_grey, out);
 }
 
 /// The share of a box's side cut from each side for the inner (pictogram) patch. Chosen on
 /// a two-fold split of the design half (`signs_fit --classify`, two stages, no warps):
 /// 0.12, 0.2, 0.25, 0.3 gave 65.0, 68.6, 59.7, 56.8% top-1 of the proposals on signs.
 pub const INNER_MARGIN: f64 = 0.2;
-
-type Planes = (Vec<f64>, Vec<f64>, Vec<f64>);
 
 /// The source pixels and weights of each of the [`SIDE`] output pixels along an axis of
 /// `n` source pixels: when reducing (`n >= SIDE`), the mean of the pixels whose centre falls
@@ -138,43 +168,50 @@ fn axis_weights(n: usize) -> Vec<Vec<(usize, f64)>> {
         .collect()
 }
 
+/// Grey from linear RGB weights (those of `cvtColor`'s BGR2GRAY), unrounded.
+fn grey_of(r: f64, g: f64, b: f64) -> f64 {
+    0.299 * r + 0.587 * g + 0.114 * b
+}
+
 /// The box `b` (exclusive ends, inside the image) of `rgb` resampled to [`SIDE`]² (see
-/// [`axis_weights`]) in grey and the two chromaticities `R / (R + G + B)`, `B / (R + G + B)`.
-fn reduce(rgb: &Image<[u8; 3]>, b: (u32, u32, u32, u32)) -> Planes {
+/// [`axis_weights`]) in the `K` channels `px` makes of a pixel: a pass along the rows
+/// straight from the image, then one down the columns.
+fn resample<const K: usize>(
+    rgb: &Image<[u8; 3]>,
+    b: (u32, u32, u32, u32),
+    px: impl Fn([u8; 3]) -> [f64; K],
+) -> [Vec<f64>; K] {
     let (bw, bh) = ((b.2 - b.0) as usize, (b.3 - b.1) as usize);
-    // The three planes of the box, then a separable resampling of each.
-    let mut planes = [
-        vec![0f64; bw * bh],
-        vec![0f64; bw * bh],
-        vec![0f64; bw * bh],
-    ];
+    let (wx, wy) = (axis_weights(bw), axis_weights(bh));
+    let mut rows = vec![[0f64; K]; bh * SIDE];
     for y in 0..bh {
         let row = &rgb.row(b.1 + y as u32)[b.0 as usize..b.2 as usize];
-        for (x, p) in row.iter().enumerate() {
-            let s = (p[0] as f64 + p[1] as f64 + p[2] as f64).max(1.0);
-            planes[0][y * bw + x] = crate::cpu::color::gray_of(*p) as f64;
-            planes[1][y * bw + x] = p[0] as f64 / s;
-            planes[2][y * bw + x] = p[2] as f64 / s;
+        for (u, ws) in wx.iter().enumerate() {
+            let mut acc = [0f64; K];
+            for &(i, k) in ws {
+                let v = px(row[i]);
+                for c in 0..K {
+                    acc[c] += k * v[c];
+                }
+            }
+            rows[y * SIDE + u] = acc;
         }
     }
-    let (wx, wy) = (axis_weights(bw), axis_weights(bh));
-    let resample = |src: &[f64]| {
-        let mut rows = vec![0f64; bh * SIDE];
-        for y in 0..bh {
-            for (u, ws) in wx.iter().enumerate() {
-                rows[y * SIDE + u] = ws.iter().map(|&(i, k)| k * src[y * bw + i]).sum();
+    let mut out: [Vec<f64>; K] = std::array::from_fn(|_| vec![0f64; SIDE * SIDE]);
+    for (v, ws) in wy.iter().enumerate() {
+        for u in 0..SIDE {
+            let mut acc = [0f64; K];
+            for &(i, k) in ws {
+                for c in 0..K {
+                    acc[c] += k * rows[i * SIDE + u][c];
+                }
+            }
+            for c in 0..K {
+                out[c][v * SIDE + u] = acc[c];
             }
         }
-        let mut out = vec![0f64; SIDE * SIDE];
-        for (v, ws) in wy.iter().enumerate() {
-            for u in 0..SIDE {
-                out[v * SIDE + u] = ws.iter().map(|&(i, k)| k * rows[i * SIDE + u]).sum();
-            }
-        }
-        out
-    };
-    let [g, r, bl] = &planes;
-    (resample(g), resample(r), resample(bl))
+    }
+    out
 }
 
 fn hog(img: &[f64], out: &mut Vec<f64>) {
@@ -276,16 +313,18 @@ impl LinearClassifier {
         Self::train_on(samples, 0..DIMS, epochs, seed, lambda)
     }
 
-    /// The two-stage classifier: [`LinearClassifier::train_with`] on all samples, then its
-    /// [`LinearClassifier::pictogram`] stage trained on the [`PICTOGRAM`] values of the sign
-    /// samples alone (those not of class [`BACKGROUND`]; at least two sign classes).
+    /// The two-stage classifier: the first stage trained on the [`BOX_DIMS`] values of all
+    /// samples (sign or not, and which sign), then its [`LinearClassifier::pictogram`]
+    /// stage on the [`PICTOGRAM`] values of the sign samples alone (those not of class
+    /// [`BACKGROUND`]; at least two sign classes). The pictogram is then computed only for
+    /// the boxes the first stage accepts ([`LinearClassifier::classify_box`]).
     pub fn train_two_stage(
         samples: &[(u32, Vec<f64>)],
         epochs: usize,
         seed: u64,
         lambda: f64,
     ) -> Result<Self> {
-        let mut c = Self::train_with(samples, epochs, seed, lambda)?;
+        let mut c = Self::train_on(samples, 0..BOX_DIMS, epochs, seed, lambda)?;
         let signs: Vec<(u32, Vec<f64>)> = samples
             .iter()
             .filter(|s| s.0 != BACKGROUND)
@@ -423,6 +462,22 @@ impl LinearClassifier {
     /// [`LinearClassifier::pictogram`] stage's class when there is one, else this stage's.
     /// `None` when the classifier knows no sign class.
     pub fn sign_class(&self, f: &[f64]) -> Option<(u32, f64)> {
+        self.sign_class_above(f, f64::NEG_INFINITY)
+    }
+
+    /// [`LinearClassifier::sign_class`] where the sign probability reaches `least`, else
+    /// `None` (without running the pictogram stage).
+    pub fn sign_class_above(&self, f: &[f64], least: f64) -> Option<(u32, f64)> {
+        let c = self.first_stage_above(f, least)?;
+        match &self.pictogram {
+            Some(s) => Some((s.predict(f).0, c.1)),
+            None => Some(c),
+        }
+    }
+
+    /// This stage's most probable sign class and the sign probability, where that
+    /// reaches `least`.
+    fn first_stage_above(&self, f: &[f64], least: f64) -> Option<(u32, f64)> {
         let p = self.probabilities(f);
         let mut best: Option<usize> = None;
         let mut background = 0.0;
@@ -433,11 +488,34 @@ impl LinearClassifier {
                 best = Some(i);
             }
         }
-        let class = match &self.pictogram {
-            Some(s) => s.predict(f).0,
-            None => self.classes[best?],
+        let best = best?;
+        (1.0 - background >= least).then_some((self.classes[best], 1.0 - background))
+    }
+
+    /// [`LinearClassifier::sign_class_above`] of the box `bbox` of `rgb`, computing the
+    /// [`PICTOGRAM`] values only when the first stage accepts the box (and reads none of
+    /// them).
+    pub fn classify_box(
+        &self,
+        rgb: &Image<[u8; 3]>,
+        bbox: (u32, u32, u32, u32),
+        least: f64,
+    ) -> Result<Option<(u32, f64)>> {
+        let mut f = box_descriptor(rgb, bbox)?;
+        if self.features.end > BOX_DIMS {
+            push_pictogram(rgb, bbox, &mut f);
+            return Ok(self.sign_class_above(&f, least));
+        }
+        let Some(c) = self.first_stage_above(&f, least) else {
+            return Ok(None);
         };
-        Some((class, 1.0 - background))
+        match &self.pictogram {
+            Some(s) => {
+                push_pictogram(rgb, bbox, &mut f);
+                Ok(Some((s.predict(&f).0, c.1)))
+            }
+            None => Ok(Some(c)),
+        }
     }
 
     /// The classifier as text: a header line (the format, [`DIMS`] and the features read),
@@ -576,6 +654,9 @@ pub fn jitter(b: (u32, u32, u32, u32), j: (f64, f64, f64), w: u32, h: u32) -> (u
     (x0, y0, c(cx + hw, w).max(x0 + 1), c(cy + hh, h).max(y0 + 1))
 }
 
+/// A box `(x0, y0, x1, y1)`, exclusive ends, px.
+pub type Rect = (u32, u32, u32, u32);
+
 /// A photometric and geometric variant of a labelled crop: the crop warped by a rotation of
 /// up to ±`10°`, a shear of up to ±0.12 and scales of 0.9–1.1 per axis about the box's
 /// centre (bilinear, the border replicated), then a gamma of 0.6–1.6 and a contrast of
@@ -585,7 +666,7 @@ pub fn warped(
     image: &Image<[u8; 3]>,
     roi: (u32, u32, u32, u32),
     rng: &mut rand_pcg::Pcg64,
-) -> Result<(Image<[u8; 3]>, (u32, u32, u32, u32))> {
+) -> Result<(Image<[u8; 3]>, Rect)> {
     use rand::Rng;
     let (w, h) = image.dimensions();
     if roi.2 <= roi.0 || roi.3 <= roi.1 || roi.2 > w || roi.3 > h {

@@ -112,8 +112,8 @@ pub struct SignParams {
     pub class_threshold: f64,
     /// Least probability that a proposal is a sign (`1 - P(not a sign)`) by the learned
     /// classifier, in (0, 1]; below it the proposal is rejected. The default, 0.85, is the
-    /// lowest of 0.5, 0.6, …, 0.8, 0.85, 0.9 with at most 0.1 false detections a frame on
-    /// the design half of GTSDB (0.6: 0.21, 0.7: 0.16, 0.8: 0.12, 0.85: 0.07).
+    /// lowest of 0.7, 0.8, 0.85 with at most 0.1 false detections a frame on the design
+    /// half of GTSDB (0.7: 0.20, 0.8: 0.11, 0.85: 0.08).
     pub sign_probability: f64,
     /// The red enhancement.
     pub red: RedParams,
@@ -1276,10 +1276,8 @@ pub fn classify_detections(
     }
     if let Some(lc) = db.linear() {
         for d in found.iter_mut() {
-            let f = linear::descriptor(frame, d.bbox())?;
             d.class = lc
-                .sign_class(&f)
-                .filter(|c| c.1 >= params.sign_probability)
+                .classify_box(frame, d.bbox(), params.sign_probability)?
                 .map(|(class_id, p)| Classification {
                     class_id,
                     confidence: p,
