@@ -279,7 +279,8 @@ pub fn time(dir: &std::path::Path, n: usize) -> vehicle_vision::Result<()> {
         tp += t.elapsed().as_secs_f64();
         let t = Instant::now();
         for d in &props {
-            let c = db.linear().unwrap().classify_box(&frame, d.bbox(), 0.85)?;
+            let least = det.params().sign_probability;
+            let c = db.linear().unwrap().classify_box(&frame, d.bbox(), least)?;
             std::hint::black_box(c);
         }
         tcls += t.elapsed().as_secs_f64();
@@ -340,7 +341,8 @@ pub fn stages(dir: &std::path::Path, file: &str) -> vehicle_vision::Result<()> {
 /// design half (`vv signs db`): the GTSDB rows (crops, detector proposals, mined
 /// non-signs) of even frames train with every GTSRB crop and the odd frames' proposals
 /// test, then the other way round. Prints top-1 of the proposals on signs, the share of
-/// sign proposals and of non-signs whose sign probability reaches 0.85, and the commonest
+/// sign proposals and of non-signs whose sign probability reaches the default threshold
+/// ([`SignParams::sign_probability`](vehicle_vision::pipelines::signs::SignParams)), and the commonest
 /// confusions. `WARPS` and `ONE_STAGE` (environment) change the [`Training`].
 fn classify(db: &std::path::Path) -> vehicle_vision::Result<()> {
     use vehicle_vision::pipelines::signs::linear::descriptor;
@@ -357,6 +359,7 @@ fn classify(db: &std::path::Path) -> vehicle_vision::Result<()> {
         training.warps = w;
     }
     training.two_stage = std::env::var("ONE_STAGE").is_err();
+    let least = vehicle_vision::pipelines::signs::SignParams::default().sign_probability;
     let (mut top, mut n, mut pass, mut negpass, mut negs) = (0, 0, 0, 0, 0);
     let mut confusion = std::collections::BTreeMap::<(u32, u32), usize>::new();
     for test in 0..2 {
@@ -372,10 +375,10 @@ fn classify(db: &std::path::Path) -> vehicle_vision::Result<()> {
             let (k, p) = c.sign_class(&descriptor(&r.image, r.roi)?).unwrap();
             if r.class_id == BACKGROUND {
                 negs += 1;
-                negpass += (p >= 0.85) as usize;
+                negpass += (p >= least) as usize;
             } else {
                 n += 1;
-                pass += (p >= 0.85) as usize;
+                pass += (p >= least) as usize;
                 top += (k == r.class_id) as usize;
                 if k != r.class_id {
                     *confusion.entry((r.class_id, k)).or_default() += 1;

@@ -373,7 +373,12 @@ fn every_backend_gives_the_same_detections_and_classes() {
 
 #[test]
 fn models_have_fuzzy_borders_and_the_right_shape() {
-    for shape in [Shape::Circle, Shape::TriangleUp, Shape::TriangleDown] {
+    // Each ring or triangle, with a point inside it off the border (its centroid).
+    for (shape, cy) in [
+        (Shape::Circle, 20),
+        (Shape::TriangleUp, 25),
+        (Shape::TriangleDown, 14),
+    ] {
         let m = model(shape, 40, 0.14, 0.035);
         let sharp = model(shape, 40, 0.14, 0.0);
         // Fuzzy: more grey levels than the sharp model, same peak.
@@ -385,13 +390,22 @@ fn models_have_fuzzy_borders_and_the_right_shape() {
         };
         assert!(levels(&m) > levels(&sharp), "{shape:?}");
         assert_eq!(*m.as_slice().iter().max().unwrap(), 255);
-        // The centroid is off the border.
-        let cy = match shape {
-            Shape::Circle => 20,
-            Shape::TriangleUp => 25,
-            Shape::TriangleDown => 14,
-        };
         assert!(m.get(20, cy).unwrap() < 10, "{shape:?}");
+    }
+    // The disc is the ring filled: the same outside and on the border, 255 inside.
+    let (ring, disc) = (
+        model(Shape::Circle, 40, 0.14, 0.035),
+        model(Shape::Disc, 40, 0.14, 0.035),
+    );
+    assert_eq!(disc.get(20, 20), Some(255));
+    assert_eq!(disc.get(20, 10), Some(255));
+    for y in 0..40 {
+        for x in 0..40 {
+            let r2 = (x as f64 + 0.5 - 20.0).powi(2) + (y as f64 + 0.5 - 20.0).powi(2);
+            if r2 >= 17.0f64.powi(2) {
+                assert_eq!(disc.get(x, y), ring.get(x, y), "({x}, {y})");
+            }
+        }
     }
     let up = model(Shape::TriangleUp, 40, 0.14, 0.035);
     let down = model(Shape::TriangleDown, 40, 0.14, 0.035);
@@ -620,12 +634,12 @@ fn gtsdb_report_slice_beats_the_baseline() {
     );
 }
 
-/// The slice reached recall 0.571 (20 of 35), 0.10 false detections a frame and top-1 0.90
+/// The slice reached recall 0.600 (21 of 35), 0.18 false detections a frame and top-1 0.905
 /// (baseline recall 0.371) on this machine when the floors were set (with the pictogram
-/// stage and warped training crops; before them 0.629, 0.28 and 0.50). The recall floor is
-/// one sign under.
-const RECALL_FLOOR: f64 = 0.54;
-const FALSE_CEILING: f64 = 0.2;
+/// stage, warped training crops and sign probability 0.7; before them 0.629, 0.28 and
+/// 0.50). The recall floor is one sign under, the false ceiling three detections over.
+const RECALL_FLOOR: f64 = 0.57;
+const FALSE_CEILING: f64 = 0.24;
 const TOP1_FLOOR: f64 = 0.85;
 
 /// The real frames on every backend: the same proposals (the correlation kernels on the
@@ -637,27 +651,55 @@ fn gtsdb_frames_give_the_same_detections_on_every_backend() {
         return;
     };
     let db = SignDatabase::load(&g).unwrap();
-    let det = SignDetector::new(SignParams::default()).unwrap();
-    for (file, (x0, y0, w, h)) in [
+    let crops = [
         ("00300.jpg", (560, 340, 360, 200)),
         ("00301.jpg", (960, 200, 260, 220)),
-    ] {
+    ];
+    let det = SignDetector::new(SignParams::default()).unwrap();
+    same_on_every_backend(&det, &dir, &db, &crops);
+    // The filled-disc models are host-drawn templates through the same correlation kernel
+    // (whose parity tests/correlation.rs covers for any template): here they give disc
+    // proposals, on the CPU.
+    let det = SignDetector::new(SignParams {
+        discs: true,
+        ..SignParams::default()
+    })
+    .unwrap();
+    let (file, (x0, y0, w, h)) = crops[0];
+    let full = Image::<[u8; 3]>::open_rgb(dir.join(file)).unwrap();
+    let frame = Image::from_fn(w, h, |x, y| full.get(x0 + x, y0 + y).unwrap()).unwrap();
+    let (p, _) = det.proposals(&Context::cpu(), &frame).unwrap();
+    assert!(p.iter().any(|d| d.shape == Shape::Disc), "no disc proposal");
+}
+
+/// The proposals and detections of `det` on each crop `(file, (x0, y0, w, h))` of a GTSDB
+/// frame: the same on every backend, and no disc proposal (`det` has none).
+fn same_on_every_backend(
+    det: &SignDetector,
+    dir: &std::path::Path,
+    db: &SignDatabase,
+    crops: &[(&str, vehicle_vision::pipelines::signs::linear::Rect)],
+) {
+    let mut discs = 0;
+    for &(file, (x0, y0, w, h)) in crops {
         let full = Image::<[u8; 3]>::open_rgb(dir.join(file)).unwrap();
         let frame = Image::from_fn(w, h, |x, y| full.get(x0 + x, y0 + y).unwrap()).unwrap();
         let (want_p, _) = det.proposals(&Context::cpu(), &frame).unwrap();
-        let want = det.detect(&Context::cpu(), &frame, Some(&db)).unwrap();
+        let want = det.detect(&Context::cpu(), &frame, Some(db)).unwrap();
         assert!(want_p.len() >= 2, "{file}: {} proposals", want_p.len());
+        discs += want_p.iter().filter(|d| d.shape == Shape::Disc).count();
         for ctx in gpu_contexts() {
             let (p, _) = det.proposals(ctx, &frame).unwrap();
             assert_eq!(p, want_p, "{file} proposals on {}", ctx.adapter_info());
             assert_eq!(
-                det.detect(ctx, &frame, Some(&db)).unwrap(),
+                det.detect(ctx, &frame, Some(db)).unwrap(),
                 want,
                 "{file} on {}",
                 ctx.adapter_info()
             );
         }
     }
+    assert_eq!(discs, 0, "{discs} disc proposals");
 }
 
 #[test]

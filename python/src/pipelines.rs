@@ -445,6 +445,7 @@ fn sign_of(d: &Bound<'_, PyDict>) -> PyResult<Detection> {
         "circle" => SignShape::Circle,
         "triangleup" => SignShape::TriangleUp,
         "triangledown" => SignShape::TriangleDown,
+        "disc" => SignShape::Disc,
         other => return Err(invalid("detections", format!("shape {other:?}"))),
     };
     let channel = match get("channel")?.extract::<String>()?.as_str() {

@@ -171,6 +171,9 @@ pub struct DbArgs {
     /// Train one stage only (no pictogram classifier).
     #[arg(long)]
     one_stage: bool,
+    /// Mine with the filled-disc models too (for a detector run with `--discs`).
+    #[arg(long)]
+    discs: bool,
     #[command(flatten)]
     backend: BackendArg,
 }
@@ -188,13 +191,17 @@ impl DbArgs {
             lambda,
             warps,
             one_stage,
+            discs,
             backend,
         } = self;
 
         let labels = load_gt(&gt)?;
         let frames = frames_of(&from_gtsdb, &labels)?;
         let ctx = context(&backend)?;
-        let det = SignDetector::new(SignParams::default())?;
+        let det = SignDetector::new(SignParams {
+            discs,
+            ..SignParams::default()
+        })?;
         let miner = (negatives > 0).then_some(Miner {
             ctx: &ctx,
             detector: &det,
@@ -270,6 +277,9 @@ pub struct SignTuneArgs {
     /// No grey-world white balance before the red enhancement.
     #[arg(long)]
     pub no_white_balance: bool,
+    /// Also filled-disc models (no entry, stop), besides rings and triangles.
+    #[arg(long)]
+    pub discs: bool,
 }
 
 impl SignTuneArgs {
@@ -305,6 +315,9 @@ impl SignTuneArgs {
         }
         if self.no_white_balance {
             p.white_balance = false;
+        }
+        if self.discs {
+            p.discs = true;
         }
         p
     }

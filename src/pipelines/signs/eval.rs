@@ -503,6 +503,40 @@ pub struct Miner<'a> {
     pub per_frame: usize,
 }
 
+/// At most `n` of `props`, taken in turns from each shape (the best-scoring left of each,
+/// shapes in [`SignParams::shapes`](super::SignParams::shapes) order): a shape with many
+/// high-scoring places (discs on red clutter) does not crowd the others out of the mined
+/// non-signs. Against the best 30 of all shapes, with rings and triangles only and the
+/// sign probability 0.85: design-half false detections a frame 0.08 -> 0.04, report half
+/// 0.09 -> 0.06 with one sign fewer found (67.3% of those >= 20 px).
+fn take_by_shape(mut props: Vec<Detection>, n: usize) -> Vec<Detection> {
+    props.sort_by(|a, b| b.score.total_cmp(&a.score));
+    let mut by: Vec<std::collections::VecDeque<Detection>> = Vec::new();
+    let mut shapes: Vec<super::Shape> = Vec::new();
+    for d in props {
+        match shapes.iter().position(|&s| s == d.shape) {
+            Some(i) => by[i].push_back(d),
+            None => {
+                shapes.push(d.shape);
+                by.push(std::collections::VecDeque::from([d]));
+            }
+        }
+    }
+    let mut order: Vec<usize> = (0..shapes.len()).collect();
+    order.sort_by_key(|&i| shapes[i] as u8);
+    let mut out = Vec::new();
+    while out.len() < n && by.iter().any(|q| !q.is_empty()) {
+        for &i in &order {
+            if out.len() < n {
+                if let Some(d) = by[i].pop_front() {
+                    out.push(d);
+                }
+            }
+        }
+    }
+    out
+}
+
 /// `b` clamped to a `w x h` frame.
 fn clamp_box(b: (u32, u32, u32, u32), w: u32, h: u32) -> (u32, u32, u32, u32) {
     (b.0.min(w - 1), b.1.min(h - 1), b.2.min(w), b.3.min(h))
@@ -585,8 +619,7 @@ pub fn write_database(
                 n += 1;
             }
             props.retain(|d| signs.iter().all(|g| super::iou(d.bbox(), g.bbox) < 0.3));
-            props.sort_by(|a, b| b.score.total_cmp(&a.score));
-            for (k, d) in props.iter().take(m.per_frame).enumerate() {
+            for (k, d) in take_by_shape(props, m.per_frame).iter().enumerate() {
                 let b = clamp_box(d.bbox(), frame.width(), frame.height());
                 let (crop, row) = crop_row(
                     &frame,

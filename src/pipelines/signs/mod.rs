@@ -84,6 +84,9 @@ pub enum Shape {
     TriangleUp,
     /// A triangle pointing down (yield).
     TriangleDown,
+    /// A filled red disc (no entry; the octagonal stop sign is near enough): its model is
+    /// the whole disc, which a ring model does not fit.
+    Disc,
 }
 
 /// Which image a model was correlated with.
@@ -111,9 +114,9 @@ pub struct SignParams {
     /// (0, 1]; below it the sign is rejected.
     pub class_threshold: f64,
     /// Least probability that a proposal is a sign (`1 - P(not a sign)`) by the learned
-    /// classifier, in (0, 1]; below it the proposal is rejected. The default, 0.85, is the
+    /// classifier, in (0, 1]; below it the proposal is rejected. The default, 0.7, is the
     /// lowest of 0.7, 0.8, 0.85 with at most 0.1 false detections a frame on the design
-    /// half of GTSDB (0.7: 0.20, 0.8: 0.11, 0.85: 0.08).
+    /// half of GTSDB with the database of `vv signs db` (0.7: 0.10, 0.8: 0.07, 0.85: 0.04).
     pub sign_probability: f64,
     /// The red enhancement.
     pub red: RedParams,
@@ -137,6 +140,12 @@ pub struct SignParams {
     /// The colour space of the red enhancement: the paper's HSI (default), or normalised
     /// RGB (the paper's alternative, kept for the ablation; see [`red_normalised_rgb`]).
     pub space: RedSpace,
+    /// Also correlate [`Shape::Disc`] models (filled red signs: no entry, stop). Off by
+    /// default: on GTSDB (a database mined with them, sign probability 0.85) they found 13
+    /// of the 19 design-half "other red" signs against 7, but 6 of 19 against 5 on the
+    /// report half, where the signs >= 20 px found went from 67.3% to 68.3% (one sign);
+    /// the frame took about a third longer (112 ms against 85 in one run).
+    pub discs: bool,
 }
 
 /// The colour space of the red enhancement.
@@ -157,7 +166,7 @@ impl Default for SignParams {
             sigma: 0.035,
             detect_threshold: 0.3,
             class_threshold: 0.6,
-            sign_probability: 0.85,
+            sign_probability: 0.7,
             red: RedParams {
                 hue_window: 18,
                 sat_min: 25,
@@ -170,11 +179,28 @@ impl Default for SignParams {
             white_balance: true,
             size_bonus: 0.1,
             space: RedSpace::Hsi,
+            discs: false,
         }
     }
 }
 
 impl SignParams {
+    /// The shapes correlated, in order: triangles up and down, rings, then discs when
+    /// [`SignParams::discs`].
+    pub fn shapes(&self) -> &'static [Shape] {
+        const ALL: [Shape; 4] = [
+            Shape::TriangleUp,
+            Shape::TriangleDown,
+            Shape::Circle,
+            Shape::Disc,
+        ];
+        if self.discs {
+            &ALL
+        } else {
+            &ALL[..3]
+        }
+    }
+
     fn check(&self) -> Result<()> {
         if self.sizes.is_empty() || self.sizes.iter().any(|&s| !(16..=256).contains(&s)) {
             return Err(Error::invalid(
@@ -211,7 +237,7 @@ impl SignParams {
 fn signed_distance(shape: Shape, s: f64, x: f64, y: f64) -> f64 {
     let c = s / 2.0;
     match shape {
-        Shape::Circle => ((x - c).powi(2) + (y - c).powi(2)).sqrt() - 0.48 * s,
+        Shape::Circle | Shape::Disc => ((x - c).powi(2) + (y - c).powi(2)).sqrt() - 0.48 * s,
         Shape::TriangleUp | Shape::TriangleDown => {
             let y = if shape == Shape::TriangleDown {
                 s - y
@@ -243,9 +269,11 @@ fn signed_distance(shape: Shape, s: f64, x: f64, y: f64) -> f64 {
 }
 
 /// A model: the border band of `shape` in an `s x s` template, 255 on the band and falling
-/// off as a Gaussian of `sigma * s` outside it, 0 far away. Host code, computed once.
+/// off as a Gaussian of `sigma * s` outside it, 0 far away (for [`Shape::Disc`] the band is
+/// the whole disc). Host code, computed once.
 pub fn model(shape: Shape, s: u32, border: f64, sigma: f64) -> Image<u8> {
     let sf = s as f64;
+    let border = if shape == Shape::Disc { 1.0 } else { border };
     let (band, sg) = (border * sf, (sigma * sf).max(1e-6));
     Image::from_fn(s, s, |x, y| {
         // 3x3 supersampling of the band's distance profile.
@@ -296,7 +324,7 @@ impl Detection {
     pub fn bbox(&self) -> (u32, u32, u32, u32) {
         let s = self.size;
         match self.shape {
-            Shape::Circle => (self.x, self.y, self.x + s, self.y + s),
+            Shape::Circle | Shape::Disc => (self.x, self.y, self.x + s, self.y + s),
             Shape::TriangleUp | Shape::TriangleDown => (
                 self.x,
                 self.y + (2 * s + 12) / 25,
@@ -729,7 +757,7 @@ impl SignDetector {
         let mut sizes = params.sizes.clone();
         sizes.sort_unstable_by(|a, b| b.cmp(a));
         sizes.dedup();
-        for shape in [Shape::TriangleUp, Shape::TriangleDown, Shape::Circle] {
+        for &shape in params.shapes() {
             for &s in &sizes {
                 let level = if s > QUARTER_FROM { 2 } else { 1 };
                 let side = s >> level;
@@ -981,7 +1009,7 @@ impl SignDetector {
     ) -> Result<(Vec<Detection>, Image<u8>)> {
         let (cands, _, g) = self.candidates(ctx, frame)?;
         let mut per_shape = Vec::new();
-        for shape in [Shape::TriangleUp, Shape::TriangleDown, Shape::Circle] {
+        for &shape in self.params.shapes() {
             let c: Vec<Detection> = cands.iter().filter(|d| d.shape == shape).cloned().collect();
             // Only near-duplicates go: the classifier picks among overlapping sizes.
             per_shape.extend(suppress_where(
@@ -1051,9 +1079,10 @@ impl SignDetector {
         let (mut props, g) = self.proposals(ctx, frame)?;
         classify_detections(ctx, frame, &g, db, p, &mut props)?;
         props.retain(|d| {
-            d.class
-                .as_ref()
-                .is_some_and(|c| class_shape(c.class_id).is_none_or(|s| s == d.shape))
+            d.class.as_ref().is_some_and(|c| {
+                let s = class_shapes(c.class_id);
+                s.is_empty() || s.contains(&d.shape)
+            })
         });
         Ok(suppress_by(props, p.max_signs, |d| {
             d.class.as_ref().map_or(0.0, |c| c.confidence)
@@ -1211,11 +1240,19 @@ pub const MAX_CANDIDATES: usize = 64;
 /// points down, the other ids up to 42 are round (stop, 14, is an octagon, matched by the
 /// circle); `None` for ids GTSRB does not have.
 pub fn class_shape(class_id: u32) -> Option<Shape> {
+    class_shapes(class_id).first().copied()
+}
+
+/// Every shape whose proposals may hold a sign of `class_id` (GTSRB ids; empty for
+/// others): the filled red ones (stop 14, no entry 17) are found by the ring and by the
+/// disc.
+pub fn class_shapes(class_id: u32) -> &'static [Shape] {
     match class_id {
-        11 | 18..=31 => Some(Shape::TriangleUp),
-        13 => Some(Shape::TriangleDown),
-        0..=42 => Some(Shape::Circle),
-        _ => None,
+        11 | 18..=31 => &[Shape::TriangleUp],
+        13 => &[Shape::TriangleDown],
+        14 | 17 => &[Shape::Circle, Shape::Disc],
+        0..=42 => &[Shape::Circle],
+        _ => &[],
     }
 }
 
