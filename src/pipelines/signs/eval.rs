@@ -354,6 +354,73 @@ pub fn table(rows: &[(&str, &str, &Tally)]) -> String {
 mod tests {
     use super::*;
 
+    fn det(shape: super::super::Shape, score: f64) -> Detection {
+        Detection {
+            x: 0,
+            y: 0,
+            size: 20,
+            shape,
+            channel: super::super::Channel::Red,
+            score,
+            class: None,
+        }
+    }
+
+    #[test]
+    fn mined_non_signs_are_taken_in_turns_from_each_shape() {
+        use super::super::Shape::*;
+        // Many high-scoring discs, few rings and triangles; turns in the declared order
+        // (Circle, TriangleUp, TriangleDown, Disc).
+        let mut props: Vec<Detection> = (0..10).map(|k| det(Disc, 0.9 - 0.01 * k as f64)).collect();
+        props.push(det(Circle, 0.4));
+        props.push(det(Circle, 0.5));
+        props.push(det(TriangleUp, 0.3));
+        let got = take_by_shape(props.clone(), 5);
+        let shapes: Vec<_> = got.iter().map(|d| (d.shape, d.score)).collect();
+        assert_eq!(
+            shapes,
+            vec![
+                (Circle, 0.5),
+                (TriangleUp, 0.3),
+                (Disc, 0.9),
+                (Circle, 0.4),
+                (Disc, 0.89)
+            ]
+        );
+        // Fewer than asked: all of them, each once.
+        assert_eq!(take_by_shape(props.clone(), 100).len(), props.len());
+        assert!(take_by_shape(props, 0).is_empty());
+    }
+
+    #[test]
+    fn warped_crops_keep_their_box_inside_and_are_reproducible() {
+        use rand::SeedableRng;
+        let img = crate::Image::<[u8; 3]>::from_fn(60, 50, |x, y| {
+            [(x * 4) as u8, (y * 5) as u8, ((x + y) * 2) as u8]
+        })
+        .unwrap();
+        let roi = (10, 8, 50, 44);
+        let mut a = rand_pcg::Pcg64::seed_from_u64(3);
+        let mut b = rand_pcg::Pcg64::seed_from_u64(3);
+        for _ in 0..50 {
+            let (wa, ra) = super::super::linear::warped(&img, roi, &mut a).unwrap();
+            let (wb, rb) = super::super::linear::warped(&img, roi, &mut b).unwrap();
+            assert_eq!((wa.as_slice(), ra), (wb.as_slice(), rb));
+            assert_eq!(wa.dimensions(), img.dimensions());
+            assert!(
+                ra.0 < ra.2 && ra.1 < ra.3 && ra.2 <= 60 && ra.3 <= 50,
+                "{ra:?}"
+            );
+            // Near the original box: the warp is a few degrees and about 10% of scale.
+            let (cx, cy) = ((ra.0 + ra.2) as i32 / 2, (ra.1 + ra.3) as i32 / 2);
+            assert!((cx - 30).abs() <= 1 && (cy - 26).abs() <= 1, "{ra:?}");
+            let side = (ra.2 - ra.0) as f64 / 40.0;
+            assert!((0.85..=1.2).contains(&side), "{ra:?}");
+        }
+        assert!(super::super::linear::warped(&img, (10, 8, 61, 44), &mut a).is_err());
+        assert!(super::super::linear::warped(&img, (10, 8, 10, 44), &mut a).is_err());
+    }
+
     #[test]
     fn gt_lines_parse_and_bad_lines_are_named() {
         let g = parse_gt("00300.jpg;680;430;710;458;25\n\n00301.jpg;1;2;3;4;2\n").unwrap();
@@ -504,7 +571,7 @@ pub struct Miner<'a> {
 }
 
 /// At most `n` of `props`, taken in turns from each shape (the best-scoring left of each,
-/// shapes in [`SignParams::shapes`](super::SignParams::shapes) order): a shape with many
+/// shapes in the order [`Shape`](super::Shape) declares them): a shape with many
 /// high-scoring places (discs on red clutter) does not crowd the others out of the mined
 /// non-signs. Against the best 30 of all shapes, with rings and triangles only and the
 /// sign probability 0.85: design-half false detections a frame 0.08 -> 0.04, report half
