@@ -578,30 +578,18 @@ pub struct Miner<'a> {
 /// 0.09 -> 0.06 with one sign fewer found (67.3% of those >= 20 px).
 fn take_by_shape(mut props: Vec<Detection>, n: usize) -> Vec<Detection> {
     props.sort_by(|a, b| b.score.total_cmp(&a.score));
-    let mut by: Vec<std::collections::VecDeque<Detection>> = Vec::new();
-    let mut shapes: Vec<super::Shape> = Vec::new();
-    for d in props {
-        match shapes.iter().position(|&s| s == d.shape) {
-            Some(i) => by[i].push_back(d),
-            None => {
-                shapes.push(d.shape);
-                by.push(std::collections::VecDeque::from([d]));
-            }
-        }
-    }
-    let mut order: Vec<usize> = (0..shapes.len()).collect();
-    order.sort_by_key(|&i| shapes[i] as u8);
-    let mut out = Vec::new();
-    while out.len() < n && by.iter().any(|q| !q.is_empty()) {
-        for &i in &order {
-            if out.len() < n {
-                if let Some(d) = by[i].pop_front() {
-                    out.push(d);
-                }
-            }
-        }
-    }
-    out
+    // Each proposal's rank within its shape; turn k takes every shape's rank k.
+    let mut seen = std::collections::HashMap::<super::Shape, usize>::new();
+    let mut ranked: Vec<(usize, Detection)> = props
+        .into_iter()
+        .map(|d| {
+            let r = seen.entry(d.shape).or_default();
+            *r += 1;
+            (*r, d)
+        })
+        .collect();
+    ranked.sort_by_key(|(r, d)| (*r, d.shape as u8));
+    ranked.into_iter().take(n).map(|(_, d)| d).collect()
 }
 
 /// `b` clamped to a `w x h` frame.

@@ -462,17 +462,8 @@ impl LinearClassifier {
     /// [`LinearClassifier::pictogram`] stage's class when there is one, else this stage's.
     /// `None` when the classifier knows no sign class.
     pub fn sign_class(&self, f: &[f64]) -> Option<(u32, f64)> {
-        self.sign_class_above(f, f64::NEG_INFINITY)
-    }
-
-    /// [`LinearClassifier::sign_class`] where the sign probability reaches `least`, else
-    /// `None` (without running the pictogram stage).
-    pub fn sign_class_above(&self, f: &[f64], least: f64) -> Option<(u32, f64)> {
-        let c = self.first_stage_above(f, least)?;
-        match &self.pictogram {
-            Some(s) => Some((s.predict(f).0, c.1)),
-            None => Some(c),
-        }
+        let c = self.first_stage_above(f, f64::NEG_INFINITY)?;
+        Some(self.pictogram.as_ref().map_or(c, |s| (s.predict(f).0, c.1)))
     }
 
     /// This stage's most probable sign class and the sign probability, where that
@@ -492,9 +483,9 @@ impl LinearClassifier {
         (1.0 - background >= least).then_some((self.classes[best], 1.0 - background))
     }
 
-    /// [`LinearClassifier::sign_class_above`] of the box `bbox` of `rgb`, computing the
-    /// [`PICTOGRAM`] values only when the first stage accepts the box (and reads none of
-    /// them).
+    /// [`LinearClassifier::sign_class`] of the box `bbox` of `rgb` where the sign
+    /// probability reaches `least`, else `None`; the [`PICTOGRAM`] values are computed only
+    /// when the first stage reads them or accepts the box.
     pub fn classify_box(
         &self,
         rgb: &Image<[u8; 3]>,
@@ -504,18 +495,17 @@ impl LinearClassifier {
         let mut f = box_descriptor(rgb, bbox)?;
         if self.features.end > BOX_DIMS {
             push_pictogram(rgb, bbox, &mut f);
-            return Ok(self.sign_class_above(&f, least));
         }
         let Some(c) = self.first_stage_above(&f, least) else {
             return Ok(None);
         };
-        match &self.pictogram {
-            Some(s) => {
-                push_pictogram(rgb, bbox, &mut f);
-                Ok(Some((s.predict(&f).0, c.1)))
-            }
-            None => Ok(Some(c)),
+        let Some(s) = &self.pictogram else {
+            return Ok(Some(c));
+        };
+        if f.len() < DIMS {
+            push_pictogram(rgb, bbox, &mut f);
         }
+        Ok(Some((s.predict(&f).0, c.1)))
     }
 
     /// The classifier as text: a header line (the format, [`DIMS`] and the features read),
