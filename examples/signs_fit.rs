@@ -32,6 +32,19 @@ fn main() -> vehicle_vision::Result<()> {
     if std::env::args().nth(2).as_deref() == Some("--stages") {
         return stages(&dir, &std::env::args().nth(3).expect("FILE"));
     }
+    if std::env::args().nth(2).as_deref() == Some("--crop") {
+        // --crop FILE X0 Y0 X1 Y1 OUT.png: the box with a 50% margin, enlarged 4x.
+        let a: Vec<String> = std::env::args().skip(3).collect();
+        let n = |i: usize| a[i].parse::<u32>().expect("a number");
+        let f = Image::<[u8; 3]>::open_rgb(dir.join(&a[0]))?;
+        let m = (n(3) - n(1)) / 2;
+        let (x0, y0) = (n(1).saturating_sub(m), n(2).saturating_sub(m));
+        let (x1, y1) = ((n(3) + m).min(f.width()), (n(4) + m).min(f.height()));
+        let c = Image::from_fn(4 * (x1 - x0), 4 * (y1 - y0), |x, y| {
+            f.get(x0 + x / 4, y0 + y / 4).unwrap()
+        })?;
+        return c.save(&a[5]);
+    }
     if std::env::args().nth(2).as_deref() == Some("--near") {
         let a: Vec<String> = std::env::args().skip(3).collect();
         let n = |i: usize| a[i].parse::<u32>().expect("a number");
@@ -124,8 +137,19 @@ pub fn diagnose(dir: &std::path::Path) -> vehicle_vision::Result<()> {
     let gt = load_gt(&dir.join("gt.txt"))?;
     let frames: Vec<_> = frames_of(dir, &gt)?
         .into_iter()
-        .filter(|(f, _)| Half::of(f) == Half::Design)
+        .filter(|(f, _)| {
+            Half::of(f)
+                == if std::env::var("VV_FIT_HALF").as_deref() == Ok("report") {
+                    Half::Report
+                } else {
+                    Half::Design
+                }
+        })
         .collect();
+    let db = match std::env::var("VV_SIGNS_DB") {
+        Ok(d) => Some(vehicle_vision::pipelines::signs::SignDatabase::load(d)?),
+        Err(_) => None,
+    };
     let (mut out_region, mut no_cand, mut suppressed, mut kept, mut n) = (0, 0, 0, 0, 0);
     let mut best_scores = Vec::new();
     for (file, signs) in &frames {
@@ -152,6 +176,24 @@ pub fn diagnose(dir: &std::path::Path) -> vehicle_vision::Result<()> {
             } else if kept_d.iter().any(|d| iou(d.bbox(), g.bbox) >= 0.5) {
                 kept += 1;
                 best_scores.push(best);
+                if let Some(lc) = db.as_ref().and_then(|d| d.linear()) {
+                    // The classifier's verdict on each kept proposal over the sign.
+                    for d in kept_d.iter().filter(|d| iou(d.bbox(), g.bbox) >= 0.5) {
+                        let f =
+                            vehicle_vision::pipelines::signs::linear::descriptor(&frame, d.bbox())?;
+                        let v = lc.sign_class(&f);
+                        println!(
+                            "{file} {} {:?} kept {:?} {:?} score {:.2} iou {:.2} -> {:?}",
+                            g.class_id,
+                            g.bbox,
+                            d.shape,
+                            d.bbox(),
+                            d.score,
+                            iou(d.bbox(), g.bbox),
+                            v.map(|(c, p)| (c, (p * 100.0).round() / 100.0))
+                        );
+                    }
+                }
             } else {
                 suppressed += 1;
                 let w: Vec<_> = kept_d
@@ -240,16 +282,35 @@ pub fn near(
             }
         }
     }
+    let db = match std::env::var("VV_SIGNS_DB") {
+        Ok(d) => Some(vehicle_vision::pipelines::signs::SignDatabase::load(d)?),
+        Err(_) => None,
+    };
+    let verdict = |bb: (u32, u32, u32, u32)| -> vehicle_vision::Result<String> {
+        let Some(lc) = db.as_ref().and_then(|d| d.linear()) else {
+            return Ok(String::new());
+        };
+        let f = vehicle_vision::pipelines::signs::linear::descriptor(&frame, bb)?;
+        let mut p: Vec<(f64, u32)> = lc
+            .probabilities(&f)
+            .into_iter()
+            .zip(lc.classes.iter().copied())
+            .collect();
+        p.sort_by(|a, b| b.0.total_cmp(&a.0));
+        Ok(format!(" -> {:?} top {:?}", lc.sign_class(&f), &p[..3]))
+    };
+    println!("ground truth {b:?}{}", verdict(b)?);
     let mut near: Vec<_> = cands.iter().filter(|d| iou(d.bbox(), b) > 0.2).collect();
     near.sort_by(|a, b| b.score.total_cmp(&a.score));
     for d in near.iter().take(15) {
         println!(
-            "{:?} {:?} size {} score {:.2} iou {:.2}",
+            "{:?} {:?} size {} score {:.2} iou {:.2}{}",
             d.shape,
             d.bbox(),
             d.size,
             d.score,
-            iou(d.bbox(), b)
+            iou(d.bbox(), b),
+            verdict(d.bbox())?
         );
     }
     Ok(())

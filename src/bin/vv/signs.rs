@@ -157,7 +157,7 @@ pub struct DbArgs {
     /// Mine this many non-signs a frame with the detector and train the learned
     /// classifier (classifier.txt); 0 writes the crops only (the paper's correlation
     /// classifier).
-    #[arg(long, default_value_t = 30)]
+    #[arg(long, default_value_t = vehicle_vision::pipelines::signs::eval::MINED_PER_FRAME)]
     negatives: usize,
     /// Training passes of the learned classifier.
     #[arg(long, default_value_t = 30)]
@@ -165,6 +165,9 @@ pub struct DbArgs {
     /// Its L2 penalty.
     #[arg(long, default_value_t = vehicle_vision::pipelines::signs::linear::TRAIN_LAMBDA)]
     lambda: f64,
+    /// Its class balance, 0..=1 (0: every sample weighs alike; 1: every class alike).
+    #[arg(long, default_value_t = vehicle_vision::pipelines::signs::linear::TRAIN_BALANCE)]
+    balance: f64,
     /// Warped variants of each labelled crop among its training samples.
     #[arg(long, default_value_t = 9)]
     warps: usize,
@@ -189,6 +192,7 @@ impl DbArgs {
             negatives,
             epochs,
             lambda,
+            balance,
             warps,
             one_stage,
             discs,
@@ -227,6 +231,7 @@ impl DbArgs {
             let training = Training {
                 epochs,
                 lambda,
+                balance,
                 warps,
                 two_stage: !one_stage,
             };
@@ -235,7 +240,9 @@ impl DbArgs {
             vehicle_vision::write_atomic(&p, c.to_text().as_bytes())?;
             println!(
                 "classifier of {} classes trained in {:.1} s: {}",
-                c.classes.len(),
+                c.pictogram
+                    .as_ref()
+                    .map_or(c.classes.len(), |s| s.classes.len()),
                 t.elapsed().as_secs_f64(),
                 p.display()
             );
@@ -328,6 +335,11 @@ pub enum HalfArg {
     Design,
     Report,
     All,
+    /// The design half's even-numbered frames: a database built on them, evaluated on the
+    /// odd ones (and the other way), gives thresholds on frames its classifier never saw.
+    DesignEven,
+    /// The design half's odd-numbered frames.
+    DesignOdd,
 }
 
 impl HalfArg {
@@ -338,6 +350,14 @@ impl HalfArg {
             HalfArg::All => true,
             HalfArg::Design => Half::of(file) == Half::Design,
             HalfArg::Report => Half::of(file) == Half::Report,
+            HalfArg::DesignEven | HalfArg::DesignOdd => {
+                let odd = file
+                    .split('.')
+                    .next()
+                    .and_then(|n| n.parse::<u32>().ok())
+                    .map(|n| n % 2 == 1);
+                Half::of(file) == Half::Design && odd == Some(matches!(self, HalfArg::DesignOdd))
+            }
         }
     }
 }
@@ -351,4 +371,20 @@ pub fn sign_json(d: &vehicle_vision::pipelines::signs::Detection) -> serde_json:
         "class_id": d.class.as_ref().map(|c| c.class_id),
         "confidence": d.class.as_ref().map(|c| c.confidence),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::HalfArg;
+
+    #[test]
+    fn the_design_folds_split_the_design_half() {
+        let (even, odd) = (HalfArg::DesignEven, HalfArg::DesignOdd);
+        assert!(even.admits("00300.jpg") && !odd.admits("00300.jpg"));
+        assert!(odd.admits("00449.jpg") && !even.admits("00449.jpg"));
+        // Report frames and unnumbered names are in neither fold.
+        for f in ["00450.jpg", "00451.jpg", "frame.jpg"] {
+            assert!(!even.admits(f) && !odd.admits(f), "{f}");
+        }
+    }
 }

@@ -566,7 +566,7 @@ pub struct Miner<'a> {
     pub ctx: &'a crate::Context,
     /// The detector.
     pub detector: &'a super::SignDetector,
-    /// Most negatives a frame.
+    /// Most negatives a frame ([`MINED_PER_FRAME`] by default in `vv signs db`).
     pub per_frame: usize,
 }
 
@@ -722,6 +722,12 @@ pub fn write_database(
 /// learned classifier, not entries of the correlation classifier.
 pub const MINED_FILE: &str = "mined.csv";
 
+/// The non-signs mined a frame by default (`vv signs db --negatives`). On the design
+/// half's two folds (a database built on each, run on the other), at sign probability
+/// 0.7: 30 gave 75.2% of the red signs at 0.26 false detections a frame, 60 gave 71.3% at
+/// 0.09 and 74.8% at 0.19 (probability 0.5), 120 gave 72.8% at 0.21 (probability 0.5).
+pub const MINED_PER_FRAME: usize = 60;
+
 /// How the learned classifier is trained (see [`train_classifier_with`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Training {
@@ -729,6 +735,9 @@ pub struct Training {
     pub epochs: usize,
     /// The L2 penalty.
     pub lambda: f64,
+    /// The class balance, in 0..=1 (see
+    /// [`LinearClassifier::train_with`](super::linear::LinearClassifier::train_with)).
+    pub balance: f64,
     /// Warped variants of each labelled crop ([`warped`](super::linear::warped)), added to
     /// its [`JITTERS`](super::linear::JITTERS). Measured on GTSDB's report half, two
     /// stages (both on the whole descriptor, before the first stage was limited to the
@@ -749,6 +758,7 @@ impl Default for Training {
         Training {
             epochs: 30,
             lambda: super::linear::TRAIN_LAMBDA,
+            balance: super::linear::TRAIN_BALANCE,
             warps: 9,
             two_stage: true,
         }
@@ -794,9 +804,9 @@ impl Training {
     ) -> Result<super::linear::LinearClassifier> {
         use super::linear::LinearClassifier;
         if self.two_stage {
-            LinearClassifier::train_two_stage(samples, self.epochs, seed, self.lambda)
+            LinearClassifier::train_two_stage(samples, self.epochs, seed, self.lambda, self.balance)
         } else {
-            LinearClassifier::train_with(samples, self.epochs, seed, self.lambda)
+            LinearClassifier::train_with(samples, self.epochs, seed, self.lambda, self.balance)
         }
     }
 }

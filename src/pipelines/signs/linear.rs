@@ -1,8 +1,9 @@
 //! The learned verifier and classifier of sign candidates: a HOG and colour descriptor of
-//! the candidate's patch, a linear softmax over the sign classes plus [`BACKGROUND`] (not
-//! a sign) that decides whether a proposal is a sign, and a second linear softmax over the
-//! sign classes alone, on the pictogram inside the border, that names its class; both
-//! trained on the database folder.
+//! the candidate's patch, a linear softmax over the kinds of sign ([`verifier_group`])
+//! plus [`BACKGROUND`] (not a sign) that decides whether a proposal is a sign, and a second
+//! linear softmax over the sign classes alone, on the pictogram inside the border, that
+//! names its class; both trained on the database folder, with rare classes weighted up
+//! ([`TRAIN_BALANCE`]).
 //!
 //! Why a stage the paper does not have: on GTSDB's design half the paper's correlation
 //! classifier (a 32x32 grey patch against every database entry) could not tell signs from
@@ -298,50 +299,64 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 
 impl LinearClassifier {
     /// Trains on `(class id, descriptor)` samples (at least two classes) over all the
-    /// descriptor's values: `epochs` passes of SGD in an order shuffled by `seed`.
+    /// descriptor's values: `epochs` passes of SGD in an order shuffled by `seed`, with
+    /// [`TRAIN_LAMBDA`] and [`TRAIN_BALANCE`].
     pub fn train(samples: &[(u32, Vec<f64>)], epochs: usize, seed: u64) -> Result<Self> {
-        Self::train_with(samples, epochs, seed, TRAIN_LAMBDA)
+        Self::train_with(samples, epochs, seed, TRAIN_LAMBDA, TRAIN_BALANCE)
     }
 
-    /// [`LinearClassifier::train`] with the L2 penalty `lambda`.
+    /// [`LinearClassifier::train`] with the L2 penalty `lambda` and the class balance
+    /// `balance` (in 0..=1): a sample of a class of `n` among `N` samples and `K` classes
+    /// weighs `(N / (K n))^balance` (then all scaled to a mean weight of 1), so 0 weighs
+    /// every sample alike and 1 gives every class the same total weight.
     pub fn train_with(
         samples: &[(u32, Vec<f64>)],
         epochs: usize,
         seed: u64,
         lambda: f64,
+        balance: f64,
     ) -> Result<Self> {
-        Self::train_on(samples, 0..DIMS, epochs, seed, lambda)
+        Self::train_on(samples, 0..DIMS, epochs, seed, lambda, balance)
     }
 
     /// The two-stage classifier: the first stage trained on the [`BOX_DIMS`] values of all
-    /// samples (sign or not, and which sign), then its [`LinearClassifier::pictogram`]
-    /// stage on the [`PICTOGRAM`] values of the sign samples alone (those not of class
-    /// [`BACKGROUND`]; at least two sign classes). The pictogram is then computed only for
-    /// the boxes the first stage accepts ([`LinearClassifier::classify_box`]).
+    /// samples, each labelled with its [`verifier_group`] (a kind of sign, or
+    /// [`BACKGROUND`]), then its [`LinearClassifier::pictogram`] stage on the [`PICTOGRAM`]
+    /// values of the sign samples alone (those not of class [`BACKGROUND`]; at least two
+    /// sign classes), labelled with their classes; both with the L2 penalty `lambda` and
+    /// the class balance `balance` of [`LinearClassifier::train_with`]. The pictogram is
+    /// then computed only for the boxes the first stage accepts
+    /// ([`LinearClassifier::classify_box`]).
     pub fn train_two_stage(
         samples: &[(u32, Vec<f64>)],
         epochs: usize,
         seed: u64,
         lambda: f64,
+        balance: f64,
     ) -> Result<Self> {
-        let mut c = Self::train_on(samples, 0..BOX_DIMS, epochs, seed, lambda)?;
-        let signs: Vec<(u32, Vec<f64>)> = samples
+        let grouped: Vec<(u32, &[f64])> = samples
+            .iter()
+            .map(|s| (verifier_group(s.0), s.1.as_slice()))
+            .collect();
+        let signs: Vec<(u32, &[f64])> = samples
             .iter()
             .filter(|s| s.0 != BACKGROUND)
-            .cloned()
+            .map(|s| (s.0, s.1.as_slice()))
             .collect();
+        let mut c = Self::train_on(&grouped, 0..BOX_DIMS, epochs, seed, lambda, balance)?;
         c.pictogram = Some(Box::new(Self::train_on(
-            &signs, PICTOGRAM, epochs, seed, lambda,
+            &signs, PICTOGRAM, epochs, seed, lambda, balance,
         )?));
         Ok(c)
     }
 
-    fn train_on(
-        samples: &[(u32, Vec<f64>)],
+    fn train_on<S: AsRef<[f64]>>(
+        samples: &[(u32, S)],
         features: std::ops::Range<usize>,
         epochs: usize,
         seed: u64,
         lambda: f64,
+        balance: f64,
     ) -> Result<Self> {
         let mut classes: Vec<u32> = samples.iter().map(|s| s.0).collect();
         classes.sort_unstable();
@@ -349,7 +364,7 @@ impl LinearClassifier {
         if classes.len() < 2 {
             return Err(Error::invalid("samples", "need at least two classes"));
         }
-        if samples.iter().any(|s| s.1.len() != DIMS) {
+        if samples.iter().any(|s| s.1.as_ref().len() != DIMS) {
             return Err(Error::invalid(
                 "samples",
                 format!("descriptors must have {DIMS} values"),
@@ -358,17 +373,27 @@ impl LinearClassifier {
         if !lambda.is_finite() || lambda < 0.0 {
             return Err(Error::invalid("lambda", format!("{lambda} is not >= 0")));
         }
+        if !(0.0..=1.0).contains(&balance) {
+            return Err(Error::invalid(
+                "balance",
+                format!("{balance} is not within 0..=1"),
+            ));
+        }
         let d = features.len();
         let n = samples.len() as f64;
         let mut mean = vec![0f64; d];
         for s in samples {
-            for (m, v) in mean.iter_mut().zip(&s.1[features.clone()]) {
+            for (m, v) in mean.iter_mut().zip(&s.1.as_ref()[features.clone()]) {
                 *m += v / n;
             }
         }
         let mut var = vec![0f64; d];
         for s in samples {
-            for ((q, v), m) in var.iter_mut().zip(&s.1[features.clone()]).zip(&mean) {
+            for ((q, v), m) in var
+                .iter_mut()
+                .zip(&s.1.as_ref()[features.clone()])
+                .zip(&mean)
+            {
                 *q += (v - m) * (v - m) / n;
             }
         }
@@ -380,7 +405,7 @@ impl LinearClassifier {
             .iter()
             .map(|s| {
                 let k = classes.binary_search(&s.0).unwrap();
-                let x = s.1[features.clone()]
+                let x = s.1.as_ref()[features.clone()]
                     .iter()
                     .zip(&mean)
                     .zip(&scale)
@@ -398,6 +423,22 @@ impl LinearClassifier {
             weights,
             pictogram: None,
         };
+        // Class weights (N / (K n))^balance, scaled to a mean of 1 a sample.
+        let mut count = vec![0usize; c.classes.len()];
+        for (k, _) in &xs {
+            count[*k] += 1;
+        }
+        let raw: Vec<f64> = count
+            .iter()
+            .map(|&n| (xs.len() as f64 / (count.len() * n) as f64).powf(balance))
+            .collect();
+        let mean_weight = count
+            .iter()
+            .zip(&raw)
+            .map(|(&n, w)| n as f64 * w)
+            .sum::<f64>()
+            / xs.len() as f64;
+        let class_weight: Vec<f64> = raw.iter().map(|w| w / mean_weight).collect();
         let mut order: Vec<usize> = (0..xs.len()).collect();
         let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
         let mut step = 0usize;
@@ -409,7 +450,7 @@ impl LinearClassifier {
                 step += 1;
                 let p = c.probabilities_std(x);
                 for (j, row) in c.weights.iter_mut().enumerate() {
-                    let g = p[j] - (j == *k) as u8 as f64;
+                    let g = (p[j] - (j == *k) as u8 as f64) * class_weight[*k];
                     for (wv, xv) in row[..d].iter_mut().zip(x) {
                         *wv -= lr * (g * xv + lambda * *wv);
                     }
@@ -616,6 +657,34 @@ impl LinearClassifier {
 /// The L2 penalty of [`LinearClassifier::train`].
 pub const TRAIN_LAMBDA: f64 = 1e-2;
 
+/// The class balance of [`LinearClassifier::train`] (see
+/// [`LinearClassifier::train_with`]): 0.5, the square root of the inverse class
+/// frequency. The mined non-signs outnumber the crops of a rare sign by about 500 to 1
+/// (9,000 against 12 x 15 yield samples), and unweighted the verifier learnt to reject the
+/// rare kinds: on the design half's two folds (each verifier trained on one, run on the
+/// other; 60 mined non-signs a frame) 0.5 with [`verifier_group`] gave 75.7% of the red
+/// signs at 0.19 false detections a frame (sign probability 0.6) and 75.2% at 0.16 (0.7),
+/// against 74.8% at 0.19 (0.5) and 71.3% at 0.09 (0.7) unweighted with every class in the
+/// first stage; grouping alone gave 75.2% at 0.17 (0.6), weighting alone 74.8% at 0.18
+/// (0.7).
+pub const TRAIN_BALANCE: f64 = 0.5;
+
+/// The first stage's label of a sign class (GTSRB ids): the kind of sign, so that the
+/// verifier tells signs from clutter by kind and a class with few crops borrows from the
+/// others of its kind. The red circles (0-5, 7-10, 15, 16) are 0, the red triangles (11,
+/// 18-31) 11, the grey end-of signs (6, 32, 41, 42) 6, the blue circles (33-40) 33; yield
+/// (13), priority road (12), stop (14), no entry (17), [`BACKGROUND`] and any other id stay
+/// themselves. The [`LinearClassifier::pictogram`] stage names the class.
+pub fn verifier_group(class_id: u32) -> u32 {
+    match class_id {
+        0..=5 | 7..=10 | 15 | 16 => 0,
+        11 | 18..=31 => 11,
+        6 | 32 | 41 | 42 => 6,
+        33..=40 => 33,
+        c => c,
+    }
+}
+
 /// The jitters of a labelled box used as training samples: `(dx, dy, scale)` with shifts as
 /// fractions of the box's side — what a detection box that found the sign may look like.
 pub const JITTERS: [(f64, f64, f64); 9] = [
@@ -740,4 +809,69 @@ pub fn warped(
         cl(cy + ey, h).max(by0 + 1),
     );
     Ok((Image::from_vec(w, h, px)?, b))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `n` samples of `class`: value `centre` plus an even spread of ±1 in the first
+    /// coordinate of both stages' features, zero elsewhere.
+    fn cloud(class: u32, centre: f64, n: usize) -> Vec<(u32, Vec<f64>)> {
+        (0..n)
+            .map(|i| {
+                let mut f = vec![0.0; DIMS];
+                let v = centre + 2.0 * (i as f64 + 0.5) / n as f64 - 1.0;
+                f[0] = v;
+                f[PICTOGRAM.start] = v;
+                (class, f)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn kinds_of_sign_share_a_verifier_label() {
+        for c in [0, 2, 5, 7, 10, 15, 16] {
+            assert_eq!(verifier_group(c), 0, "{c}");
+        }
+        for c in [11, 18, 25, 31] {
+            assert_eq!(verifier_group(c), 11, "{c}");
+        }
+        for c in [12, 13, 14, 17, BACKGROUND, 99] {
+            assert_eq!(verifier_group(c), c, "{c}");
+        }
+        assert_eq!(verifier_group(33), 33);
+        assert_eq!(verifier_group(40), 33);
+        assert_eq!(verifier_group(42), 6);
+        // The first stage learns the kinds, the pictogram stage the classes.
+        let mut s = cloud(1, -2.0, 6);
+        s.extend(cloud(2, -2.0, 6));
+        s.extend(cloud(13, 0.0, 6));
+        s.extend(cloud(BACKGROUND, 2.0, 6));
+        let c = LinearClassifier::train_two_stage(&s, 2, 1, TRAIN_LAMBDA, 0.5).unwrap();
+        assert_eq!(c.classes, vec![0, 13, BACKGROUND]);
+        assert_eq!(c.pictogram.unwrap().classes, vec![1, 2, 13]);
+    }
+
+    #[test]
+    fn balance_lifts_a_rare_class_and_is_checked() {
+        // 400 samples of a common class centred at 0, 8 of a rare one at 1.5: the clouds
+        // overlap over [0.5, 1], where unweighted the common class wins.
+        let mut s = cloud(1, 0.0, 400);
+        s.extend(cloud(2, 1.5, 8));
+        let rare_found = |balance: f64| {
+            let c = LinearClassifier::train_with(&s, 5, 1, TRAIN_LAMBDA, balance).unwrap();
+            s.iter()
+                .filter(|x| x.0 == 2 && c.predict(&x.1).0 == 2)
+                .count()
+        };
+        let (none, full) = (rare_found(0.0), rare_found(1.0));
+        assert!(full > none, "balance 1 finds {full} of 8, balance 0 {none}");
+        for bad in [f64::NAN, -0.1, 1.5] {
+            let e = LinearClassifier::train_with(&s, 1, 1, TRAIN_LAMBDA, bad)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("balance"), "{e}");
+        }
+    }
 }

@@ -42,8 +42,9 @@
 //!    and sizes then compete by the classifier's confidence ([`suppress_by`]); without a
 //!    database by correlation plus a bonus for size ([`suppress`]).
 //! 5. **Verification and classification.** With a learned classifier in the database
-//!    ([`linear`]: HOG and colour, softmax over the classes and "not a sign", trained by
-//!    `vv signs db` on the design half with mined non-signs), a proposal is kept when the
+//!    ([`linear`]: HOG and colour, a softmax over the kinds of sign and "not a sign", then
+//!    one over the classes on the pictogram, trained by `vv signs db` on the design half
+//!    with mined non-signs), a proposal is kept when the
 //!    probability that it is a sign reaches [`SignParams::sign_probability`] and its class has
 //!    the shape of its model ([`class_shape`]). Without one, the paper's classifier: the grey
 //!    patch reduced by area averaging to [`PATCH`]² and correlated with every database
@@ -114,9 +115,14 @@ pub struct SignParams {
     /// (0, 1]; below it the sign is rejected.
     pub class_threshold: f64,
     /// Least probability that a proposal is a sign (`1 - P(not a sign)`) by the learned
-    /// classifier, in (0, 1]; below it the proposal is rejected. The default, 0.7, is the
-    /// lowest of 0.7, 0.8, 0.85 with at most 0.1 false detections a frame on the design
-    /// half of GTSDB with the database of `vv signs db` (0.7: 0.10, 0.8: 0.07, 0.85: 0.04).
+    /// classifier, in (0, 1]; below it the proposal is rejected. The default, 0.6, is the
+    /// lowest of 0.5, 0.6, 0.7, 0.8 with at most 0.2 false detections a frame on GTSDB's
+    /// design half run by databases that never saw its frames (`vv signs db --half
+    /// design-even` run on `--half design-odd` and the other way round, summed): 0.5 gave
+    /// 77.7% of the red signs at 0.27, 0.6 75.7% at 0.19, 0.7 75.2% at 0.16. (Frames the
+    /// classifier was trained on make no such test: on them the old rule, at most 0.1 on
+    /// the whole design half, chose 0.7, which the two folds put at 0.26 false detections
+    /// a frame with the database of that time.)
     pub sign_probability: f64,
     /// The red enhancement.
     pub red: RedParams,
@@ -166,7 +172,7 @@ impl Default for SignParams {
             sigma: 0.035,
             detect_threshold: 0.3,
             class_threshold: 0.6,
-            sign_probability: 0.7,
+            sign_probability: 0.6,
             red: RedParams {
                 hue_window: 18,
                 sat_min: 25,
@@ -362,7 +368,8 @@ pub struct Classification {
     /// The best entry's normalised correlation, in [-1, 1].
     pub confidence: f64,
     /// The index of the best entry in the database (the correlation classifier), or of the
-    /// class in [`linear::LinearClassifier::classes`] (the learned one).
+    /// class in [`linear::LinearClassifier::classes`] of the stage that named it (the
+    /// learned one: its pictogram stage where it has one).
     pub entry: usize,
     /// Which classifier decided.
     pub by: Classifier,
@@ -1318,7 +1325,13 @@ pub fn classify_detections(
                 .map(|(class_id, p)| Classification {
                     class_id,
                     confidence: p,
-                    entry: lc.classes.binary_search(&class_id).unwrap_or(0),
+                    entry: lc
+                        .pictogram
+                        .as_deref()
+                        .unwrap_or(lc)
+                        .classes
+                        .binary_search(&class_id)
+                        .unwrap_or(0),
                     by: Classifier::Linear,
                 });
         }
