@@ -84,8 +84,9 @@ fn pldu_report_slice_follows_true_lines_beside_the_baseline() {
     eprintln!("{}", eval::pldu_text(&r));
     let (e, b) = (&r.edge[1], &r.baseline[1]);
     assert_eq!(e.images, 20);
-    // Measured on this slice: 85.0% followed (the baseline 70.0%), 89.8% recovered.
-    assert!(e.followed_pct() >= 80.0, "{e:?}");
+    // Measured on this slice: 95.0% followed (the baseline 70.0%), 89.8% recovered (85.0%
+    // followed before lines were scored by their extent).
+    assert!(e.followed_pct() >= 90.0, "{e:?}");
     assert!(e.followed_on_line > b.followed_on_line, "{e:?} vs {b:?}");
     assert!(e.recovered_pct() >= 85.0, "{e:?}");
 }
@@ -285,4 +286,34 @@ fn bad_input_is_named_and_leaves_the_follower_as_it_was() {
     if let Ok(e) = empty {
         assert!(edge_line(&ctx, &e, &p.edge, &p.tail).is_err());
     }
+}
+
+/// A long line found as one segment against a short stretch found three times over
+/// (overlapping near-duplicates): by votes the pile wins, by extent the long line.
+#[test]
+fn extent_scoring_counts_overlapping_members_once() {
+    use vehicle_vision::pipelines::mav::{LineScore, TailParams};
+    let seg = |x1: f64, y1: f64, x2: f64, y2: f64| LineSeg { x1, y1, x2, y2 };
+    let segs = vec![
+        (seg(10.0, 10.0, 10.0, 310.0), 280),
+        (seg(200.0, 100.0, 200.0, 220.0), 115),
+        (seg(200.5, 100.0, 200.5, 220.0), 115),
+        (seg(200.0, 101.0, 200.0, 219.0), 110),
+    ];
+    let votes = TailParams {
+        merge_distance_px: 2.0,
+        count_weight: 10.0,
+        ..TailParams::default()
+    };
+    let extent = TailParams {
+        score: LineScore::Extent,
+        ..votes
+    };
+    let (v, e) = (
+        merge_segments(&segs, &votes),
+        merge_segments(&segs, &extent),
+    );
+    assert_eq!((v.len(), e.len()), (2, 2));
+    assert_eq!((v[0].count, e[0].count), (3, 1), "{v:?} {e:?}");
+    assert!((e[0].score - 310.0).abs() < 1.0, "{:?}", e[0]);
 }

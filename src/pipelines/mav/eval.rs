@@ -23,7 +23,7 @@ use super::baseline::baseline_line;
 use super::rig::{sequence, Experiment, RigFrame, RigParams};
 use super::{
     angle_between, choose_gap, edge_line, fuse, motion_line, BranchResult, ColourFilter,
-    EdgeParams, LineSeg, MavParams, MergedLine,
+    EdgeParams, LineScore, LineSeg, MavParams, MergedLine,
 };
 use crate::{Context, Error, Image, Result};
 use glam::DVec2;
@@ -420,10 +420,13 @@ pub fn on_line(seg: &LineSeg, t: &TrueLine) -> bool {
 /// The edge branch's parameters on PLDU (grey thin structures), set on the design half:
 /// [`ColourFilter::Thin`] over 7 px, top-hat 6 grey levels, saturation at most 80, not
 /// dilated (the top-hat mask already covers a wire's two edges; dilating it admits the
-/// edges of the clutter around: 57 against 56 of the 63 design images); Canny 30/80; segments with gaps up to 5 px; merging only within 2 px (wires run in pairs
-/// 10-20 px apart, and an average of two wires lies on neither); count weight 10; the score
-/// times the fill to the 4th power (a wire's edge is continuous, a chance alignment across
-/// branches is not: 51 -> 56 of the 63 design images, flat from 4 to 8).
+/// edges of the clutter around: 57 against 56 of the 63 design images); Canny 30/80;
+/// segments with gaps up to 5 px; merging only within 2 px (wires run in pairs 10-20 px
+/// apart, and an average of two wires lies on neither); count weight 10; the score times
+/// the fill to the 4th power (a wire's edge is continuous, a chance alignment across
+/// branches is not: 51 -> 56 of the 63 design images, flat from 4 to 8); lines scored by
+/// their extent ([`LineScore::Extent`]: 57 -> 59 of the 63 design images; with it the fill
+/// power is flat from 2 to 6 and the count weight from 0 to 30).
 pub fn pldu_params() -> MavParams {
     let mut p = MavParams::default();
     p.edge = EdgeParams {
@@ -441,6 +444,7 @@ pub fn pldu_params() -> MavParams {
     p.tail.merge_distance_px = 2.0;
     p.tail.count_weight = 10.0;
     p.tail.fill_power = 4.0;
+    p.tail.score = LineScore::Extent;
     p
 }
 

@@ -47,7 +47,8 @@
 //! fit to the members' ends, and keeps their count), then [`best_line`] (the largest
 //! `votes + count_weight * count`: the paper's "longest with most confidence" as the edge
 //! pixels along the merged segments, which a dense wire or tape has and a chance alignment
-//! in texture lacks, plus the count), and the command ([`command`]): the angle from the image's
+//! in texture lacks, plus the count; or, [`LineScore::Extent`], the merged line's own
+//! length instead of the votes), and the command ([`command`]): the angle from the image's
 //! vertical axis and the offset at a reference row. Lines are kept as end points and fitted
 //! in normal form, never as `y = m x + b`, so vertical lines are as good as any.
 //!
@@ -201,6 +202,20 @@ impl Default for EdgeParams {
     }
 }
 
+/// What a merged line's score measures, before the count term and the fill factor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LineScore {
+    /// The edge pixels on its members (their Hough votes summed): `votes + count_weight *
+    /// count`. The default.
+    Votes,
+    /// Its extent, px (the distance between the extreme projections of its members'
+    /// ends): `length + count_weight * count`. Members that cover the same stretch (a
+    /// wire's two edges, near-duplicate Hough segments) count once, so a long wire found
+    /// as one segment is not outscored by a short pile of segments in clutter. The PLDU
+    /// settings use it.
+    Extent,
+}
+
 /// Parameters of the common tail.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TailParams {
@@ -214,9 +229,11 @@ pub struct TailParams {
     pub merge_distance_px: f64,
     /// ... and the gap between them along the line is at most this, px.
     pub merge_gap_px: f64,
-    /// Weight of the count in the best line's score `votes + count_weight * count` (votes:
-    /// the edge pixels on the merged segments), pixels a segment.
+    /// Weight of the count in the best line's score (see [`TailParams::score`]), pixels a
+    /// segment.
     pub count_weight: f64,
+    /// What a merged line's score adds the count to.
+    pub score: LineScore,
     /// The row where the offset is measured, as a fraction of the height from the top.
     pub reference_row: f64,
     /// The score is multiplied by the members' fill (edge pixels a pixel of their length,
@@ -251,6 +268,7 @@ impl Default for TailParams {
             merge_distance_px: 20.0,
             merge_gap_px: 40.0,
             count_weight: 20.0,
+            score: LineScore::Votes,
             reference_row: 0.75,
             fill_power: 0.0,
         }
@@ -492,7 +510,8 @@ pub struct MergedLine {
     pub count: u32,
     /// Edge pixels on its members (their Hough votes along the segments).
     pub support: f64,
-    /// `support + count_weight * count`.
+    /// `support + count_weight * count` (with [`LineScore::Extent`], the line's length for
+    /// the support), times the fill to [`TailParams::fill_power`].
     pub score: f64,
 }
 
@@ -563,7 +582,8 @@ fn gap_along(line: &LineSeg, s: &LineSeg) -> f64 {
 
 /// Merges segments (with their edge-pixel votes) of similar direction and short distance
 /// (longest first, each joining the first line it fits), scored by
-/// `votes + count_weight * count`; strongest first.
+/// `votes + count_weight * count` (or the extent for the votes, [`TailParams::score`]),
+/// times the fill to [`TailParams::fill_power`]; strongest first.
 pub fn merge_segments(segs: &[(LineSeg, u32)], p: &TailParams) -> Vec<MergedLine> {
     let mut order: Vec<(LineSeg, u32)> = segs
         .iter()
@@ -611,7 +631,11 @@ pub fn merge_segments(segs: &[(LineSeg, u32)], p: &TailParams) -> Vec<MergedLine
                 // continuous; a chance alignment in clutter is sparse).
                 let len: f64 = c.members.iter().map(|m| m.length().max(1.0)).sum();
                 let fill = (c.votes / len).min(1.0);
-                (c.votes + p.count_weight * c.members.len() as f64) * fill.powf(p.fill_power)
+                let base = match p.score {
+                    LineScore::Votes => c.votes,
+                    LineScore::Extent => c.line.length(),
+                };
+                (base + p.count_weight * c.members.len() as f64) * fill.powf(p.fill_power)
             },
         })
         .collect();
