@@ -671,17 +671,19 @@ pub const TRAIN_BALANCE: f64 = 0.5;
 
 /// The first stage's label of a sign class (GTSRB ids): the kind of sign, so that the
 /// verifier tells signs from clutter by kind and a class with few crops borrows from the
-/// others of its kind. The red circles (0-5, 7-10, 15, 16) are 0, the red triangles (11,
-/// 18-31) 11, the grey end-of signs (6, 32, 41, 42) 6, the blue circles (33-40) 33; yield
-/// (13), priority road (12), stop (14), no entry (17), [`BACKGROUND`] and any other id stay
-/// themselves. The [`LinearClassifier::pictogram`] stage names the class.
+/// others of its kind. GTSDB's categories ([`Category`](super::eval::Category)) give the
+/// kinds: prohibitory is 0, danger 11, mandatory 33; of "other", the grey end-of signs (6,
+/// 32, 41, 42) are 6, and yield (13), priority road (12), stop (14), no entry (17),
+/// [`BACKGROUND`] and any other id stay themselves. The [`LinearClassifier::pictogram`]
+/// stage names the class.
 pub fn verifier_group(class_id: u32) -> u32 {
-    match class_id {
-        0..=5 | 7..=10 | 15 | 16 => 0,
-        11 | 18..=31 => 11,
-        6 | 32 | 41 | 42 => 6,
-        33..=40 => 33,
-        c => c,
+    use super::eval::Category;
+    match (Category::of(class_id), class_id) {
+        (Category::Prohibitory, _) => 0,
+        (Category::Danger, _) => 11,
+        (Category::Mandatory, _) => 33,
+        (Category::Other, 6 | 32 | 41 | 42) => 6,
+        (Category::Other, c) => c,
     }
 }
 
