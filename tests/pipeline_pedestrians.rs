@@ -9,7 +9,8 @@ use vehicle_vision::pipelines::pedestrians::eval::{
     kitti_params, load_pennfudan, pennfudan_params, run_kitti, run_pennfudan, run_synthetic,
 };
 use vehicle_vision::pipelines::pedestrians::{
-    baseline, detect_pedestrians, rig, warning, PedestrianParams, PedestrianTracker,
+    appearance_regions, baseline, detect_pedestrians, detect_pedestrians_rgb, rig, warning,
+    Appearance, PedestrianParams, PedestrianTracker,
 };
 use vehicle_vision::pipelines::vehicles::eval::Half;
 use vehicle_vision::{Context, Error, Image, RgbImage};
@@ -79,10 +80,11 @@ fn pennfudan_and_kitti_report_halves() {
     assert_eq!((r.ours.images, r.ours.pedestrians), (6, 15));
     // The HOG baseline as OpenCV: 6 of 15 at 1.0 false an image.
     assert_eq!((r.baseline.found, r.baseline.false_detections), (6, 6));
-    // Ours: 3 of 15 at 5.17 false an image (the note's report half).
-    assert!(r.ours.found >= 3, "{:?}", r.ours);
-    assert!(r.ours.false_per_image() <= 6.0, "{:?}", r.ours);
-    assert!(r.ours.contour_iou_median() >= 0.38, "{:?}", r.ours);
+    // Ours (appearance proposals, snakes): 7 of 15 at 1.0 false an image, contour IoU 0.57.
+    assert!(r.ours.found >= 6, "{:?}", r.ours);
+    assert!(r.ours.found >= r.baseline.found, "{:?}", r.ours);
+    assert!(r.ours.false_per_image() <= 1.5, "{:?}", r.ours);
+    assert!(r.ours.contour_iou_median() >= 0.5, "{:?}", r.ours);
     let k = run_kitti(
         &ctx,
         &dir.join("vehicle_kitti_tiny"),
@@ -93,9 +95,43 @@ fn pennfudan_and_kitti_report_halves() {
     .unwrap();
     println!("{}", k.table("KITTI report half, 10 frames"));
     assert_eq!(k.ours.images, 10);
-    // 9.6 false a frame on these 10 frames.
-    assert!(k.ours.false_per_image() <= 11.0, "{:?}", k.ours);
+    // 0.0 false a frame on these 10 frames (9.6 with symmetry alone).
+    assert!(k.ours.false_per_image() <= 0.5, "{:?}", k.ours);
     assert!(k.baseline.false_per_image() <= 1.0, "{:?}", k.baseline);
+}
+
+#[test]
+fn a_border_finds_people_who_fill_the_image_height() {
+    let Some(dir) = require_data("pedestrians::padding") else {
+        return;
+    };
+    // PennPed00030: three people 296-305 px tall in a 381 px image; a window holding one of
+    // them (its person is 96 of 128 rows) is 400 px tall, so without a border only the third
+    // is found.
+    let imgs = load_pennfudan(&dir.join("pedestrian_pennfudan")).unwrap();
+    let img = imgs.iter().find(|i| i.name == "PennPed00030").unwrap();
+    let found = |padding: usize| {
+        let p = baseline::HogParams {
+            padding,
+            ..Default::default()
+        };
+        let boxes: Vec<_> = baseline::detect(&img.rgb, &p)
+            .unwrap()
+            .iter()
+            .map(|b| (b.0 as f64, b.1 as f64, b.2 as f64, b.3 as f64))
+            .collect();
+        vehicle_vision::pipelines::pedestrians::eval::match_boxes(&img.boxes, &boxes)
+            .iter()
+            .filter(|m| m.is_some())
+            .count()
+    };
+    assert_eq!(found(0), 1);
+    assert!(found(24) >= 2, "{}", found(24));
+    let too_wide = baseline::HogParams {
+        padding: baseline::MAX_PADDING + 1,
+        ..Default::default()
+    };
+    assert!(baseline::detect(&img.rgb, &too_wide).is_err());
 }
 
 #[test]
@@ -107,6 +143,17 @@ fn gpu_equals_cpu_on_a_street_pair_and_a_tracked_sequence() {
     let cpu = Context::cpu();
     let want = detect_pedestrians(&cpu, &frames[0].left, Some(&frames[0].right), &cam, &p).unwrap();
     let mono = detect_pedestrians(&cpu, &frames[0].left, None, &cam, &p).unwrap();
+    let seen = PedestrianParams {
+        appearance: Some(Appearance::default()),
+        ..p
+    };
+    let rgb = RgbImage::from_fn(640, 480, |x, y| [frames[0].left.get(x, y).unwrap(); 3]).unwrap();
+    let by_look = detect_pedestrians_rgb(&cpu, &rgb, None, &cam, &seen).unwrap();
+    assert_eq!(
+        detect_pedestrians(&cpu, &frames[0].left, None, &cam, &seen).unwrap(),
+        by_look,
+        "grey and its RGB"
+    );
     let mut track_want = Vec::new();
     let mut t = PedestrianTracker::new(p).unwrap();
     for f in &frames {
@@ -119,6 +166,8 @@ fn gpu_equals_cpu_on_a_street_pair_and_a_tracked_sequence() {
         assert_eq!(got, want, "{}", ctx.backend());
         let got = detect_pedestrians(ctx, &frames[0].left, None, &cam, &p).unwrap();
         assert_eq!(got, mono, "{} mono", ctx.backend());
+        let got = detect_pedestrians_rgb(ctx, &rgb, None, &cam, &seen).unwrap();
+        assert_eq!(got, by_look, "{} appearance", ctx.backend());
         let mut t = PedestrianTracker::new(p).unwrap();
         for (f, w) in frames.iter().zip(&track_want) {
             assert_eq!(
@@ -173,6 +222,47 @@ fn bad_input_is_named_and_an_empty_street_has_no_pedestrian() {
     );
     assert!(PedestrianTracker::new(PedestrianParams { points: 4, ..p }).is_err());
     assert!(!warning(&[], 80.0, 15.0));
+    // The appearance stage: colour frames of the wrong size, an empty frame, bad settings.
+    let seen = PedestrianParams::monocular();
+    let rgb = RgbImage::from_fn(640, 480, |_, _| [90, 90, 90]).unwrap();
+    let narrow = RgbImage::from_fn(320, 480, |_, _| [90, 90, 90]).unwrap();
+    assert!(detect_pedestrians_rgb(&ctx, &rgb, None, &cam, &seen)
+        .unwrap()
+        .is_empty());
+    assert_eq!(
+        arg(detect_pedestrians_rgb(&ctx, &narrow, None, &cam, &seen)),
+        "left"
+    );
+    assert_eq!(
+        arg(detect_pedestrians_rgb(
+            &ctx,
+            &rgb,
+            Some(&narrow),
+            &cam,
+            &seen
+        )),
+        "right"
+    );
+    let empty = RgbImage::new(0, 0).unwrap();
+    assert_eq!(
+        arg(detect_pedestrians_rgb(&ctx, &empty, None, &cam, &seen)),
+        "left"
+    );
+    let mut q = seen;
+    q.appearance.as_mut().unwrap().start_half_width = f64::NAN;
+    assert_eq!(
+        arg(detect_pedestrians_rgb(&ctx, &rgb, None, &cam, &q)),
+        "appearance.start_half_width"
+    );
+    let mut q = seen;
+    q.appearance.as_mut().unwrap().hog.padding = 1000;
+    assert!(matches!(
+        appearance_regions(&rgb, &q),
+        Err(Error::InvalidInput {
+            arg: "appearance.hog",
+            ..
+        })
+    ));
 }
 
 #[test]
@@ -214,6 +304,16 @@ fn generated_input_gives_ok_or_a_typed_error() {
         };
         p.snake.weights.alpha = any(&mut rng) as f32;
         p.snake.max_iterations = rng.random_range(0..1200);
+        if case % 4 == 1 {
+            p.appearance = Some(Appearance {
+                hog: baseline::HogParams {
+                    padding: rng.random_range(0..200),
+                    hit_threshold: any(&mut rng) as f32 - 30.0,
+                    ..Default::default()
+                },
+                start_half_width: any(&mut rng) / 30.0,
+            });
+        }
         if case % 3 == 0 {
             // A sane camera and the defaults: these must run.
             cam.intrinsics.fx = 0.8 * w as f64;
@@ -241,6 +341,21 @@ fn generated_input_gives_ok_or_a_typed_error() {
             ..Default::default()
         };
         let _ = baseline::detect(&rgb, &hog);
+        let padded = baseline::HogParams {
+            padding: rng.random_range(0..200),
+            ..Default::default()
+        };
+        if let Ok(boxes) = baseline::detect(&rgb, &padded) {
+            for b in boxes {
+                assert!(
+                    b.0 >= 0 && b.1 >= 0 && b.2 < w as i32 && b.3 < h as i32,
+                    "{b:?}"
+                );
+            }
+        }
+        if case % 4 == 1 {
+            let _ = detect_pedestrians_rgb(&ctx, &rgb, None, &cam, &p);
+        }
     }
     assert!(oks >= 10, "only {oks} cases ran");
 }

@@ -8,7 +8,9 @@ use pyo3::types::{PyDict, PyList};
 use vehicle_vision::camera::{Camera, Distortion, Intrinsics, Pose};
 use vehicle_vision::pipelines::lanes::eval::REPITCH_DEG;
 use vehicle_vision::pipelines::lanes::{LaneDetector, LaneParams, Lanes};
-use vehicle_vision::pipelines::pedestrians::{detect_pedestrians, PedestrianParams};
+use vehicle_vision::pipelines::pedestrians::{
+    detect_pedestrians, detect_pedestrians_rgb, PedestrianParams,
+};
 use vehicle_vision::pipelines::pisala::eval::{self as pisala_eval, Outcome};
 use vehicle_vision::pipelines::pisala::rig::{self as pisala_rig, Board, FloorLine, Rig, Suite};
 use vehicle_vision::pipelines::pisala::{Line, LineDetection, LineDetector, LineParams, Polarity};
@@ -545,7 +547,8 @@ fn vehicles_detect<'py>(
         .collect()
 }
 
-/// Pedestrians in a grey (or RGB) frame, with the right image of a stereo pair when given.
+/// Pedestrians in a grey (or RGB) frame, with the right image of a stereo pair when given (a
+/// monocular RGB frame's appearance stage sees its colours).
 #[pyfunction]
 #[pyo3(signature = (ctx, left, camera, right = None, *, baseline_m = None, min_score = None))]
 fn pedestrians_detect<'py>(
@@ -557,7 +560,18 @@ fn pedestrians_detect<'py>(
     baseline_m: Option<f64>,
     min_score: Option<f64>,
 ) -> PyResult<Vec<Bound<'py, PyDict>>> {
-    let l = gray_of(left, "left")?;
+    // A colour frame without a right image goes to the appearance stage in colour.
+    let (l, colour) = match gray_or_rgb(left, "left")? {
+        AnyU8::Rgb(c) if right.is_none() => (
+            vehicle_vision::cpu::color::to_gray(&c).map_err(to_py_err)?,
+            Some(c),
+        ),
+        AnyU8::Rgb(c) => (
+            vehicle_vision::cpu::color::to_gray(&c).map_err(to_py_err)?,
+            None,
+        ),
+        AnyU8::Gray(g) => (g, None),
+    };
     let r = right.map(|r| gray_of(r, "right")).transpose()?;
     let mut p = if r.is_some() {
         PedestrianParams::default()
@@ -573,7 +587,10 @@ fn pedestrians_detect<'py>(
     let c = &ctx.inner;
     let cam = &camera.inner;
     let found = py
-        .detach(|| detect_pedestrians(c, &l, r.as_ref(), cam, &p))
+        .detach(|| match &colour {
+            Some(rgb) => detect_pedestrians_rgb(c, rgb, None, cam, &p),
+            None => detect_pedestrians(c, &l, r.as_ref(), cam, &p),
+        })
         .map_err(to_py_err)?;
     found
         .iter()

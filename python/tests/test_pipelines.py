@@ -125,13 +125,14 @@ def test_pedestrians_equal_cli_and_backends(tmp_path):
     # The PennFudan evaluation's nominal camera: 1.6 m up, level, horizon at 20% of the height.
     cam = vv.Camera(w, h, float(h), 1.6, 0.0, cy=0.2 * h)
     want = run_vv("pedestrians", p, "--camera", camera_json(tmp_path, cam), "--json")["pedestrians"]
-    got = vv.pedestrians.detect(CPU, gray, cam)
+    # The CLI reads the colours: the monocular appearance stage sees them.
+    got = vv.pedestrians.detect(CPU, rgb, cam)
     assert [tuple(d["bbox"]) for d in got] == [tuple(x["bbox"]) for x in want]
     for d, x in zip(got, want):
         assert d["contour"].dtype == np.int32 and d["contour"].tolist() == x["contour"]
         close(d["distance_m"], x["distance_m"], "distance")
     for ctx in ALL[1:]:
-        g = vv.pedestrians.detect(ctx, gray, cam)
+        g = vv.pedestrians.detect(ctx, rgb, cam)
         assert [d["bbox"] for d in g] == [d["bbox"] for d in got], ctx.backend
         assert all((a["contour"] == b["contour"]).all() for a, b in zip(g, got))
 

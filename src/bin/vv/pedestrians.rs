@@ -1,7 +1,7 @@
 //! `vv pedestrians LEFT [RIGHT]` and `vv pedestrians eval`: the IVVI pedestrian pipeline on a
 //! frame (or a rectified pair), and its evaluations beside the HOG baseline.
 
-use crate::args::{context, open_cv_gray, BackendArg, CameraFlags};
+use crate::args::{context, BackendArg, CameraFlags};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -9,9 +9,9 @@ use vehicle_vision::pipelines::pedestrians::eval::{
     kitti_params, load_pennfudan, pennfudan_half, pennfudan_params, run_kitti, run_pennfudan,
     run_synthetic,
 };
-use vehicle_vision::pipelines::pedestrians::{detect_pedestrians, warning, PedestrianParams};
+use vehicle_vision::pipelines::pedestrians::{detect_pedestrians_rgb, warning, PedestrianParams};
 use vehicle_vision::pipelines::vehicles::eval::Half;
-use vehicle_vision::{Error, Result};
+use vehicle_vision::{Error, Result, RgbImage};
 
 /// `vv pedestrians`: detect in a frame, or `eval`.
 #[derive(Args)]
@@ -42,7 +42,8 @@ impl PedestriansArgs {
 
 #[derive(Args)]
 struct DetectArgs {
-    /// The (left) frame, converted to grey as cv2 BGR2GRAY.
+    /// The (left) frame: the kernels see it converted to grey as cv2 BGR2GRAY, the monocular
+    /// appearance stage in colour.
     left: Option<PathBuf>,
     /// The rectified right frame of a stereo pair (enables the distance band).
     right: Option<PathBuf>,
@@ -54,9 +55,13 @@ struct DetectArgs {
     /// Distance band `near,far`, m.
     #[arg(long, value_delimiter = ',')]
     band: Option<Vec<f64>>,
-    /// Least candidate score (default 0.7 with a right image, 0.4 without).
+    /// Least candidate score of a symmetric region (default 0.7 with a right image, 0.4
+    /// without).
     #[arg(long)]
     min_score: Option<f64>,
+    /// Monocular: propose by symmetry alone (the paper's method) instead of by appearance.
+    #[arg(long)]
+    symmetry_only: bool,
     /// The vehicle's speed, km/h (for the warning).
     #[arg(long, default_value_t = 0.0)]
     speed: f64,
@@ -82,12 +87,14 @@ impl DetectArgs {
             ));
         };
         let ctx = context(&self.backend)?;
-        let l = open_cv_gray(&left)?;
-        let r = self.right.as_deref().map(open_cv_gray).transpose()?;
+        let lc = RgbImage::open_rgb(&left)?;
+        let rc = self.right.as_deref().map(RgbImage::open_rgb).transpose()?;
+        let l = vehicle_vision::cpu::color::to_gray(&lc)?;
+        let r = rc.is_some();
         let cam = self.camera.camera(l.width(), l.height())?;
         let mut p = PedestrianParams {
             baseline_m: self.baseline,
-            ..if r.is_some() {
+            ..if r {
                 PedestrianParams::default()
             } else {
                 PedestrianParams::monocular()
@@ -95,6 +102,9 @@ impl DetectArgs {
         };
         if let Some(m) = self.min_score {
             p.min_score = m;
+        }
+        if self.symmetry_only {
+            p.appearance = None;
         }
         if let Some(b) = &self.band {
             let [near, far] = b[..] else {
@@ -106,7 +116,7 @@ impl DetectArgs {
             p.band_m = (near, far);
         }
         let t = Instant::now();
-        let found = detect_pedestrians(&ctx, &l, r.as_ref(), &cam, &p)?;
+        let found = detect_pedestrians_rgb(&ctx, &lc, rc.as_ref(), &cam, &p)?;
         let ms = t.elapsed().as_secs_f64() * 1e3;
         let warn = warning(&found, self.speed, self.warn_kmh);
         if self.json {
@@ -178,6 +188,10 @@ struct EvalArgs {
     /// Synthetic: frames a sequence.
     #[arg(long, default_value_t = 20)]
     frames: u32,
+    /// PennFudan and KITTI: propose by symmetry alone (the paper's method) instead of by
+    /// appearance.
+    #[arg(long)]
+    symmetry_only: bool,
     /// Print the (report half's, or the chosen half's) results as JSON.
     #[arg(long)]
     json: bool,
@@ -186,6 +200,13 @@ struct EvalArgs {
 }
 
 impl EvalArgs {
+    fn monocular(&self, mut p: PedestrianParams) -> PedestrianParams {
+        if self.symmetry_only {
+            p.appearance = None;
+        }
+        p
+    }
+
     fn run(self) -> Result<()> {
         let ctx = context(&self.backend)?;
         let halves: Vec<Half> = match self.half {
@@ -195,7 +216,7 @@ impl EvalArgs {
         let mut last_json = serde_json::Value::Null;
         if let Some(dir) = &self.pennfudan {
             let imgs = load_pennfudan(dir)?;
-            let p = pennfudan_params();
+            let p = self.monocular(pennfudan_params());
             for &h in &halves {
                 let n = imgs.iter().filter(|i| pennfudan_half(&i.name) == h).count();
                 let r = run_pennfudan(&ctx, &imgs, Some(h), &p)?;
@@ -208,7 +229,7 @@ impl EvalArgs {
                 last_json = r.to_json();
             }
         } else if let Some(dir) = &self.kitti {
-            let p = kitti_params();
+            let p = self.monocular(kitti_params());
             for &h in &halves {
                 let r = run_kitti(&ctx, dir, Some(h), &p, None)?;
                 if !self.json {

@@ -23,6 +23,8 @@
 
 use crate::{Error, Result, RgbImage};
 
+/// Most [`HogParams::padding`], px.
+pub const MAX_PADDING: usize = 128;
 /// Window width, px.
 pub const WIN_W: usize = 64;
 /// Window height, px.
@@ -60,6 +62,10 @@ pub struct HogParams {
     pub group_threshold: usize,
     /// Window stride, px (a multiple of 8).
     pub stride: usize,
+    /// Border added around each pyramid level, px (reflect-101, as OpenCV's `padding`; 0 is
+    /// `detectMultiScale`'s default): windows may then reach past the image's edges, so a
+    /// person filling the image height, whose window's margin does not fit, can be found.
+    pub padding: usize,
 }
 
 impl Default for HogParams {
@@ -70,6 +76,7 @@ impl Default for HogParams {
             hit_threshold: 0.0,
             group_threshold: 2,
             stride: 8,
+            padding: 0,
         }
     }
 }
@@ -248,7 +255,7 @@ fn level_hits(rgb: &[[f32; 3]], sw: usize, sh: usize, s: f64, p: &HogParams) -> 
         (sw as f64 / s).round() as usize,
         (sh as f64 / s).round() as usize,
     );
-    if w < WIN_W || h < WIN_H {
+    if w + 2 * p.padding < WIN_W || h + 2 * p.padding < WIN_H || w < 2 || h < 2 {
         return Vec::new();
     }
     // Resize, then the square-root gamma of the resized values (as OpenCV does).
@@ -257,6 +264,18 @@ fn level_hits(rgb: &[[f32; 3]], sw: usize, sh: usize, s: f64, p: &HogParams) -> 
     } else {
         resize(rgb, sw, sh, w, h)
     });
+    let pad = p.padding;
+    let (img, w, h) = if pad == 0 {
+        (img, w, h)
+    } else {
+        let (pw, ph) = (w + 2 * pad, h + 2 * pad);
+        let mut out = Vec::with_capacity(pw * ph);
+        for y in 0..ph {
+            let sy = reflect101(y as isize - pad as isize, h);
+            out.extend((0..pw).map(|x| img[sy * w + reflect101(x as isize - pad as isize, w)]));
+        }
+        (out, pw, ph)
+    };
     let g = gradients(&img, w, h);
     let (nbx, nby) = ((w - 16) / 8 + 1, (h - 16) / 8 + 1);
     let blocks: Vec<[f32; BLOCK_LEN]> = (0..nbx * nby)
@@ -279,7 +298,10 @@ fn level_hits(rgb: &[[f32; 3]], sw: usize, sh: usize, s: f64, p: &HogParams) -> 
                 }
             }
             if score >= p.hit_threshold {
-                let (x, y) = ((wx * 8) as f64 * s, (wy * 8) as f64 * s);
+                let (x, y) = (
+                    (wx * 8) as f64 * s - pad as f64 * s,
+                    (wy * 8) as f64 * s - pad as f64 * s,
+                );
                 hits.push(([x, y, WIN_W as f64 * s, WIN_H as f64 * s], score));
             }
             wx += step;
@@ -292,6 +314,20 @@ fn level_hits(rgb: &[[f32; 3]], sw: usize, sh: usize, s: f64, p: &HogParams) -> 
 /// OpenCV's `groupRectangles`: groups of similar rectangles (`eps`) with more than
 /// `threshold` members, averaged, without those nested in a larger group.
 pub fn group_rectangles(rects: &[[i32; 4]], threshold: usize, eps: f64) -> Vec<[i32; 4]> {
+    let scores = vec![0.0; rects.len()];
+    group_scored(rects, &scores, threshold, eps)
+        .into_iter()
+        .map(|(r, _)| r)
+        .collect()
+}
+
+/// [`group_rectangles`] with each group's best member score (`scores[i]` is `rects[i]`'s).
+fn group_scored(
+    rects: &[[i32; 4]],
+    scores: &[f32],
+    threshold: usize,
+    eps: f64,
+) -> Vec<([i32; 4], f32)> {
     let n = rects.len();
     let mut parent: Vec<usize> = (0..n).collect();
     fn find(p: &mut [usize], mut i: usize) -> usize {
@@ -316,13 +352,14 @@ pub fn group_rectangles(rects: &[[i32; 4]], threshold: usize, eps: f64) -> Vec<[
             }
         }
     }
-    let mut classes: Vec<(usize, [i64; 4], usize)> = Vec::new(); // root, sums, count
+    // root, sums, count, best score
+    let mut classes: Vec<(usize, [i64; 4], usize, f32)> = Vec::new();
     for (i, rect) in rects.iter().enumerate() {
         let r = find(&mut parent, i);
         let k = match classes.iter().position(|c| c.0 == r) {
             Some(k) => k,
             None => {
-                classes.push((r, [0; 4], 0));
+                classes.push((r, [0; 4], 0, f32::MIN));
                 classes.len() - 1
             }
         };
@@ -330,10 +367,11 @@ pub fn group_rectangles(rects: &[[i32; 4]], threshold: usize, eps: f64) -> Vec<[
             *sum += *v as i64;
         }
         classes[k].2 += 1;
+        classes[k].3 = classes[k].3.max(scores[i]);
     }
     let avg: Vec<([i32; 4], usize)> = classes
         .iter()
-        .map(|(_, s, c)| (s.map(|v| (v as f64 / *c as f64).round() as i32), *c))
+        .map(|(_, s, c, _)| (s.map(|v| (v as f64 / *c as f64).round() as i32), *c))
         .collect();
     let mut out = Vec::new();
     for (i, &(r1, n1)) in avg.iter().enumerate() {
@@ -355,26 +393,44 @@ pub fn group_rectangles(rects: &[[i32; 4]], threshold: usize, eps: f64) -> Vec<[
                 && (n2 > n1.max(3) || n1 < 3)
         });
         if !nested {
-            out.push(r1);
+            out.push((r1, classes[i].3));
         }
     }
     out
 }
 
+/// A box `(x1, y1, x2, y2)`, inclusive pixels.
+pub type PixelBox = (i32, i32, i32, i32);
+
 /// People in an RGB image: boxes `(x1, y1, x2, y2)` (inclusive pixels), largest group
 /// first.
-pub fn detect(img: &RgbImage, p: &HogParams) -> Result<Vec<(i32, i32, i32, i32)>> {
+pub fn detect(img: &RgbImage, p: &HogParams) -> Result<Vec<PixelBox>> {
+    Ok(detect_scored(img, p)?.into_iter().map(|(b, _)| b).collect())
+}
+
+/// [`detect`] with each box's SVM score (the best window of its group; 0 is the SVM's
+/// boundary).
+pub fn detect_scored(img: &RgbImage, p: &HogParams) -> Result<Vec<(PixelBox, f32)>> {
     if !(p.scale > 1.0 && p.scale.is_finite()) || p.stride == 0 || !p.stride.is_multiple_of(8) {
         return Err(Error::invalid(
             "p",
             "scale must be > 1 and stride a multiple of 8",
         ));
     }
+    if p.padding > MAX_PADDING {
+        return Err(Error::invalid(
+            "p.padding",
+            format!("{} px is more than {MAX_PADDING}", p.padding),
+        ));
+    }
     let (sw, sh) = (img.width() as usize, img.height() as usize);
     let rgb = linear(img);
     let mut scales = Vec::new();
     let mut s = 1.0f64;
-    while scales.len() < p.levels && sw as f64 / s >= WIN_W as f64 && sh as f64 / s >= WIN_H as f64
+    let pad = 2.0 * p.padding as f64;
+    while scales.len() < p.levels
+        && sw as f64 / s + pad >= WIN_W as f64
+        && sh as f64 / s + pad >= WIN_H as f64
     {
         scales.push(s);
         s *= p.scale;
@@ -388,11 +444,12 @@ pub fn detect(img: &RgbImage, p: &HogParams) -> Result<Vec<(i32, i32, i32, i32)>
         .iter()
         .map(|(r, _)| r.map(|v| v.round() as i32))
         .collect();
-    let mut grouped = group_rectangles(&rects, p.group_threshold, 0.2);
-    grouped.sort_by_key(|r| std::cmp::Reverse(r[2] * r[3]));
+    let scores: Vec<f32> = hits.iter().map(|h| h.1).collect();
+    let mut grouped = group_scored(&rects, &scores, p.group_threshold, 0.2);
+    grouped.sort_by_key(|(r, _)| std::cmp::Reverse(r[2] * r[3]));
     Ok(grouped
         .into_iter()
-        .map(|r| {
+        .map(|(r, score)| {
             let (x, y) = (
                 r[0] + (r[2] as f64 * 0.1).round() as i32,
                 r[1] + (r[3] as f64 * 0.07).round() as i32,
@@ -402,10 +459,13 @@ pub fn detect(img: &RgbImage, p: &HogParams) -> Result<Vec<(i32, i32, i32, i32)>
                 (r[3] as f64 * 0.8).round() as i32,
             );
             (
-                x.max(0),
-                y.max(0),
-                (x + w - 1).min(sw as i32 - 1),
-                (y + h - 1).min(sh as i32 - 1),
+                (
+                    x.max(0),
+                    y.max(0),
+                    (x + w - 1).min(sw as i32 - 1),
+                    (y + h - 1).min(sh as i32 - 1),
+                ),
+                score,
             )
         })
         .collect())

@@ -15,7 +15,7 @@
 //! largest IoU (>= 0.5).
 
 use super::baseline::{self, HogParams};
-use super::{detect_pedestrians, inside, iou, PedestrianParams};
+use super::{detect_pedestrians_rgb, inside, iou, PedestrianParams};
 use crate::camera::{Camera, Intrinsics, Pose};
 use crate::pipelines::vehicles::eval::{kitti_camera, load_kitti, Half};
 use crate::{Context, Error, Image, Result, RgbImage};
@@ -271,6 +271,8 @@ pub fn mask_iou(points: &[(i32, i32)], mask: &Image<u8>, label: u8) -> f64 {
 /// Both methods' tallies on one set.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Report {
+    /// The detector's row name: its candidate stage and the snakes.
+    pub method: String,
     /// The snake detector.
     pub ours: Tally,
     /// The HOG baseline.
@@ -301,10 +303,11 @@ impl Report {
         let mut s = format!(
             "{title}\n| method | images | pedestrians | found | recall | false / image | contour IoU (median) |\n|---|---|---|---|---|---|---|\n"
         );
-        for (name, t, ciou) in [
-            ("snakes (IVVI)", &self.ours, true),
+        let rows: [(&str, &Tally, bool); 2] = [
+            (self.method.as_str(), &self.ours, true),
             ("HOG + linear SVM (baseline)", &self.baseline, false),
-        ] {
+        ];
+        for (name, t, ciou) in rows {
             s += &format!(
                 "| {name} | {} | {} | {} | {:.1}% | {:.2} | {} |\n",
                 t.images,
@@ -323,16 +326,20 @@ impl Report {
     }
 }
 
-fn grey(rgb: &RgbImage) -> Result<Image<u8>> {
-    vehicle_vision_cpu::color::to_gray(rgb)
-}
-
 fn fbox(b: (u32, u32, u32, u32)) -> Bounds {
     (b.0 as f64, b.1 as f64, b.2 as f64, b.3 as f64)
 }
 
 fn ibox(b: (i32, i32, i32, i32)) -> Bounds {
     (b.0 as f64, b.1 as f64, b.2 as f64, b.3 as f64)
+}
+
+/// The row name of the monocular detector with `p`.
+fn method(p: &PedestrianParams) -> String {
+    match p.appearance {
+        Some(_) => "HOG proposals + snakes (ours)".into(),
+        None => "symmetry + snakes (IVVI)".into(),
+    }
 }
 
 /// PennFudan images of `half` (all with `None`): both methods.
@@ -342,14 +349,16 @@ pub fn run_pennfudan(
     half: Option<Half>,
     p: &PedestrianParams,
 ) -> Result<Report> {
-    let mut r = Report::default();
+    let mut r = Report {
+        method: method(p),
+        ..Default::default()
+    };
     for img in images
         .iter()
         .filter(|i| half.is_none_or(|h| pennfudan_half(&i.name) == h))
     {
         let cam = pennfudan_camera(img.rgb.width(), img.rgb.height());
-        let g = grey(&img.rgb)?;
-        let dets = detect_pedestrians(ctx, &g, None, &cam, p)?;
+        let dets = detect_pedestrians_rgb(ctx, &img.rgb, None, &cam, p)?;
         let m = match_boxes(
             &img.boxes,
             &dets.iter().map(|d| fbox(d.bbox)).collect::<Vec<_>>(),
@@ -388,7 +397,10 @@ pub fn run_kitti(
     p: &PedestrianParams,
     max_frames: Option<usize>,
 ) -> Result<Report> {
-    let mut r = Report::default();
+    let mut r = Report {
+        method: method(p),
+        ..Default::default()
+    };
     let frames = load_kitti(dir)?;
     for f in frames
         .iter()
@@ -415,8 +427,7 @@ pub fn run_kitti(
             })
             .map(to_b)
             .collect();
-        let g = grey(&rgb)?;
-        let ours: Vec<Bounds> = detect_pedestrians(ctx, &g, None, &cam, p)?
+        let ours: Vec<Bounds> = detect_pedestrians_rgb(ctx, &rgb, None, &cam, p)?
             .iter()
             .map(|d| fbox(d.bbox))
             .collect();

@@ -9,7 +9,10 @@
 //!    image (monocular data) the band is replaced by the **ground-plane size prior**: a person
 //!    is [`PedestrianParams::height_m`] tall and stands on the ground, so the camera gives the
 //!    height in pixels a person whose feet are on a row can have; rows whose ground distance
-//!    lies outside the band are not searched.
+//!    lies outside the band are not searched. On monocular frames
+//!    [`PedestrianParams::monocular`] replaces stages 2 and 3 by [`Appearance`] proposals (a
+//!    HOG people detector; ours, measured on PennFudan: symmetry alone finds 3 of 15 report
+//!    pedestrians at 5.2 false boxes an image, the proposals 7 at 1.0).
 //! 2. **Vertical symmetry**: Sobel 3x3 of the (filtered) image; pixels with `|dx| > tv` vote
 //!    in pairs on a row for their midpoint (the `symmetry` family), in
 //!    [`PedestrianParams::width_bands`] accumulators of geometric pair-distance ranges spanning
@@ -52,7 +55,7 @@ use crate::color::MaskOp;
 use crate::snake::{Contour, SnakeParams};
 use crate::stereo::StereoBmParams;
 use crate::symmetry::{EdgeKind, Selection, SymmetryParams};
-use crate::{Border, Context, DeviceImage, Error, Image, Result};
+use crate::{Border, Context, DeviceImage, Error, Image, Result, RgbImage};
 use glam::{DVec2, DVec3};
 
 /// Parameters of the detector. The defaults are the stereo street settings (a 640x480 pair,
@@ -86,6 +89,45 @@ pub struct PedestrianParams {
     pub stereo: StereoBmParams,
     /// Share of the image width, centred, that is the vehicle's path.
     pub path_fraction: f64,
+    /// Monocular frames only: propose regions by appearance (a HOG people detector) instead of
+    /// by symmetry alone; `None` is the paper's method. See [`Appearance`].
+    pub appearance: Option<Appearance>,
+}
+
+/// Appearance proposals for monocular frames (ours, not the paper's). Without the stereo band
+/// the symmetry of a cluttered street photograph covers almost every column: on PennFudan's
+/// design half the best of all 200 symmetric regions reaches IoU 0.5 for few of the people.
+/// So on a monocular frame a HOG people detector ([`baseline`]'s, with a border so that a
+/// person filling the image height, whose window's margin does not fit inside the image, is
+/// found) proposes the boxes, and the snakes start on them: an ellipse as tall as the box and
+/// [`Appearance::start_half_width`] of its width either side of its centre line.
+///
+/// Measured on PennFudan's design half and not used: the symmetry score of a proposal (the
+/// coverage contrast of [`PedestrianParams::min_score`]) does not separate people from the
+/// rest (true boxes score -0.6 to 0.4, false ones -1.0 to 0.4), and a lowered SVM threshold
+/// (-0.3) finds one more person for 7 more false boxes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Appearance {
+    /// The HOG detector that proposes: OpenCV's defaults with a 24 px border (on the design
+    /// half 16 px finds one person fewer, 32 px two more false boxes).
+    pub hog: baseline::HogParams,
+    /// Half width of the snake's starting ellipse, a share of the proposal's box width. 0.35,
+    /// chosen on PennFudan's design half as the most people found with a median mask IoU of
+    /// at least 0.65 (the target's 0.6 with a margin): 0.3 finds 11 of 17 at IoU 0.70, 0.35
+    /// 11 at 0.68, 0.4 12 at 0.63 (it starts outside the body, where edges hold the contour).
+    pub start_half_width: f64,
+}
+
+impl Default for Appearance {
+    fn default() -> Self {
+        Appearance {
+            hog: baseline::HogParams {
+                padding: 24,
+                ..Default::default()
+            },
+            start_half_width: 0.35,
+        }
+    }
 }
 
 impl Default for PedestrianParams {
@@ -108,17 +150,20 @@ impl Default for PedestrianParams {
                 ..StereoBmParams::default()
             },
             path_fraction: 1.0 / 3.0,
+            appearance: None,
         }
     }
 }
 
 impl PedestrianParams {
-    /// The monocular settings: the defaults with a candidate score of 0.4 (without the
-    /// distance band the scores are lower; fitted on PennFudan's design half, where 0.1-0.4
-    /// keep the same recall and 0.5 loses two thirds of it).
+    /// The monocular settings: the defaults with the [`Appearance`] proposals and, for the
+    /// paper's symmetric regions when `appearance` is set to `None`, a candidate score of 0.4
+    /// (without the distance band the scores are lower; fitted on PennFudan's design half,
+    /// where 0.1-0.4 keep the same recall and 0.5 loses two thirds of it).
     pub fn monocular() -> Self {
         PedestrianParams {
             min_score: 0.4,
+            appearance: Some(Appearance::default()),
             ..Default::default()
         }
     }
@@ -158,6 +203,25 @@ impl PedestrianParams {
             return Err(Error::invalid("symmetry", "must be Vertical or Mirror"));
         }
         self.snake.validate()?;
+        if let Some(a) = &self.appearance {
+            if !(a.start_half_width.is_finite() && (0.05..=1.0).contains(&a.start_half_width)) {
+                return Err(Error::invalid(
+                    "appearance.start_half_width",
+                    "must be in 0.05..=1",
+                ));
+            }
+            if !(a.hog.scale > 1.0 && a.hog.scale.is_finite())
+                || a.hog.stride == 0
+                || !a.hog.stride.is_multiple_of(8)
+                || a.hog.padding > baseline::MAX_PADDING
+                || !a.hog.hit_threshold.is_finite()
+            {
+                return Err(Error::invalid(
+                    "appearance.hog",
+                    "needs scale > 1, a stride that is a multiple of 8, padding <= 128 and a finite threshold",
+                ));
+            }
+        }
         Ok(())
     }
 }
@@ -179,7 +243,8 @@ pub struct Pedestrian {
     pub axis_x: f64,
     /// The axis lies in the central [`PedestrianParams::path_fraction`] of the columns.
     pub in_path: bool,
-    /// The candidate's score (coverage contrast, 0..1).
+    /// The candidate's score, 0..1: the coverage contrast of a symmetric region, or for an
+    /// [`Appearance`] proposal the logistic of twice its SVM score (0.5 on the boundary).
     pub score: f64,
 }
 
@@ -188,13 +253,16 @@ pub fn warning(pedestrians: &[Pedestrian], speed_kmh: f64, threshold_kmh: f64) -
     speed_kmh > threshold_kmh && pedestrians.iter().any(|p| p.in_path)
 }
 
-/// A candidate region: axis (twice the column), feet row, height (px), score.
+/// A candidate region: axis (twice the column), feet row, height (px), score, and the
+/// starting ellipse's half width and the rows it reaches past the region at either end (px).
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Candidate {
     k: i32,
     bottom: i32,
     height: i32,
     score: f64,
+    half_w: i32,
+    pad: i32,
 }
 
 impl Candidate {
@@ -404,6 +472,8 @@ fn candidates(cov: &Coverage, hyp: &[(i32, Vec<i32>)], p: &PedestrianParams) -> 
                         bottom: *y,
                         height: hgt,
                         score: s,
+                        half_w: (0.35 * hgt as f64).round() as i32,
+                        pad: (0.08 * hgt as f64).round() as i32,
                     });
                 }
             }
@@ -430,10 +500,83 @@ fn candidates(cov: &Coverage, hyp: &[(i32, Vec<i32>)], p: &PedestrianParams) -> 
     kept
 }
 
+/// The appearance proposals of a monocular frame (see [`Appearance`]): box and SVM score,
+/// strongest first, suppressed as symmetric regions are, at most `max`.
+fn appearance_proposals(
+    colour: &RgbImage,
+    a: &Appearance,
+    max: usize,
+) -> Result<Vec<(Bounds, f32)>> {
+    let mut all: Vec<(Bounds, f32)> = baseline::detect_scored(colour, &a.hog)?
+        .into_iter()
+        .filter(|(b, _)| b.2 > b.0 + 1 && b.3 > b.1 + 3)
+        .map(|(b, svm)| ((b.0 as f64, b.1 as f64, b.2 as f64, b.3 as f64), svm))
+        .collect();
+    all.sort_by(|x, y| {
+        y.1.total_cmp(&x.1)
+            .then(x.0 .0.total_cmp(&y.0 .0))
+            .then(x.0 .1.total_cmp(&y.0 .1))
+    });
+    let mut kept: Vec<(Bounds, f32)> = Vec::new();
+    for q in all {
+        if kept.len() >= max {
+            break;
+        }
+        if kept.iter().all(|k| !overlaps(k.0, q.0, 0.4)) {
+            kept.push(q);
+        }
+    }
+    Ok(kept)
+}
+
+/// An SVM score as a candidate score in 0..1 (the logistic of twice the margin: 0.5 on
+/// the SVM's boundary).
+fn svm_score(svm: f32) -> f64 {
+    1.0 / (1.0 + (-2.0 * svm as f64).exp())
+}
+
+/// The frame's candidates: appearance proposals on a monocular frame when
+/// [`PedestrianParams::appearance`] is set, else symmetric regions.
+fn frame_candidates(
+    prep: &Prepared,
+    colour: Option<&RgbImage>,
+    stereo: bool,
+    cam: &Camera,
+    p: &PedestrianParams,
+) -> Result<Vec<Candidate>> {
+    match (&p.appearance, colour, stereo) {
+        (Some(a), Some(rgb), false) => Ok(appearance_proposals(rgb, a, p.max_candidates)?
+            .into_iter()
+            .map(|(b, svm)| Candidate {
+                k: (b.0 + b.2) as i32,
+                bottom: b.3 as i32,
+                height: (b.3 - b.1 + 1.0) as i32,
+                score: svm_score(svm),
+                half_w: (a.start_half_width * (b.2 - b.0 + 1.0)).round() as i32,
+                pad: 0,
+            })
+            .collect()),
+        _ => Ok(candidates(&prep.cov, &hypotheses(cam, p), p)),
+    }
+}
+
+/// A grey frame as the RGB image the appearance stage reads (each channel the grey value).
+fn grey_rgb(g: &Image<u8>) -> Result<RgbImage> {
+    RgbImage::from_vec(
+        g.width(),
+        g.height(),
+        g.as_slice().iter().map(|&v| [v, v, v]).collect(),
+    )
+}
+
 fn initial_contour(c: &Candidate, n: usize) -> Contour {
-    let hw = (0.35 * c.height as f64).round() as i32;
-    let pad = (0.08 * c.height as f64).round() as i32;
-    Contour::ellipse(n, c.k, hw, c.bottom - c.height - pad, c.bottom + pad)
+    Contour::ellipse(
+        n,
+        c.k,
+        c.half_w,
+        c.bottom - c.height - c.pad,
+        c.bottom + c.pad,
+    )
 }
 
 /// How much nearer than the road (px of disparity) a pixel must be to be kept.
@@ -639,7 +782,9 @@ fn finish(
 
 /// The pedestrians of a frame: `left` (8-bit grey, the camera's size) and, for the stereo
 /// distance band, the rectified `right` image of the pair (else the monocular size prior).
-/// Strongest first; empty when nothing qualifies.
+/// Strongest first; empty when nothing qualifies. With [`PedestrianParams::appearance`] on a
+/// monocular frame the appearance stage reads the grey image; [`detect_pedestrians_rgb`]
+/// gives it the colours.
 pub fn detect_pedestrians(
     ctx: &Context,
     left: &Image<u8>,
@@ -648,8 +793,39 @@ pub fn detect_pedestrians(
     p: &PedestrianParams,
 ) -> Result<Vec<Pedestrian>> {
     check_inputs(left, right, cam, p)?;
+    let colour = match (&p.appearance, right) {
+        (Some(_), None) => Some(grey_rgb(left)?),
+        _ => None,
+    };
+    detect_checked(ctx, left, right, colour.as_ref(), cam, p)
+}
+
+/// [`detect_pedestrians`] on colour frames: the kernels see the grey (BT.601) image, the
+/// appearance stage the colours (HOG's gradient is that of the channel of largest gradient).
+pub fn detect_pedestrians_rgb(
+    ctx: &Context,
+    left: &RgbImage,
+    right: Option<&RgbImage>,
+    cam: &Camera,
+    p: &PedestrianParams,
+) -> Result<Vec<Pedestrian>> {
+    crate::image::ensure_not_empty("left", left)?;
+    let l = vehicle_vision_cpu::color::to_gray(left)?;
+    let r = right.map(vehicle_vision_cpu::color::to_gray).transpose()?;
+    check_inputs(&l, r.as_ref(), cam, p)?;
+    detect_checked(ctx, &l, r.as_ref(), Some(left), cam, p)
+}
+
+fn detect_checked(
+    ctx: &Context,
+    left: &Image<u8>,
+    right: Option<&Image<u8>>,
+    colour: Option<&RgbImage>,
+    cam: &Camera,
+    p: &PedestrianParams,
+) -> Result<Vec<Pedestrian>> {
     let prep = prepare(ctx, left, right, cam, p)?;
-    let cands = candidates(&prep.cov, &hypotheses(cam, p), p);
+    let cands = frame_candidates(&prep, colour, right.is_some(), cam, p)?;
     let contours: Vec<Contour> = cands.iter().map(|c| initial_contour(c, p.points)).collect();
     let starts: Vec<(f64, f64, f64)> = cands
         .iter()
@@ -660,6 +836,18 @@ pub fn detect_pedestrians(
     rec.submit()?;
     let (done, _) = pending.wait()?;
     Ok(finish(&done, &starts, &prep, cam, p))
+}
+
+/// The appearance proposals of a monocular colour frame before the snakes (see
+/// [`Appearance`]), strongest first: box `(x1, y1, x2, y2)` and SVM score; for evaluation and
+/// drawing. Empty without [`PedestrianParams::appearance`].
+pub fn appearance_regions(left: &RgbImage, p: &PedestrianParams) -> Result<Vec<(Bounds, f32)>> {
+    crate::image::ensure_not_empty("left", left)?;
+    p.validate()?;
+    match &p.appearance {
+        Some(a) => appearance_proposals(left, a, p.max_candidates),
+        None => Ok(Vec::new()),
+    }
 }
 
 /// The candidate regions of a frame before the snakes, strongest first: boxes `(x1, y1, x2,
@@ -769,7 +957,11 @@ impl PedestrianTracker {
             starts.push((k as f64 / 2.0, t.last.score, (b.3 - b.1 + 1) as f64));
             seeded.push(true);
         }
-        for c in candidates(&prep.cov, &hypotheses(cam, &p), &p) {
+        let colour = match (&p.appearance, right) {
+            (Some(_), None) => Some(grey_rgb(left)?),
+            _ => None,
+        };
+        for c in frame_candidates(&prep, colour.as_ref(), right.is_some(), cam, &p)? {
             contours.push(initial_contour(&c, n));
             starts.push((c.k as f64 / 2.0, c.score, c.height as f64));
             seeded.push(false);
