@@ -135,6 +135,43 @@ fn a_border_finds_people_who_fill_the_image_height() {
 }
 
 #[test]
+fn the_monocular_tracker_keeps_people_across_a_panning_sequence() {
+    let Some(dir) = require_data("pedestrians::mono_tracker") else {
+        return;
+    };
+    // FudanPed00001 panned 3 px a frame to the left (the scene moving left in the image).
+    let imgs = load_pennfudan(&dir.join("pedestrian_pennfudan")).unwrap();
+    let img = imgs.iter().find(|i| i.name == "FudanPed00001").unwrap();
+    let (w, h) = (img.rgb.width() - 12, img.rgb.height());
+    let cam = vehicle_vision::pipelines::pedestrians::eval::pennfudan_camera(w, h);
+    let p = pennfudan_params();
+    let ctx = Context::cpu();
+    let mut t = PedestrianTracker::new(p).unwrap();
+    let mut first = Vec::new();
+    for f in 0..4u32 {
+        let frame = RgbImage::from_fn(w, h, |x, y| img.rgb.get(x + 3 * f, y).unwrap()).unwrap();
+        let seen = t.update_rgb(&ctx, &frame, None, &cam).unwrap();
+        let mut ids: Vec<u32> = seen.iter().map(|s| s.id).collect();
+        ids.sort_unstable();
+        if f == 0 {
+            assert_eq!(
+                seen.iter()
+                    .map(|s| s.pedestrian.clone())
+                    .collect::<Vec<_>>(),
+                detect_pedestrians_rgb(&ctx, &frame, None, &cam, &p).unwrap(),
+                "the first frame is a detection"
+            );
+            assert!(seen.len() >= 2, "{seen:?}");
+            first = ids;
+        } else {
+            // Both people keep their identities (and ages grow), nobody new appears.
+            assert_eq!(ids, first, "frame {f}");
+            assert!(seen.iter().all(|s| s.age == f + 1), "frame {f}: {seen:?}");
+        }
+    }
+}
+
+#[test]
 fn gpu_equals_cpu_on_a_street_pair_and_a_tracked_sequence() {
     let st = rig::street(2030);
     let cam = rig::rig_camera();

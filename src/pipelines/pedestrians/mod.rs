@@ -263,11 +263,13 @@ struct Candidate {
     score: f64,
     half_w: i32,
     pad: i32,
+    /// Half the width of the region's box, px.
+    box_half_w: f64,
 }
 
 impl Candidate {
     fn bbox(&self) -> (f64, f64, f64, f64) {
-        let (x, hw) = (self.k as f64 / 2.0, 0.25 * self.height as f64);
+        let (x, hw) = (self.k as f64 / 2.0, self.box_half_w);
         (
             x - hw,
             (self.bottom - self.height) as f64,
@@ -474,6 +476,7 @@ fn candidates(cov: &Coverage, hyp: &[(i32, Vec<i32>)], p: &PedestrianParams) -> 
                         score: s,
                         half_w: (0.35 * hgt as f64).round() as i32,
                         pad: (0.08 * hgt as f64).round() as i32,
+                        box_half_w: 0.25 * hgt as f64,
                     });
                 }
             }
@@ -554,6 +557,7 @@ fn frame_candidates(
                 score: svm_score(svm),
                 half_w: (a.start_half_width * (b.2 - b.0 + 1.0)).round() as i32,
                 pad: 0,
+                box_half_w: (b.2 - b.0) / 2.0,
             })
             .collect()),
         _ => Ok(candidates(&prep.cov, &hypotheses(cam, p), p)),
@@ -930,8 +934,11 @@ impl PedestrianTracker {
     /// The snakes of the frame start from each track's last contour and from the frame's new
     /// candidates, all in one dispatch. A converged track contour counts while its region
     /// keeps [`PedestrianTracker::keep_score`]; then the detections (suppressed as
-    /// [`detect_pedestrians`] does) are given to the tracks greedily by box overlap (IoU
-    /// >= 0.3 with the track's last box, the oldest track first); the rest start tracks.
+    /// [`detect_pedestrians`] does) are given to the tracks greedily by box overlap (an IoU
+    /// of at least 0.3 with the track's last box, the oldest track first); the rest start
+    /// tracks. With [`Appearance`] proposals (a monocular frame), a track's contour counts while a
+    /// proposal of the frame covers it (IoU >= 0.5), scored as that proposal; the proposals
+    /// read the grey frame ([`PedestrianTracker::update_rgb`] gives them the colours).
     pub fn update(
         &mut self,
         ctx: &Context,
@@ -939,8 +946,39 @@ impl PedestrianTracker {
         right: Option<&Image<u8>>,
         cam: &Camera,
     ) -> Result<Vec<TrackedPedestrian>> {
+        check_inputs(left, right, cam, &self.params)?;
+        let colour = match (&self.params.appearance, right) {
+            (Some(_), None) => Some(grey_rgb(left)?),
+            _ => None,
+        };
+        self.update_checked(ctx, left, right, colour.as_ref(), cam)
+    }
+
+    /// [`PedestrianTracker::update`] on colour frames (the kernels see them in grey, BT.601).
+    pub fn update_rgb(
+        &mut self,
+        ctx: &Context,
+        left: &RgbImage,
+        right: Option<&RgbImage>,
+        cam: &Camera,
+    ) -> Result<Vec<TrackedPedestrian>> {
+        crate::image::ensure_not_empty("left", left)?;
+        let l = vehicle_vision_cpu::color::to_gray(left)?;
+        let r = right.map(vehicle_vision_cpu::color::to_gray).transpose()?;
+        check_inputs(&l, r.as_ref(), cam, &self.params)?;
+        let colour = (self.params.appearance.is_some() && r.is_none()).then_some(left);
+        self.update_checked(ctx, &l, r.as_ref(), colour, cam)
+    }
+
+    fn update_checked(
+        &mut self,
+        ctx: &Context,
+        left: &Image<u8>,
+        right: Option<&Image<u8>>,
+        colour: Option<&RgbImage>,
+        cam: &Camera,
+    ) -> Result<Vec<TrackedPedestrian>> {
         let p = self.params;
-        check_inputs(left, right, cam, &p)?;
         let prep = prepare(ctx, left, right, cam, &p)?;
         let n = p.points;
         let mut contours = Vec::new();
@@ -957,12 +995,9 @@ impl PedestrianTracker {
             starts.push((k as f64 / 2.0, t.last.score, (b.3 - b.1 + 1) as f64));
             seeded.push(true);
         }
-        let colour = match (&p.appearance, right) {
-            (Some(_), None) => Some(grey_rgb(left)?),
-            _ => None,
-        };
-        for c in frame_candidates(&prep, colour.as_ref(), right.is_some(), cam, &p)? {
-            contours.push(initial_contour(&c, n));
+        let cands = frame_candidates(&prep, colour, right.is_some(), cam, &p)?;
+        for c in &cands {
+            contours.push(initial_contour(c, n));
             starts.push((c.k as f64 / 2.0, c.score, c.height as f64));
             seeded.push(false);
         }
@@ -974,7 +1009,17 @@ impl PedestrianTracker {
         let mut keep_c = Vec::new();
         let mut keep_s = Vec::new();
         for ((c, &(ax, s0, h0)), &seed) in done.iter().zip(&starts).zip(&seeded) {
-            let score = if seed {
+            let score = if seed && colour.is_some() {
+                // Appearance proposals: a track holds while a proposal of this frame covers
+                // its contour (IoU >= 0.5), with that proposal's score.
+                let b = c.bbox();
+                let fb = (b.0 as f64, b.1 as f64, b.2 as f64, b.3 as f64);
+                cands
+                    .iter()
+                    .filter(|q| iou(q.bbox(), fb) >= 0.5)
+                    .map(|q| q.score)
+                    .fold(0.0, f64::max)
+            } else if seed {
                 let b = c.bbox();
                 prep.cov
                     .score((b.0 + b.2) as i64, b.3 as i64, (b.3 - b.1).max(1) as i64)
