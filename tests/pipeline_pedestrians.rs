@@ -135,6 +135,58 @@ fn a_border_finds_people_who_fill_the_image_height() {
 }
 
 #[test]
+fn the_size_prior_keeps_people_standing_in_the_band() {
+    let Some(dir) = require_data("pedestrians::size_prior") else {
+        return;
+    };
+    // FudanPed00001: two people 2-3 m from the nominal camera.
+    let imgs = load_pennfudan(&dir.join("pedestrian_pennfudan")).unwrap();
+    let img = imgs.iter().find(|i| i.name == "FudanPed00001").unwrap();
+    let cam = vehicle_vision::pipelines::pedestrians::eval::pennfudan_camera(
+        img.rgb.width(),
+        img.rgb.height(),
+    );
+    let ctx = Context::cpu();
+    let p = pennfudan_params();
+    let near = detect_pedestrians_rgb(&ctx, &img.rgb, None, &cam, &p).unwrap();
+    assert!(near.len() >= 2, "{near:?}");
+    // A band of 30-60 m: nobody there stands that far away.
+    let far = PedestrianParams {
+        band_m: (30.0, 60.0),
+        ..p
+    };
+    assert!(detect_pedestrians_rgb(&ctx, &img.rgb, None, &cam, &far)
+        .unwrap()
+        .is_empty());
+    // Without the prior the band does not act on the proposals.
+    let mut any = far;
+    any.appearance.as_mut().unwrap().size_tolerance = None;
+    assert_eq!(
+        appearance_regions(&img.rgb, &cam, &any).unwrap().len(),
+        appearance_regions(
+            &img.rgb,
+            &cam,
+            &PedestrianParams {
+                appearance: any.appearance,
+                ..p
+            }
+        )
+        .unwrap()
+        .len()
+    );
+    assert!(!appearance_regions(&img.rgb, &cam, &any).unwrap().is_empty());
+    let mut bad = p;
+    bad.appearance.as_mut().unwrap().size_tolerance = Some(0.5);
+    assert!(matches!(
+        appearance_regions(&img.rgb, &cam, &bad),
+        Err(Error::InvalidInput {
+            arg: "appearance.size_tolerance",
+            ..
+        })
+    ));
+}
+
+#[test]
 fn the_monocular_tracker_keeps_people_across_a_panning_sequence() {
     let Some(dir) = require_data("pedestrians::mono_tracker") else {
         return;
@@ -294,7 +346,7 @@ fn bad_input_is_named_and_an_empty_street_has_no_pedestrian() {
     let mut q = seen;
     q.appearance.as_mut().unwrap().hog.padding = 1000;
     assert!(matches!(
-        appearance_regions(&rgb, &q),
+        appearance_regions(&rgb, &cam, &q),
         Err(Error::InvalidInput {
             arg: "appearance.hog",
             ..
@@ -349,6 +401,7 @@ fn generated_input_gives_ok_or_a_typed_error() {
                     ..Default::default()
                 },
                 start_half_width: any(&mut rng) / 30.0,
+                size_tolerance: (case % 8 == 1).then(|| any(&mut rng)),
             });
         }
         if case % 3 == 0 {

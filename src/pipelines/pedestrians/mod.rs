@@ -99,8 +99,10 @@ pub struct PedestrianParams {
 /// design half the best of all 200 symmetric regions reaches IoU 0.5 for few of the people.
 /// So on a monocular frame a HOG people detector ([`baseline`]'s, with a border so that a
 /// person filling the image height, whose window's margin does not fit inside the image, is
-/// found) proposes the boxes, and the snakes start on them: an ellipse as tall as the box and
-/// [`Appearance::start_half_width`] of its width either side of its centre line.
+/// found) proposes the boxes, the ground-plane size prior ([`Appearance::size_tolerance`])
+/// keeps those that can be a person standing in the band, and the snakes start on them: an
+/// ellipse as tall as the box and [`Appearance::start_half_width`] of its width either side
+/// of its centre line.
 ///
 /// Measured on PennFudan's design half and not used: the symmetry score of a proposal (the
 /// coverage contrast of [`PedestrianParams::min_score`]) does not separate people from the
@@ -116,6 +118,15 @@ pub struct Appearance {
     /// at least 0.65 (the target's 0.6 with a margin): 0.3 finds 11 of 17 at IoU 0.70, 0.35
     /// 11 at 0.68, 0.4 12 at 0.63 (it starts outside the body, where edges hold the contour).
     pub start_half_width: f64,
+    /// The ground-plane size prior on the proposals: `Some(t)` keeps a box whose bottom row
+    /// is ground within [`PedestrianParams::band_m`] and whose height is that of a person of
+    /// [`PedestrianParams::height_m`] standing there, to a factor `t` either way; `None`
+    /// keeps every box. 2.0 (the ground-plane size prior for monocular frames): on
+    /// the design halves it drops one false box of PennFudan's 5 and two of KITTI's 3 and no
+    /// person; 1.5 gives the same, 1.25 loses a PennFudan person. The wider of the two
+    /// allows for PennFudan's uncalibrated camera, whose horizon lies anywhere from 0.09 to
+    /// 0.37 of the height.
+    pub size_tolerance: Option<f64>,
 }
 
 impl Default for Appearance {
@@ -126,6 +137,7 @@ impl Default for Appearance {
                 ..Default::default()
             },
             start_half_width: 0.35,
+            size_tolerance: Some(2.0),
         }
     }
 }
@@ -204,6 +216,14 @@ impl PedestrianParams {
         }
         self.snake.validate()?;
         if let Some(a) = &self.appearance {
+            if a.size_tolerance
+                .is_some_and(|t| !(t.is_finite() && t >= 1.0))
+            {
+                return Err(Error::invalid(
+                    "appearance.size_tolerance",
+                    "must be finite and >= 1",
+                ));
+            }
             if !(a.start_half_width.is_finite() && (0.05..=1.0).contains(&a.start_half_width)) {
                 return Err(Error::invalid(
                     "appearance.start_half_width",
@@ -507,14 +527,17 @@ fn candidates(cov: &Coverage, hyp: &[(i32, Vec<i32>)], p: &PedestrianParams) -> 
 /// strongest first, suppressed as symmetric regions are, at most `max`.
 fn appearance_proposals(
     colour: &RgbImage,
+    cam: &Camera,
+    p: &PedestrianParams,
     a: &Appearance,
-    max: usize,
 ) -> Result<Vec<(Bounds, f32)>> {
     let mut all: Vec<(Bounds, f32)> = baseline::detect_scored(colour, &a.hog)?
         .into_iter()
         .filter(|(b, _)| b.2 > b.0 + 1 && b.3 > b.1 + 3)
         .map(|(b, svm)| ((b.0 as f64, b.1 as f64, b.2 as f64, b.3 as f64), svm))
+        .filter(|(b, _)| a.size_tolerance.is_none_or(|t| fits_prior(cam, p, *b, t)))
         .collect();
+    let max = p.max_candidates;
     all.sort_by(|x, y| {
         y.1.total_cmp(&x.1)
             .then(x.0 .0.total_cmp(&y.0 .0))
@@ -530,6 +553,21 @@ fn appearance_proposals(
         }
     }
     Ok(kept)
+}
+
+/// The ground-plane size prior of a box: its bottom row lies on the ground within the band
+/// and its height is that of a person of [`PedestrianParams::height_m`] standing there, to a
+/// factor `tol` either way.
+fn fits_prior(cam: &Camera, p: &PedestrianParams, b: Bounds, tol: f64) -> bool {
+    let y = b.3 + 0.5;
+    let (Some((dist, lo)), Some((_, hi))) = (
+        row_prior(cam, y, p.height_m.0),
+        row_prior(cam, y, p.height_m.1),
+    ) else {
+        return false;
+    };
+    let h = b.3 - b.1 + 1.0;
+    dist >= p.band_m.0 * 0.9 && dist <= p.band_m.1 && h >= lo / tol && h <= hi * tol
 }
 
 /// An SVM score as a candidate score in 0..1 (the logistic of twice the margin: 0.5 on
@@ -548,7 +586,7 @@ fn frame_candidates(
     p: &PedestrianParams,
 ) -> Result<Vec<Candidate>> {
     match (&p.appearance, colour, stereo) {
-        (Some(a), Some(rgb), false) => Ok(appearance_proposals(rgb, a, p.max_candidates)?
+        (Some(a), Some(rgb), false) => Ok(appearance_proposals(rgb, cam, p, a)?
             .into_iter()
             .map(|(b, svm)| Candidate {
                 k: (b.0 + b.2) as i32,
@@ -845,11 +883,16 @@ fn detect_checked(
 /// The appearance proposals of a monocular colour frame before the snakes (see
 /// [`Appearance`]), strongest first: box `(x1, y1, x2, y2)` and SVM score; for evaluation and
 /// drawing. Empty without [`PedestrianParams::appearance`].
-pub fn appearance_regions(left: &RgbImage, p: &PedestrianParams) -> Result<Vec<(Bounds, f32)>> {
+pub fn appearance_regions(
+    left: &RgbImage,
+    cam: &Camera,
+    p: &PedestrianParams,
+) -> Result<Vec<(Bounds, f32)>> {
     crate::image::ensure_not_empty("left", left)?;
-    p.validate()?;
+    let l = vehicle_vision_cpu::color::to_gray(left)?;
+    check_inputs(&l, None, cam, p)?;
     match &p.appearance {
-        Some(a) => appearance_proposals(left, a, p.max_candidates),
+        Some(a) => appearance_proposals(left, cam, p, a),
         None => Ok(Vec::new()),
     }
 }
