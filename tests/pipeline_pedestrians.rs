@@ -105,7 +105,7 @@ fn a_border_finds_people_who_fill_the_image_height() {
     let Some(dir) = require_data("pedestrians::padding") else {
         return;
     };
-    // PennPed00030: three people 296-305 px tall in a 381 px image; a window holding one of
+    // PennPed00030: three people 296-305 px tall in a 354 px image; a window holding one of
     // them (its person is 96 of 128 rows) is 400 px tall, so without a border only the third
     // is found.
     let imgs = load_pennfudan(&dir.join("pedestrian_pennfudan")).unwrap();
