@@ -107,7 +107,7 @@ pub struct PedestrianParams {
 /// Measured on PennFudan's design half and not used: the symmetry score of a proposal (the
 /// coverage contrast of [`PedestrianParams::min_score`]) does not separate people from the
 /// rest (true boxes score -0.6 to 0.4, false ones -1.0 to 0.4), and a lowered SVM threshold
-/// (-0.3) finds one more person for 7 more false boxes.
+/// (-0.3, with a 16 px border) finds two more people for seven more false boxes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Appearance {
     /// The HOG detector that proposes: OpenCV's defaults with a 24 px border (on the design
