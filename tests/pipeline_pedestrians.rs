@@ -100,16 +100,25 @@ fn pennfudan_and_kitti_report_halves() {
     assert!(k.baseline.false_per_image() <= 1.0, "{:?}", k.baseline);
 }
 
+/// One PennFudan image by name (`None` without the shared data: the test is skipped).
+fn pennfudan_image(
+    test: &str,
+    name: &str,
+) -> Option<vehicle_vision::pipelines::pedestrians::eval::PennFudanImage> {
+    let dir = require_data(test)?;
+    let imgs = load_pennfudan(&dir.join("pedestrian_pennfudan")).unwrap();
+    let found = imgs.into_iter().find(|i| i.name == name);
+    Some(found.unwrap_or_else(|| panic!("{name} is not in the PennFudan folder")))
+}
+
 #[test]
 fn a_border_finds_people_who_fill_the_image_height() {
-    let Some(dir) = require_data("pedestrians::padding") else {
-        return;
-    };
     // PennPed00030: three people 296-305 px tall in a 354 px image; a window holding one of
     // them (its person is 96 of 128 rows) is 400 px tall, so without a border only the third
     // is found.
-    let imgs = load_pennfudan(&dir.join("pedestrian_pennfudan")).unwrap();
-    let img = imgs.iter().find(|i| i.name == "PennPed00030").unwrap();
+    let Some(img) = pennfudan_image("pedestrians::padding", "PennPed00030") else {
+        return;
+    };
     let found = |padding: usize| {
         let p = baseline::HogParams {
             padding,
@@ -136,12 +145,10 @@ fn a_border_finds_people_who_fill_the_image_height() {
 
 #[test]
 fn the_size_prior_keeps_people_standing_in_the_band() {
-    let Some(dir) = require_data("pedestrians::size_prior") else {
+    // FudanPed00001: two people 2-3 m from the nominal camera.
+    let Some(img) = pennfudan_image("pedestrians::size_prior", "FudanPed00001") else {
         return;
     };
-    // FudanPed00001: two people 2-3 m from the nominal camera.
-    let imgs = load_pennfudan(&dir.join("pedestrian_pennfudan")).unwrap();
-    let img = imgs.iter().find(|i| i.name == "FudanPed00001").unwrap();
     let cam = vehicle_vision::pipelines::pedestrians::eval::pennfudan_camera(
         img.rgb.width(),
         img.rgb.height(),
@@ -188,12 +195,10 @@ fn the_size_prior_keeps_people_standing_in_the_band() {
 
 #[test]
 fn the_monocular_tracker_keeps_people_across_a_panning_sequence() {
-    let Some(dir) = require_data("pedestrians::mono_tracker") else {
+    // FudanPed00001 panned 3 px a frame to the left (the scene moving left in the image).
+    let Some(img) = pennfudan_image("pedestrians::mono_tracker", "FudanPed00001") else {
         return;
     };
-    // FudanPed00001 panned 3 px a frame to the left (the scene moving left in the image).
-    let imgs = load_pennfudan(&dir.join("pedestrian_pennfudan")).unwrap();
-    let img = imgs.iter().find(|i| i.name == "FudanPed00001").unwrap();
     let (w, h) = (img.rgb.width() - 12, img.rgb.height());
     let cam = vehicle_vision::pipelines::pedestrians::eval::pennfudan_camera(w, h);
     let p = pennfudan_params();
