@@ -68,6 +68,35 @@ pub struct HogParams {
     pub padding: usize,
 }
 
+impl HogParams {
+    /// Checks every field: a scale above 1, a stride that is a multiple of 8, a border of at
+    /// most [`MAX_PADDING`], a finite threshold.
+    pub fn validate(&self) -> Result<()> {
+        match self.problem() {
+            Some(m) => Err(Error::invalid("p", m)),
+            None => Ok(()),
+        }
+    }
+
+    /// What is wrong with the fields, if anything.
+    pub(crate) fn problem(&self) -> Option<String> {
+        if !(self.scale > 1.0 && self.scale.is_finite()) {
+            Some(format!("scale {} must be > 1", self.scale))
+        } else if self.stride == 0 || !self.stride.is_multiple_of(8) {
+            Some(format!("stride {} must be a multiple of 8", self.stride))
+        } else if self.padding > MAX_PADDING {
+            Some(format!(
+                "padding {} px is more than {MAX_PADDING}",
+                self.padding
+            ))
+        } else if !self.hit_threshold.is_finite() {
+            Some("hit_threshold must be finite".into())
+        } else {
+            None
+        }
+    }
+}
+
 impl Default for HogParams {
     fn default() -> Self {
         HogParams {
@@ -411,18 +440,7 @@ pub fn detect(img: &RgbImage, p: &HogParams) -> Result<Vec<PixelBox>> {
 /// [`detect`] with each box's SVM score (the best window of its group; 0 is the SVM's
 /// boundary).
 pub fn detect_scored(img: &RgbImage, p: &HogParams) -> Result<Vec<(PixelBox, f32)>> {
-    if !(p.scale > 1.0 && p.scale.is_finite()) || p.stride == 0 || !p.stride.is_multiple_of(8) {
-        return Err(Error::invalid(
-            "p",
-            "scale must be > 1 and stride a multiple of 8",
-        ));
-    }
-    if p.padding > MAX_PADDING {
-        return Err(Error::invalid(
-            "p.padding",
-            format!("{} px is more than {MAX_PADDING}", p.padding),
-        ));
-    }
+    p.validate()?;
     let (sw, sh) = (img.width() as usize, img.height() as usize);
     let rgb = linear(img);
     let mut scales = Vec::new();

@@ -230,16 +230,8 @@ impl PedestrianParams {
                     "must be in 0.05..=1",
                 ));
             }
-            if !(a.hog.scale > 1.0 && a.hog.scale.is_finite())
-                || a.hog.stride == 0
-                || !a.hog.stride.is_multiple_of(8)
-                || a.hog.padding > baseline::MAX_PADDING
-                || !a.hog.hit_threshold.is_finite()
-            {
-                return Err(Error::invalid(
-                    "appearance.hog",
-                    "needs scale > 1, a stride that is a multiple of 8, padding <= 128 and a finite threshold",
-                ));
+            if let Some(why) = a.hog.problem() {
+                return Err(Error::invalid("appearance.hog", why));
             }
         }
         Ok(())
@@ -602,13 +594,18 @@ fn frame_candidates(
     }
 }
 
-/// A grey frame as the RGB image the appearance stage reads (each channel the grey value).
-fn grey_rgb(g: &Image<u8>) -> Result<RgbImage> {
-    RgbImage::from_vec(
-        g.width(),
-        g.height(),
-        g.as_slice().iter().map(|&v| [v, v, v]).collect(),
-    )
+/// The RGB image the appearance stage reads from a grey monocular frame (each channel the
+/// grey value); `None` when the stage does not run (a stereo pair, or no [`Appearance`]).
+fn grey_colour(
+    left: &Image<u8>,
+    right: Option<&Image<u8>>,
+    p: &PedestrianParams,
+) -> Result<Option<RgbImage>> {
+    if p.appearance.is_none() || right.is_some() {
+        return Ok(None);
+    }
+    let rgb = left.as_slice().iter().map(|&v| [v, v, v]).collect();
+    RgbImage::from_vec(left.width(), left.height(), rgb).map(Some)
 }
 
 fn initial_contour(c: &Candidate, n: usize) -> Contour {
@@ -835,10 +832,7 @@ pub fn detect_pedestrians(
     p: &PedestrianParams,
 ) -> Result<Vec<Pedestrian>> {
     check_inputs(left, right, cam, p)?;
-    let colour = match (&p.appearance, right) {
-        (Some(_), None) => Some(grey_rgb(left)?),
-        _ => None,
-    };
+    let colour = grey_colour(left, right, p)?;
     detect_checked(ctx, left, right, colour.as_ref(), cam, p)
 }
 
@@ -990,10 +984,7 @@ impl PedestrianTracker {
         cam: &Camera,
     ) -> Result<Vec<TrackedPedestrian>> {
         check_inputs(left, right, cam, &self.params)?;
-        let colour = match (&self.params.appearance, right) {
-            (Some(_), None) => Some(grey_rgb(left)?),
-            _ => None,
-        };
+        let colour = grey_colour(left, right, &self.params)?;
         self.update_checked(ctx, left, right, colour.as_ref(), cam)
     }
 
