@@ -1,6 +1,7 @@
 //! The MAV line follower on every backend in one run (see `benches/common`), on a 640x360
 //! frame pair of the hanging-line rig: the edge branch (one submission), the motion branch
-//! (corners, LK both ways, plane and parallax, rectification, StereoBM, the mask, Hough), the
+//! (corners, LK both ways, the floor's homography, the warped difference, the mask, Hough),
+//! the paper's stereo motion branch (plane and parallax, rectification, StereoBM), the
 //! fused branch (both and the joint candidate), and the baseline (grey Canny and the longest
 //! Hough segment).
 
@@ -8,7 +9,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use std::time::Duration;
 use vehicle_vision::pipelines::mav::baseline::baseline_line;
 use vehicle_vision::pipelines::mav::rig::{sequence, Experiment, RigParams};
-use vehicle_vision::pipelines::mav::{edge_line, eval, fuse, motion_line};
+use vehicle_vision::pipelines::mav::{edge_line, eval, fuse, motion_line, MotionMethod};
 
 mod common;
 
@@ -27,6 +28,8 @@ fn follower(c: &mut Criterion) {
     .unwrap();
     let (prev, cur) = (&frames[0].image, &frames[4].image);
     let p = eval::experiment_params(exp);
+    let mut paper = p;
+    paper.motion.method = MotionMethod::Stereo;
     let mut g = c.benchmark_group("mav/640x360");
     g.sample_size(10);
     g.warm_up_time(Duration::from_millis(300));
@@ -38,6 +41,10 @@ fn follower(c: &mut Criterion) {
         g.bench_function(BenchmarkId::new(name.as_str(), "motion branch"), |b| {
             b.iter(|| motion_line(ctx, prev, cur, &p, false).unwrap())
         });
+        g.bench_function(
+            BenchmarkId::new(name.as_str(), "motion, paper's stereo"),
+            |b| b.iter(|| motion_line(ctx, prev, cur, &paper, false).unwrap()),
+        );
         g.bench_function(BenchmarkId::new(name.as_str(), "fused"), |b| {
             b.iter(|| {
                 let e = edge_line(ctx, cur, &p.edge, &p.tail).unwrap();

@@ -491,6 +491,20 @@ fn mav_follow_prints_a_json_object_a_frame_and_names_bad_input() {
         assert!((a - truth).abs() < 5.0, "{v} vs {truth}");
     }
     assert!(draw.join("f0_mav.png").is_file());
+    // Both motion methods run and print one object a frame.
+    for method in ["floor-parallax", "stereo"] {
+        let mut a = vec!["mav", "follow"];
+        a.extend(paths.iter().map(|s| s.as_str()));
+        a.extend(["--branch", "motion", "--motion-method", method, "--json"]);
+        a.extend(["--backend", "cpu"]);
+        let out = ok(&a);
+        let lines: Vec<serde_json::Value> = out
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert_eq!(lines.len(), 3, "{method}: {out}");
+        assert!(lines.iter().all(|v| v["branch"] == "motion"), "{out}");
+    }
     // The motion branch needs two frames; colours out of range and frames of another size
     // are named.
     let small = save(&frame(64, 48), &dir, "small.png");

@@ -9,8 +9,8 @@ use common::*;
 use vehicle_vision::pipelines::mav::eval::{self, RIG_ROWS};
 use vehicle_vision::pipelines::mav::rig::{self, Experiment, RigParams};
 use vehicle_vision::pipelines::mav::{
-    command, edge_line, merge_segments, motion_line, Branch, ColourFilter, Follower, LineSeg,
-    MavParams, NavParams, NavState, Navigator, TailParams,
+    command, difference_noise, edge_line, merge_segments, motion_line, Branch, ColourFilter,
+    Follower, LineSeg, MavParams, MotionMethod, NavParams, NavState, Navigator, TailParams,
 };
 use vehicle_vision::{Context, Error, Image};
 
@@ -69,9 +69,16 @@ fn hanging_line_motion_and_fusion_beat_the_edge_branch() {
         "{fused:?}"
     );
     assert!(motion.direction > edge.direction, "{motion:?} vs {edge:?}");
-    // Measured on this slice: motion 40.0%, fused 51.2% with the right direction.
-    assert!(motion.direction_pct() >= 35.0, "{motion:?}");
-    assert!(fused.direction_pct() >= 45.0, "{fused:?}");
+    // Measured on this slice: motion 78.8%, fused 92.5% with the right direction; the
+    // paper's stereo 40.0%.
+    let paper = row(&r, "motion, paper's stereo");
+    assert!(motion.direction_pct() >= 70.0, "{motion:?}");
+    assert!(fused.direction_pct() >= 85.0, "{fused:?}");
+    assert!(paper.direction_pct() >= 35.0, "{paper:?}");
+    assert!(
+        motion.direction > paper.direction,
+        "{motion:?} vs {paper:?}"
+    );
 }
 
 #[test]
@@ -114,12 +121,25 @@ fn the_same_lines_and_commands_on_every_backend() {
     )
     .unwrap();
     assert!(want_motion.matches > 100, "{want_motion:?}");
+    assert!(want_motion.motion.best.is_some(), "{want_motion:?}");
+    let mut paper = p;
+    paper.motion.method = MotionMethod::Stereo;
+    let want_stereo = motion_line(
+        &Context::cpu(),
+        &frames[0].image,
+        &frames[4].image,
+        &paper,
+        true,
+    )
+    .unwrap();
     for ctx in all_contexts() {
         let who = ctx.adapter_info().to_string();
         let e = edge_line(ctx, &frames[4].image, &p.edge, &p.tail).unwrap();
         assert_eq!(e, want_edge, "{who}: edge branch");
         let m = motion_line(ctx, &frames[0].image, &frames[4].image, &p, true).unwrap();
         assert_eq!(m, want_motion, "{who}: motion branch");
+        let m = motion_line(ctx, &frames[0].image, &frames[4].image, &paper, true).unwrap();
+        assert_eq!(m, want_stereo, "{who}: motion branch, the paper's stereo");
         let mut f = Follower::new(ctx, p, Branch::Fused).unwrap();
         let outs: Vec<_> = frames.iter().map(|fr| f.push(&fr.image).unwrap()).collect();
         let cpu = Context::cpu();
@@ -316,4 +336,38 @@ fn extent_scoring_counts_overlapping_members_once() {
     assert_eq!((v.len(), e.len()), (2, 2));
     assert_eq!((v[0].count, e[0].count), (3, 1), "{v:?} {e:?}");
     assert!((e[0].score - 310.0).abs() < 1.0, "{:?}", e[0]);
+}
+
+#[test]
+fn difference_noise_reads_the_noise_and_ignores_the_structure() {
+    use rand::Rng;
+    let mut rng = rng("mav::difference_noise");
+    let (w, h) = (320u32, 180u32);
+    for sigma in [1.0f64, 3.0, 8.0] {
+        let (mut pos, mut neg) = (Vec::new(), Vec::new());
+        for i in 0..(w * h) as usize {
+            // A Gaussian difference (Box-Muller), with a 3% band of strong structure.
+            let (u, v): (f64, f64) = (rng.random_range(1e-12..1.0), rng.random_range(0.0..1.0));
+            let mut d = sigma * (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos();
+            if i % (w as usize) < 10 {
+                d += 60.0;
+            }
+            let d = d.round().clamp(-255.0, 255.0) as i32;
+            pos.push(d.max(0) as u8);
+            neg.push((-d).max(0) as u8);
+        }
+        let pos = Image::from_vec(w, h, pos).unwrap();
+        let neg = Image::from_vec(w, h, neg).unwrap();
+        let valid = Image::from_vec(w, h, vec![255u8; (w * h) as usize]).unwrap();
+        let got = difference_noise(&pos, &neg, &valid);
+        // The trim keeps the band out; the trimmed tail biases it low: measured 0.90, 2.83
+        // and 7.63 for 1, 3 and 8.
+        assert!(
+            (got - sigma).abs() <= 0.15 * sigma + 0.1,
+            "sigma {sigma}: estimated {got:.2}"
+        );
+        // Nothing valid: no noise to read.
+        let none = Image::from_vec(w, h, vec![0u8; (w * h) as usize]).unwrap();
+        assert_eq!(difference_noise(&pos, &neg, &none), 0.0);
+    }
 }

@@ -10,7 +10,7 @@ use vehicle_vision::pipelines::mav::eval::{
 };
 use vehicle_vision::pipelines::mav::rig::{Experiment, RigParams};
 use vehicle_vision::pipelines::mav::{
-    Branch, ColourFilter, FollowOutput, Follower, LineSeg, MavParams,
+    Branch, ColourFilter, FollowOutput, Follower, LineSeg, MavParams, MotionMethod,
 };
 use vehicle_vision::{Error, Image, Result};
 
@@ -43,6 +43,16 @@ pub enum BranchArg {
     Fused,
 }
 
+/// The motion branch's method.
+#[derive(Clone, Copy, ValueEnum)]
+pub enum MotionMethodArg {
+    /// The earlier frame warped onto the current one by the floor's homography; what differs
+    /// stands off the floor (the default).
+    FloorParallax,
+    /// The paper's: F, Hartley's rectification, StereoBM above the floor's disparities.
+    Stereo,
+}
+
 #[derive(Args)]
 pub struct FollowArgs {
     /// Input frames, in flight order.
@@ -51,6 +61,9 @@ pub struct FollowArgs {
     /// Which branch gives the line.
     #[arg(long, value_enum, default_value = "edge")]
     branch: BranchArg,
+    /// How the motion branch finds the structure above the floor.
+    #[arg(long, value_enum, default_value = "floor-parallax")]
+    motion_method: MotionMethodArg,
     /// The line's HSV range, H1,S1,V1:H2,S2,V2 (H 0..179; H1 > H2 wraps through red).
     /// Default: orange (5,100,80:25,255,255).
     #[arg(long)]
@@ -117,6 +130,10 @@ impl FollowArgs {
         if let Some(c) = &self.colour {
             p.edge.colour = ColourFilter::parse_hsv(c)?;
         }
+        p.motion.method = match self.motion_method {
+            MotionMethodArg::FloorParallax => MotionMethod::FloorParallax,
+            MotionMethodArg::Stereo => MotionMethod::Stereo,
+        };
         let branch = match self.branch {
             BranchArg::Edge => Branch::Edge,
             BranchArg::Motion => Branch::Motion,

@@ -37,12 +37,15 @@ pub fn paper_figures(exp: Experiment) -> [(f64, f64); 2] {
     }
 }
 
-/// The rows of a rig table.
-pub const RIG_ROWS: [&str; 6] = [
+/// The rows of a rig table. "motion" is the default method
+/// ([`super::MotionMethod::FloorParallax`]); "motion, paper's stereo" is the paper's
+/// rectified StereoBM ([`super::MotionMethod::Stereo`]) on the same pairs.
+pub const RIG_ROWS: [&str; 7] = [
     "edge",
     "edge, no dilation",
     "edge, grey Canny only",
     "motion",
+    "motion, paper's stereo",
     "fused",
     "baseline",
 ];
@@ -173,6 +176,8 @@ pub fn run_experiment(
         saturation_edges: false,
         ..p.edge
     };
+    let mut paper = p;
+    paper.motion.method = super::MotionMethod::Stereo;
     let mut rows = vec![Tally::default(); RIG_ROWS.len()];
     let mut fused_from = [0usize; 5];
     let (w, h) = (rig.width, rig.height);
@@ -186,28 +191,31 @@ pub fn run_experiment(
             let edge = edge_line(ctx, &fr.image, &p.edge, &p.tail)?;
             let nd = edge_line(ctx, &fr.image, &no_dilation, &p.tail)?;
             let go = edge_line(ctx, &fr.image, &grey_only, &p.tail)?;
-            let motion = if i > 0 {
+            let (motion, stereo) = if i > 0 {
                 let k = choose_gap(&p.motion, flow_per_frame, i);
                 let m = motion_line(ctx, &frames[i - k].image, &fr.image, &p, true)?;
+                let st = motion_line(ctx, &frames[i - k].image, &fr.image, &paper, false)?;
                 if m.matches > 0 {
                     flow_per_frame = Some(m.median_flow_px / k as f64);
                 }
-                Some(m)
+                (Some(m), Some(st))
             } else {
-                None
+                (None, None)
             };
             let base = baseline_line(ctx, &fr.image, (p.edge.canny_low, p.edge.canny_high))?;
             let seg = |b: &BranchResult| b.best.map(|m| m.seg);
             rows[0].add(seg(&edge).as_ref(), truth, w, h, rr);
             rows[1].add(seg(&nd).as_ref(), truth, w, h, rr);
             rows[2].add(seg(&go).as_ref(), truth, w, h, rr);
-            rows[3].add(
-                motion.as_ref().and_then(|m| seg(&m.motion)).as_ref(),
-                truth,
-                w,
-                h,
-                rr,
-            );
+            for (row, m) in [(3, &motion), (4, &stereo)] {
+                rows[row].add(
+                    m.as_ref().and_then(|m| seg(&m.motion)).as_ref(),
+                    truth,
+                    w,
+                    h,
+                    rr,
+                );
+            }
             let fused = match &motion {
                 Some(m) => fuse(&edge, m, w, h, &p.tail),
                 None => edge.best.map(|e| (e, super::FusedFrom::Edge)),
@@ -216,8 +224,8 @@ pub fn run_experiment(
                 Some((_, from)) => fused_from[from as usize] += 1,
                 None => fused_from[4] += 1,
             }
-            rows[4].add(fused.map(|f| f.0.seg).as_ref(), truth, w, h, rr);
-            rows[5].add(seg(&base).as_ref(), truth, w, h, rr);
+            rows[5].add(fused.map(|f| f.0.seg).as_ref(), truth, w, h, rr);
+            rows[6].add(seg(&base).as_ref(), truth, w, h, rr);
             done += 1;
             progress(done);
         }
@@ -246,17 +254,19 @@ pub fn experiment_text(r: &ExperimentRun) -> String {
         r.experiment.paper_frames()
     );
     s += &format!(
-        "{:<20} {:>16} {:>16} {:>12} {:>12} {:>10} {:>16}\n",
+        "{:<24} {:>16} {:>16} {:>12} {:>12} {:>10} {:>16}\n",
         "branch", "detected", "direction", "med |dθ| °", "med place px", "paper", "false (no line)"
     );
     for (name, t) in RIG_ROWS.iter().zip(&r.rows) {
         let pp = match *name {
             "edge" => format!("{:.1}/{:.1}", paper[0].0, paper[0].1),
-            "motion" => format!("{:.1}/{:.1}", paper[1].0, paper[1].1),
+            "motion" | "motion, paper's stereo" => {
+                format!("{:.1}/{:.1}", paper[1].0, paper[1].1)
+            }
             _ => "-".into(),
         };
         s += &format!(
-            "{:<20} {:>7} ({:>5.1}%) {:>7} ({:>5.1}%) {:>12.2} {:>12.1} {:>10} {:>9}/{:<6}\n",
+            "{:<24} {:>7} ({:>5.1}%) {:>7} ({:>5.1}%) {:>12.2} {:>12.1} {:>10} {:>9}/{:<6}\n",
             name,
             t.detected,
             t.detected_pct(),

@@ -17,10 +17,33 @@
 //!    [`EdgeParams::saturation_edges`]), AND the dilated mask.
 //!
 //! # The motion branch ([`motion_line`])
-//! Two frames of the moving camera as a stereo pair:
+//! Two frames of the moving camera: what stands above the floor moves differently from the
+//! floor (its parallax). Two methods ([`MotionMethod`]) share the first steps:
 //! 1. Shi-Tomasi corners, pyramidal LK forward and back ([`crate::flow::matches`]).
 //! 2. Too little motion (median flow under [`MotionParams::min_flow_px`]) gives no line and a
 //!    status that says so.
+//!
+//! **Floor parallax** ([`MotionMethod::FloorParallax`], the default; ours):
+//! 3. The floor's homography by RANSAC over the matches (most corners lie on the floor).
+//! 4. The earlier frame warped onto the current one by it (the remap family), both smoothed
+//!    by a Gaussian ([`MotionParams::parallax_blur`]): the floor now lines up, and what
+//!    stands off it does not.
+//! 5. The two saturated differences, read back for the pair's noise ([`difference_noise`]);
+//!    a pixel is off the floor where `|difference|` reaches
+//!    [`MotionParams::parallax_noise_k`] times that noise, inside the warped frame's
+//!    coverage. The threshold so follows the camera's noise: 4 grey levels on the rig
+//!    (sensor noise σ 3), 9 at σ 8.
+//! 6. Hough on that mask, in the frame's own pixels.
+//!
+//! Why not the paper's stereo by default: measured on the hanging rig (design seed 1), when
+//! the vehicle flies along the line the epipole lies just above the frame (the line's
+//! vanishing point), Hartley's homographies squash the view into a sliver, and the line's
+//! parallax runs mostly along the line itself; `F` from the few matches on the rope was
+//! often wrong too. Of 361 such frames (24 sequences) the paper's method put the line in the
+//! right place in 31% and the floor parallax in 94%. A painted line has no parallax, so neither method sees it (the paper's
+//! experiment 1 finding).
+//!
+//! **The paper's stereo** ([`MotionMethod::Stereo`]):
 //! 3. `F` by plane and parallax ([`crate::epipolar::plane_parallax`]): a floor fills most of
 //!    the view, so RANSAC over 7-point samples rarely draws the two off-floor points `F`
 //!    needs and returns a model fitted to the floor alone (measured: on the hanging rig,
@@ -322,6 +345,48 @@ pub struct MotionParams {
     /// the hanging rig's design seed: of the lines under it, 37 of 40 were wrong, of those
     /// over it 46 of 50 right).
     pub min_line_share: f64,
+    /// How the structure above the floor is found ([`MotionMethod::FloorParallax`] by
+    /// default; [`MotionMethod::Stereo`] is the paper's).
+    pub method: MotionMethod,
+    /// [`MotionMethod::FloorParallax`]: the Gaussian's size (odd, px; 5) that smooths both
+    /// frames before their difference.
+    pub parallax_blur: u32,
+    /// [`MotionMethod::FloorParallax`]: a pixel is off the floor where the difference
+    /// reaches this many times the pair's noise (3; set on the hanging rig's design seed).
+    pub parallax_noise_k: f64,
+    /// [`MotionMethod::FloorParallax`]: the lowest difference threshold, grey levels (2).
+    pub parallax_min_level: u8,
+    /// [`MotionMethod::FloorParallax`]: pixels this close to the frame's edge or to the edge
+    /// of the warped frame's coverage are dropped, px (3: the blur's reach plus one).
+    pub parallax_border_px: u32,
+}
+
+/// How the motion branch finds the structure above the floor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum MotionMethod {
+    /// Our default: the earlier frame is warped onto the current one by the floor's
+    /// homography (RANSAC over the matches), so the floor lines up and only what stands off
+    /// it moves (its parallax); both are smoothed and a pixel is kept where they differ by
+    /// [`MotionParams::parallax_noise_k`] times the pair's noise. This is plane + parallax
+    /// (Irani and Anandan) with the ground-plane difference of inverse-perspective obstacle
+    /// detection (Bertozzi and Broggi). It needs neither `F` nor a rectification, which
+    /// degenerate when the vehicle flies along the line: the epipole then lies near the
+    /// frame, and the line's parallax runs mostly along the line itself.
+    #[default]
+    FloorParallax,
+    /// The paper's: `F`, Hartley's rectification and StereoBM, and the pixels whose
+    /// disparity exceeds the floor's plane of disparities (the module's steps 3-5).
+    Stereo,
+}
+
+impl MotionMethod {
+    /// `floor-parallax` or `stereo`.
+    pub fn name(self) -> &'static str {
+        match self {
+            MotionMethod::FloorParallax => "floor-parallax",
+            MotionMethod::Stereo => "stereo",
+        }
+    }
 }
 
 impl Default for MotionParams {
@@ -361,6 +426,11 @@ impl Default for MotionParams {
             keep_images: false,
             height_margin_px: 2.0,
             min_line_share: 0.2,
+            method: MotionMethod::FloorParallax,
+            parallax_blur: 5,
+            parallax_noise_k: 3.0,
+            parallax_min_level: 2,
+            parallax_border_px: 3,
         }
     }
 }
@@ -845,10 +915,15 @@ pub struct MotionResult {
     pub inliers: usize,
     /// Median flow of the matches, px.
     pub median_flow_px: f64,
-    /// The ground plane's disparity at the image centre, px (rectified frame).
+    /// The ground plane's disparity at the image centre, px (rectified frame; 0 for
+    /// [`MotionMethod::FloorParallax`]).
     pub ground_disparity_px: f64,
-    /// Share of the rectified frame above the ground.
+    /// Share of the frame above the ground (of the rectified frame for
+    /// [`MotionMethod::Stereo`]).
     pub above_share: f64,
+    /// [`MotionMethod::FloorParallax`]: the difference threshold used, grey levels (0 for the
+    /// stereo method).
+    pub difference_threshold: u8,
     /// With [`MotionParams::keep_images`]: the rectified pair, the disparity and the mask.
     pub images: Option<MotionImages>,
 }
@@ -856,13 +931,17 @@ pub struct MotionResult {
 /// The motion branch's intermediate images (for `--draw` and inspection).
 #[derive(Debug, Clone, PartialEq)]
 pub struct MotionImages {
-    /// The current frame, rectified (the left image).
+    /// The current frame, rectified (the left image); for [`MotionMethod::FloorParallax`]
+    /// the current grey frame, smoothed.
     pub left: Image<u8>,
-    /// The earlier frame, rectified (the right image).
+    /// The earlier frame, rectified (the right image); for [`MotionMethod::FloorParallax`]
+    /// the earlier frame warped onto the current one by the floor's homography, smoothed.
     pub right: Image<u8>,
-    /// StereoBM's disparity of the pair, 1/16 px.
+    /// StereoBM's disparity of the pair, 1/16 px; for [`MotionMethod::FloorParallax`] the
+    /// signed difference `left - right`, grey levels.
     pub disparity: Image<i16>,
-    /// The pixels above the ground (255), in the rectified frame.
+    /// The pixels above the ground (255), in the rectified frame (the current frame for
+    /// [`MotionMethod::FloorParallax`]).
     pub mask: Image<u8>,
 }
 
@@ -1048,6 +1127,9 @@ pub fn motion_on(
             "no motion: median flow {med:.2} px < {} px",
             mp.min_flow_px
         )));
+    }
+    if mp.method == MotionMethod::FloorParallax {
+        return floor_parallax(ctx, prev_grey, cur_rgb, cur_grey, &m, med, p, joint);
     }
     let f = match plane_parallax(
         &m.a,
@@ -1276,6 +1358,195 @@ pub fn motion_on(
         median_flow_px: med,
         ground_disparity_px: plane[0] * cxy.0 + plane[1] * cxy.1 + plane[2],
         above_share,
+        difference_threshold: 0,
+        images,
+    })
+}
+
+/// The noise of a difference image, grey levels: `1.2533 x` the mean `|d|` over the valid
+/// pixels at or below the 95th percentile of `|d|` (for a Gaussian difference, `1.2533 x`
+/// its mean absolute value is its standard deviation; the trim keeps the structure off the
+/// floor out). `pos` and `neg` are the two saturated differences (`a - b`, `b - a`), so
+/// `|d|` is their larger.
+pub fn difference_noise(pos: &Image<u8>, neg: &Image<u8>, valid: &Image<u8>) -> f64 {
+    let mut hist = [0u64; 256];
+    for ((&p, &n), &v) in pos
+        .as_slice()
+        .iter()
+        .zip(neg.as_slice())
+        .zip(valid.as_slice())
+    {
+        if v != 0 {
+            hist[p.max(n) as usize] += 1;
+        }
+    }
+    let total: u64 = hist.iter().sum();
+    if total == 0 {
+        return 0.0;
+    }
+    let keep = (total as f64 * 0.95).ceil() as u64;
+    let (mut n, mut sum) = (0u64, 0u64);
+    for (d, &c) in hist.iter().enumerate() {
+        let take = c.min(keep - n);
+        n += take;
+        sum += take * d as u64;
+        if n >= keep {
+            break;
+        }
+    }
+    1.2533 * sum as f64 / n.max(1) as f64
+}
+
+/// [`MotionMethod::FloorParallax`] on the matches `m` (current frame `a`, earlier `b`).
+#[allow(clippy::too_many_arguments)]
+fn floor_parallax(
+    ctx: &Context,
+    prev_grey: &DeviceImage,
+    cur_rgb: &DeviceImage,
+    cur_grey: &DeviceImage,
+    m: &crate::flow::Matches,
+    med: f64,
+    p: &MavParams,
+    joint: bool,
+) -> Result<MotionResult> {
+    let mp = &p.motion;
+    let (w, h) = cur_grey.dimensions();
+    if !(mp.parallax_noise_k.is_finite() && mp.parallax_noise_k >= 0.0) {
+        return Err(Error::invalid(
+            "parallax_noise_k",
+            format!("{}: must be finite and >= 0", mp.parallax_noise_k),
+        ));
+    }
+    let base = |status: String| MotionResult {
+        matches: m.a.len(),
+        median_flow_px: med,
+        ..none_result(status)
+    };
+    let Some((hm, on)) =
+        crate::epipolar::ransac_homography(&m.a, &m.b, mp.ransac.threshold, 200, mp.ransac.seed)
+    else {
+        return Ok(base("no floor homography fits the matches".into()));
+    };
+    let inliers = on.iter().filter(|&&v| v).count();
+    if inliers < mp.min_matches {
+        return Ok(base(format!(
+            "{inliers} matches on the floor's homography, fewer than {}",
+            mp.min_matches
+        )));
+    }
+    let inv = hm.inverse();
+    if !inv.is_finite() {
+        return Ok(base("the floor's homography is singular".into()));
+    }
+    // Each pixel of the current frame samples the earlier frame where the floor under it
+    // was (`H` maps the current frame's floor onto the earlier frame's).
+    let map = crate::remap::perspective_map(inv, w, h)?;
+    let mut valid = crate::remap::valid_mask(&[&map], w, h)?;
+    let r = mp.parallax_border_px;
+    for y in 0..h {
+        for x in 0..w {
+            if x < r || y < r || x + r >= w || y + r >= h {
+                valid.as_mut_slice()[(y * w + x) as usize] = 0;
+            }
+        }
+    }
+    let mut rec = ctx.recorder();
+    let mb = rec.upload_map(&map)?;
+    let warped = rec.remap(prev_grey, &mb, Interp::Bilinear, RemapBorder::Constant(0))?;
+    let kernel = crate::filter::GaussianKernel::new(mp.parallax_blur, 0.0)
+        .map_err(|e| Error::invalid("parallax_blur", e.to_string()))?;
+    let a = rec.gaussian_blur_with(cur_grey, &kernel)?;
+    let b = rec.gaussian_blur_with(&warped, &kernel)?;
+    let pos = rec.subtract_saturating(&a, &b)?;
+    let neg = rec.subtract_saturating(&b, &a)?;
+    let (rp, rn) = (rec.readback::<u8>(&pos)?, rec.readback::<u8>(&neg)?);
+    let kept = if mp.keep_images {
+        Some((rec.readback::<u8>(&a)?, rec.readback::<u8>(&b)?))
+    } else {
+        None
+    };
+    rec.submit()?;
+    let (pos_h, neg_h) = (rp.wait()?, rn.wait()?);
+    let noise = difference_noise(&pos_h, &neg_h, &valid);
+    let t = (mp.parallax_noise_k * noise)
+        .ceil()
+        .clamp(mp.parallax_min_level.max(1) as f64, 255.0) as u8;
+    // Off the floor: `|a - b| >= t`, inside the warped frame's coverage.
+    let mut rec = ctx.recorder();
+    let hi_p = rec.in_range_gray(&pos, t, 255)?;
+    let hi_n = rec.in_range_gray(&neg, t, 255)?;
+    let off = rec.mask_logic(MaskOp::Or, &hi_p, &hi_n)?;
+    let v = rec.upload(&valid)?;
+    let v = if r > 0 {
+        rec.erode(&v, square(r), 1)?
+    } else {
+        v
+    };
+    let above = rec.mask_logic(MaskOp::And, &off, &v)?;
+    let count_rb = rec.readback::<u8>(&above)?;
+    let segs = rec.hough_segments(&above, &p.tail.segments, p.tail.subset.as_ref())?;
+    let joint_segs = if joint {
+        let gate = if p.joint_dilate_px > 0 {
+            rec.dilate(&above, square(p.joint_dilate_px), 1)?
+        } else {
+            above
+        };
+        let jp = EdgeParams {
+            canny_low: p.joint_canny.0,
+            canny_high: p.joint_canny.1,
+            ..p.edge
+        };
+        let edges = record_canny(&mut rec, cur_rgb, None, &jp)?;
+        let both = rec.mask_logic(MaskOp::And, &edges, &gate)?;
+        Some(rec.hough_segments(&both, &p.tail.segments, p.tail.subset.as_ref())?)
+    } else {
+        None
+    };
+    rec.submit()?;
+    let mask = count_rb.wait()?;
+    let above_share =
+        mask.as_slice().iter().filter(|&&v| v != 0).count() as f64 / (w as f64 * h as f64);
+    let images = match kept {
+        Some((l, r)) => {
+            let (l, r) = (l.wait()?, r.wait()?);
+            let d: Vec<i16> = l
+                .as_slice()
+                .iter()
+                .zip(r.as_slice())
+                .map(|(&x, &y)| x as i16 - y as i16)
+                .collect();
+            Some(MotionImages {
+                disparity: Image::from_vec(w, h, d)?,
+                left: l,
+                right: r,
+                mask: mask.clone(),
+            })
+        }
+        None => None,
+    };
+    let mut motion = finish(&segs.wait()?, Some, &p.tail);
+    let min_len = mp.min_line_share * (w as f64).hypot(h as f64);
+    motion.merged.retain(|m| m.seg.length() >= min_len);
+    motion.best = best_line(&motion.merged);
+    if motion.best.is_none() {
+        motion.status = Some(format!(
+            "no line above the ground ({:.1}% of the frame off the floor at |difference| >= {t})",
+            100.0 * above_share
+        ));
+    }
+    let joint = match joint_segs {
+        Some(j) => Some(finish(&j.wait()?, Some, &p.tail)),
+        None => None,
+    };
+    Ok(MotionResult {
+        motion,
+        joint,
+        matches: m.a.len(),
+        inliers,
+        median_flow_px: med,
+        ground_disparity_px: 0.0,
+        above_share,
+        difference_threshold: t,
         images,
     })
 }
@@ -1315,8 +1586,10 @@ pub fn agree(a: &LineSeg, b: &LineSeg, width: u32, height: u32, reference_row: f
 
 /// The fusion rule. The joint candidate (edges inside the motion mask) carries both kinds of
 /// evidence, so it is trusted first when the motion mask is plausible, that is, covers at
-/// most [`FUSE_MAX_ABOVE`] of the frame (a flat scene, where the motion branch sees no
-/// height, gives either no mask or noise over much of the frame):
+/// most [`FUSE_MAX_ABOVE`] of the frame and holds a line of its own (a flat scene, where the
+/// motion branch sees no height, gives either no mask, scattered noise, or noise over much
+/// of the frame; measured on the ground rig's design seed, trusting a mask without a line
+/// of its own put the joint line on the floor's texture in 4% of the frames):
 /// 1. edge and joint lines agree: the edge line;
 /// 2. a joint line from a plausible mask: the joint line;
 /// 3. the edge line;
@@ -1328,7 +1601,9 @@ pub fn fuse(
     height: u32,
     t: &TailParams,
 ) -> Option<(MergedLine, FusedFrom)> {
-    let plausible = motion.above_share > 0.0 && motion.above_share <= FUSE_MAX_ABOVE;
+    let plausible = motion.above_share > 0.0
+        && motion.above_share <= FUSE_MAX_ABOVE
+        && motion.motion.best.is_some();
     let joint = motion
         .joint
         .as_ref()
