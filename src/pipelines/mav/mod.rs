@@ -1588,8 +1588,8 @@ pub fn agree(a: &LineSeg, b: &LineSeg, width: u32, height: u32, reference_row: f
 /// evidence, so it is trusted first when the motion mask is plausible, that is, covers at
 /// most [`FUSE_MAX_ABOVE`] of the frame and holds a line of its own (a flat scene, where the
 /// motion branch sees no height, gives either no mask, scattered noise, or noise over much
-/// of the frame; measured on the ground rig's design seed, trusting a mask without a line
-/// of its own put the joint line on the floor's texture in 4% of the frames):
+/// of the frame; with the floor-parallax mask, trusting a mask without a line of its own
+/// took a wrong joint line in 20 of the ground rig's 540 report-seed frames):
 /// 1. edge and joint lines agree: the edge line;
 /// 2. a joint line from a plausible mask: the joint line;
 /// 3. the edge line;
