@@ -91,11 +91,12 @@ fn pldu_report_slice_follows_true_lines_beside_the_baseline() {
     eprintln!("{}", eval::pldu_text(&r));
     let (e, b) = (&r.edge[1], &r.baseline[1]);
     assert_eq!(e.images, 20);
-    // Measured on this slice: 95.0% followed (the baseline 70.0%), 89.8% recovered (85.0%
-    // followed before lines were scored by their extent).
-    assert!(e.followed_pct() >= 90.0, "{e:?}");
+    // Measured on this slice: 100% followed (the baseline 70.0%), 93.9% recovered (95.0%
+    // and 89.8% with the 7 px top-hat; 85.0% followed before lines were scored by their
+    // extent).
+    assert!(e.followed_pct() >= 95.0, "{e:?}");
     assert!(e.followed_on_line > b.followed_on_line, "{e:?} vs {b:?}");
-    assert!(e.recovered_pct() >= 85.0, "{e:?}");
+    assert!(e.recovered_pct() >= 90.0, "{e:?}");
 }
 
 #[test]

@@ -428,7 +428,7 @@ pub fn on_line(seg: &LineSeg, t: &TrueLine) -> bool {
 }
 
 /// The edge branch's parameters on PLDU (grey thin structures), set on the design half:
-/// [`ColourFilter::Thin`] over 7 px, top-hat 6 grey levels, saturation at most 80, not
+/// [`ColourFilter::Thin`] over 11 px, top-hat 6 grey levels, saturation at most 80, not
 /// dilated (the top-hat mask already covers a wire's two edges; dilating it admits the
 /// edges of the clutter around: 57 against 56 of the 63 design images); Canny 30/80;
 /// segments with gaps up to 5 px; merging only within 2 px (wires run in pairs 10-20 px
@@ -436,12 +436,15 @@ pub fn on_line(seg: &LineSeg, t: &TrueLine) -> bool {
 /// the fill to the 4th power (a wire's edge is continuous, a chance alignment across
 /// branches is not: 51 -> 56 of the 63 design images, flat from 4 to 8); lines scored by
 /// their extent ([`LineScore::Extent`]: 57 -> 59 of the 63 design images; with it the fill
-/// power is flat from 2 to 6 and the count weight from 0 to 30).
+/// power is flat from 2 to 6 and the count weight from 0 to 30); and the top-hat's square
+/// 11 px (it was 7: the nearest wires are about 10 px wide, e.g. in design image 372, and
+/// a 7 px opening keeps them, so the top-hat misses them; 59 -> 60 of the 63 design images,
+/// equal at 11, 15 and 21 px, the smallest taken as it admits the least foliage).
 pub fn pldu_params() -> MavParams {
     let mut p = MavParams::default();
     p.edge = EdgeParams {
         colour: ColourFilter::Thin {
-            size: 7,
+            size: 11,
             threshold: 6,
             max_saturation: 80,
         },
