@@ -263,6 +263,35 @@ fn bad_input_is_named_and_leaves_the_follower_as_it_was() {
     )
     .unwrap();
     let f0 = &frames[0].image;
+    // The floor parallax's settings are named, by the follower and by the branch.
+    for (motion, arg) in [
+        (
+            vehicle_vision::pipelines::mav::MotionParams {
+                parallax_blur: 4,
+                ..p.motion
+            },
+            "parallax_blur",
+        ),
+        (
+            vehicle_vision::pipelines::mav::MotionParams {
+                parallax_noise_k: f64::NAN,
+                ..p.motion
+            },
+            "parallax_noise_k",
+        ),
+    ] {
+        let q = MavParams { motion, ..p };
+        let e = Follower::new(&ctx, q, Branch::Motion).err().unwrap();
+        assert!(
+            matches!(e, Error::InvalidInput { arg: a, .. } if a == arg),
+            "{e}"
+        );
+        let e = motion_line(&ctx, f0, &frames[1].image, &q, false).unwrap_err();
+        assert!(
+            matches!(e, Error::InvalidInput { arg: a, .. } if a == arg),
+            "{e}"
+        );
+    }
     // The motion branch's first frame: no line, and the status says why.
     let mut m = Follower::new(&ctx, p, Branch::Motion).unwrap();
     let o = m.push(f0).unwrap();

@@ -361,6 +361,23 @@ pub struct MotionParams {
     pub parallax_border_px: u32,
 }
 
+impl MotionParams {
+    /// Checks the floor-parallax settings: an odd blur size the Gaussian accepts, a finite
+    /// non-negative noise factor. Errors name the field.
+    pub fn check_parallax(&self) -> Result<()> {
+        if let Err(e) = crate::filter::GaussianKernel::new(self.parallax_blur, 0.0) {
+            return Err(Error::invalid("parallax_blur", e.to_string()));
+        }
+        if !(self.parallax_noise_k.is_finite() && self.parallax_noise_k >= 0.0) {
+            return Err(Error::invalid(
+                "parallax_noise_k",
+                format!("{}: must be finite and >= 0", self.parallax_noise_k),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// How the motion branch finds the structure above the floor.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum MotionMethod {
@@ -1058,6 +1075,7 @@ fn record_frame<'c>(
 ) -> Result<DeviceFrame<'c>> {
     mp.corners.validate()?;
     mp.select.validate()?;
+    mp.check_parallax()?;
     let rgb = rec.upload(frame)?;
     let grey = rec.to_gray(&rgb)?;
     let resp = rec.corner_response(&grey, &mp.corners)?;
@@ -1295,19 +1313,7 @@ pub fn motion_on(
         let back = crate::remap::perspective_map(hl_inv, w, h)?;
         let mb = rec.upload_map(&back)?;
         let in_cur = rec.remap(&above, &mb, Interp::Nearest, RemapBorder::Constant(0))?;
-        let gate = if p.joint_dilate_px > 0 {
-            rec.dilate(&in_cur, square(p.joint_dilate_px), 1)?
-        } else {
-            in_cur
-        };
-        let jp = EdgeParams {
-            canny_low: p.joint_canny.0,
-            canny_high: p.joint_canny.1,
-            ..p.edge
-        };
-        let edges = record_canny(&mut rec, cur_rgb, None, &jp)?;
-        let both = rec.mask_logic(MaskOp::And, &edges, &gate)?;
-        Some(rec.hough_segments(&both, &p.tail.segments, p.tail.subset.as_ref())?)
+        Some(record_joint(&mut rec, in_cur, cur_rgb, p)?)
     } else {
         None
     };
@@ -1334,21 +1340,12 @@ pub fn motion_on(
             y2: b.y,
         })
     };
-    let mut motion = finish(&segs.wait()?, to_cur, &p.tail);
-    // Short lines of the mask are its noise (a followed line crosses much of the view).
-    let min_len = mp.min_line_share * (w as f64).hypot(h as f64);
-    motion.merged.retain(|m| m.seg.length() >= min_len);
-    motion.best = best_line(&motion.merged);
-    if motion.best.is_none() {
-        motion.status = Some(format!(
+    let (motion, joint) = finish_motion(segs, to_cur, joint_segs, (w, h), p, || {
+        format!(
             "no line above the ground ({:.1}% of the frame above it)",
             100.0 * above_share
-        ));
-    }
-    let joint = match joint_segs {
-        Some(j) => Some(finish(&j.wait()?, Some, &p.tail)),
-        None => None,
-    };
+        )
+    })?;
     let cxy = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
     Ok(MotionResult {
         motion,
@@ -1361,6 +1358,55 @@ pub fn motion_on(
         difference_threshold: 0,
         images,
     })
+}
+
+/// Records the joint candidate: Canny (the fusion's thresholds) of the current frame inside
+/// the motion mask `in_cur` (in the current frame's pixels), dilated, and its Hough segments.
+fn record_joint<'c>(
+    rec: &mut Recorder<'c>,
+    in_cur: DeviceImage,
+    cur_rgb: &DeviceImage,
+    p: &MavParams,
+) -> Result<crate::hough::PendingSegments<'c>> {
+    let gate = if p.joint_dilate_px > 0 {
+        rec.dilate(&in_cur, square(p.joint_dilate_px), 1)?
+    } else {
+        in_cur
+    };
+    let jp = EdgeParams {
+        canny_low: p.joint_canny.0,
+        canny_high: p.joint_canny.1,
+        ..p.edge
+    };
+    let edges = record_canny(rec, cur_rgb, None, &jp)?;
+    let both = rec.mask_logic(MaskOp::And, &edges, &gate)?;
+    rec.hough_segments(&both, &p.tail.segments, p.tail.subset.as_ref())
+}
+
+/// The motion mask's line (its segments mapped by `to_cur` into the current frame; lines
+/// shorter than [`MotionParams::min_line_share`] of the diagonal dropped, `no_line` the
+/// status without one) and the joint candidate's.
+fn finish_motion(
+    segs: crate::hough::PendingSegments<'_>,
+    to_cur: impl Fn(LineSeg) -> Option<LineSeg>,
+    joint: Option<crate::hough::PendingSegments<'_>>,
+    (w, h): (u32, u32),
+    p: &MavParams,
+    no_line: impl FnOnce() -> String,
+) -> Result<(BranchResult, Option<BranchResult>)> {
+    let mut motion = finish(&segs.wait()?, to_cur, &p.tail);
+    // Short lines of the mask are its noise (a followed line crosses much of the view).
+    let min_len = p.motion.min_line_share * (w as f64).hypot(h as f64);
+    motion.merged.retain(|m| m.seg.length() >= min_len);
+    motion.best = best_line(&motion.merged);
+    if motion.best.is_none() {
+        motion.status = Some(no_line());
+    }
+    let joint = match joint {
+        Some(j) => Some(finish(&j.wait()?, Some, &p.tail)),
+        None => None,
+    };
+    Ok((motion, joint))
 }
 
 /// The noise of a difference image, grey levels: `1.2533 x` the mean `|d|` over the valid
@@ -1411,12 +1457,7 @@ fn floor_parallax(
 ) -> Result<MotionResult> {
     let mp = &p.motion;
     let (w, h) = cur_grey.dimensions();
-    if !(mp.parallax_noise_k.is_finite() && mp.parallax_noise_k >= 0.0) {
-        return Err(Error::invalid(
-            "parallax_noise_k",
-            format!("{}: must be finite and >= 0", mp.parallax_noise_k),
-        ));
-    }
+    mp.check_parallax()?;
     let base = |status: String| MotionResult {
         matches: m.a.len(),
         median_flow_px: med,
@@ -1453,8 +1494,7 @@ fn floor_parallax(
     let mut rec = ctx.recorder();
     let mb = rec.upload_map(&map)?;
     let warped = rec.remap(prev_grey, &mb, Interp::Bilinear, RemapBorder::Constant(0))?;
-    let kernel = crate::filter::GaussianKernel::new(mp.parallax_blur, 0.0)
-        .map_err(|e| Error::invalid("parallax_blur", e.to_string()))?;
+    let kernel = crate::filter::GaussianKernel::new(mp.parallax_blur, 0.0)?;
     let a = rec.gaussian_blur_with(cur_grey, &kernel)?;
     let b = rec.gaussian_blur_with(&warped, &kernel)?;
     let pos = rec.subtract_saturating(&a, &b)?;
@@ -1486,19 +1526,7 @@ fn floor_parallax(
     let count_rb = rec.readback::<u8>(&above)?;
     let segs = rec.hough_segments(&above, &p.tail.segments, p.tail.subset.as_ref())?;
     let joint_segs = if joint {
-        let gate = if p.joint_dilate_px > 0 {
-            rec.dilate(&above, square(p.joint_dilate_px), 1)?
-        } else {
-            above
-        };
-        let jp = EdgeParams {
-            canny_low: p.joint_canny.0,
-            canny_high: p.joint_canny.1,
-            ..p.edge
-        };
-        let edges = record_canny(&mut rec, cur_rgb, None, &jp)?;
-        let both = rec.mask_logic(MaskOp::And, &edges, &gate)?;
-        Some(rec.hough_segments(&both, &p.tail.segments, p.tail.subset.as_ref())?)
+        Some(record_joint(&mut rec, above, cur_rgb, p)?)
     } else {
         None
     };
@@ -1524,20 +1552,12 @@ fn floor_parallax(
         }
         None => None,
     };
-    let mut motion = finish(&segs.wait()?, Some, &p.tail);
-    let min_len = mp.min_line_share * (w as f64).hypot(h as f64);
-    motion.merged.retain(|m| m.seg.length() >= min_len);
-    motion.best = best_line(&motion.merged);
-    if motion.best.is_none() {
-        motion.status = Some(format!(
+    let (motion, joint) = finish_motion(segs, Some, joint_segs, (w, h), p, || {
+        format!(
             "no line above the ground ({:.1}% of the frame off the floor at |difference| >= {t})",
             100.0 * above_share
-        ));
-    }
-    let joint = match joint_segs {
-        Some(j) => Some(finish(&j.wait()?, Some, &p.tail)),
-        None => None,
-    };
+        )
+    })?;
     Ok(MotionResult {
         motion,
         joint,
@@ -1790,6 +1810,7 @@ impl<'c> Follower<'c> {
     /// A follower on `ctx`; errors name a parameter out of range.
     pub fn new(ctx: &'c Context, params: MavParams, branch: Branch) -> Result<Self> {
         params.edge.colour.validate()?;
+        params.motion.check_parallax()?;
         Ok(Follower {
             ctx,
             nav: Navigator::new(params.nav),
