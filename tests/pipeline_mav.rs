@@ -389,7 +389,7 @@ fn difference_noise_reads_the_noise_and_ignores_the_structure() {
         let pos = Image::from_vec(w, h, pos).unwrap();
         let neg = Image::from_vec(w, h, neg).unwrap();
         let valid = Image::from_vec(w, h, vec![255u8; (w * h) as usize]).unwrap();
-        let got = difference_noise(&pos, &neg, &valid);
+        let got = difference_noise(&pos, &neg, &valid).unwrap();
         // The trim keeps the band out; the trimmed tail biases it low: measured 0.90, 2.83
         // and 7.63 for 1, 3 and 8.
         assert!(
@@ -398,6 +398,16 @@ fn difference_noise_reads_the_noise_and_ignores_the_structure() {
         );
         // Nothing valid: no noise to read.
         let none = Image::from_vec(w, h, vec![0u8; (w * h) as usize]).unwrap();
-        assert_eq!(difference_noise(&pos, &neg, &none), 0.0);
+        assert_eq!(difference_noise(&pos, &neg, &none).unwrap(), 0.0);
+    }
+    // Images of different sizes are named.
+    let a = Image::from_vec(4, 4, vec![0u8; 16]).unwrap();
+    let b = Image::from_vec(4, 3, vec![0u8; 12]).unwrap();
+    for (pos, neg, valid, arg) in [(&a, &b, &a, "neg"), (&a, &a, &b, "valid")] {
+        let e = difference_noise(pos, neg, valid).unwrap_err();
+        assert!(
+            matches!(e, Error::InvalidInput { arg: x, .. } if x == arg),
+            "{e}"
+        );
     }
 }

@@ -1413,8 +1413,11 @@ fn finish_motion(
 /// pixels at or below the 95th percentile of `|d|` (for a Gaussian difference, `1.2533 x`
 /// its mean absolute value is its standard deviation; the trim keeps the structure off the
 /// floor out). `pos` and `neg` are the two saturated differences (`a - b`, `b - a`), so
-/// `|d|` is their larger.
-pub fn difference_noise(pos: &Image<u8>, neg: &Image<u8>, valid: &Image<u8>) -> f64 {
+/// `|d|` is their larger. Errors: images of different sizes (naming the one that differs
+/// from `pos`). No valid pixel gives 0.
+pub fn difference_noise(pos: &Image<u8>, neg: &Image<u8>, valid: &Image<u8>) -> Result<f64> {
+    crate::image::ensure_same_size("neg", neg.dimensions(), "pos", pos.dimensions())?;
+    crate::image::ensure_same_size("valid", valid.dimensions(), "pos", pos.dimensions())?;
     let mut hist = [0u64; 256];
     for ((&p, &n), &v) in pos
         .as_slice()
@@ -1428,7 +1431,7 @@ pub fn difference_noise(pos: &Image<u8>, neg: &Image<u8>, valid: &Image<u8>) -> 
     }
     let total: u64 = hist.iter().sum();
     if total == 0 {
-        return 0.0;
+        return Ok(0.0);
     }
     let keep = (total as f64 * 0.95).ceil() as u64;
     let (mut n, mut sum) = (0u64, 0u64);
@@ -1440,7 +1443,7 @@ pub fn difference_noise(pos: &Image<u8>, neg: &Image<u8>, valid: &Image<u8>) -> 
             break;
         }
     }
-    1.2533 * sum as f64 / n.max(1) as f64
+    Ok(1.2533 * sum as f64 / n.max(1) as f64)
 }
 
 /// [`MotionMethod::FloorParallax`] on the matches `m` (current frame `a`, earlier `b`).
@@ -1507,7 +1510,7 @@ fn floor_parallax(
     };
     rec.submit()?;
     let (pos_h, neg_h) = (rp.wait()?, rn.wait()?);
-    let noise = difference_noise(&pos_h, &neg_h, &valid);
+    let noise = difference_noise(&pos_h, &neg_h, &valid)?;
     let t = (mp.parallax_noise_k * noise)
         .ceil()
         .clamp(mp.parallax_min_level.max(1) as f64, 255.0) as u8;
