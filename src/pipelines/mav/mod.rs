@@ -32,7 +32,9 @@
 //!    a pixel is off the floor where `|difference|` reaches
 //!    [`MotionParams::parallax_noise_k`] times that noise, inside the warped frame's
 //!    coverage. The threshold so follows the camera's noise: 4 grey levels on the rig
-//!    (sensor noise σ 3), 9 at σ 8.
+//!    (sensor noise σ 3), 9 at σ 8. Both frames must share their exposure (lock a camera's
+//!    auto exposure): a brightness step between them shifts the whole difference, which
+//!    this step does not take out.
 //! 6. Hough on that mask, in the frame's own pixels.
 //!
 //! Why not the paper's stereo by default: measured on the hanging rig (design seed 1), when
