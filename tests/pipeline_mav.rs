@@ -374,7 +374,7 @@ fn difference_noise_reads_the_noise_and_ignores_the_structure() {
     let mut rng = rng("mav::difference_noise");
     let (w, h) = (320u32, 180u32);
     for sigma in [1.0f64, 3.0, 8.0] {
-        let (mut pos, mut neg) = (Vec::new(), Vec::new());
+        let mut abs = Vec::new();
         for i in 0..(w * h) as usize {
             // A Gaussian difference (Box-Muller), with a 3% band of strong structure.
             let (u, v): (f64, f64) = (rng.random_range(1e-12..1.0), rng.random_range(0.0..1.0));
@@ -383,13 +383,11 @@ fn difference_noise_reads_the_noise_and_ignores_the_structure() {
                 d += 60.0;
             }
             let d = d.round().clamp(-255.0, 255.0) as i32;
-            pos.push(d.max(0) as u8);
-            neg.push((-d).max(0) as u8);
+            abs.push(d.unsigned_abs() as u8);
         }
-        let pos = Image::from_vec(w, h, pos).unwrap();
-        let neg = Image::from_vec(w, h, neg).unwrap();
+        let abs = Image::from_vec(w, h, abs).unwrap();
         let valid = Image::from_vec(w, h, vec![255u8; (w * h) as usize]).unwrap();
-        let got = difference_noise(&pos, &neg, &valid).unwrap();
+        let got = difference_noise(&abs, &valid).unwrap();
         // The trim keeps the band out; the trimmed tail biases it low: measured 0.90, 2.83
         // and 7.63 for 1, 3 and 8.
         assert!(
@@ -398,16 +396,11 @@ fn difference_noise_reads_the_noise_and_ignores_the_structure() {
         );
         // Nothing valid: no noise to read.
         let none = Image::from_vec(w, h, vec![0u8; (w * h) as usize]).unwrap();
-        assert_eq!(difference_noise(&pos, &neg, &none).unwrap(), 0.0);
+        assert_eq!(difference_noise(&abs, &none).unwrap(), 0.0);
     }
-    // Images of different sizes are named.
+    // A mask of another size is named.
     let a = Image::from_vec(4, 4, vec![0u8; 16]).unwrap();
     let b = Image::from_vec(4, 3, vec![0u8; 12]).unwrap();
-    for (pos, neg, valid, arg) in [(&a, &b, &a, "neg"), (&a, &a, &b, "valid")] {
-        let e = difference_noise(pos, neg, valid).unwrap_err();
-        assert!(
-            matches!(e, Error::InvalidInput { arg: x, .. } if x == arg),
-            "{e}"
-        );
-    }
+    let e = difference_noise(&a, &b).unwrap_err();
+    assert!(matches!(e, Error::InvalidInput { arg: "valid", .. }), "{e}");
 }

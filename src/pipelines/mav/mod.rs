@@ -28,7 +28,7 @@
 //! 4. The earlier frame warped onto the current one by it (the remap family), both smoothed
 //!    by a Gaussian ([`MotionParams::parallax_blur`]): the floor now lines up, and what
 //!    stands off it does not.
-//! 5. The two saturated differences, read back for the pair's noise ([`difference_noise`]);
+//! 5. `|difference|` (the OR of the two saturated differences), read back for the pair's noise ([`difference_noise`]);
 //!    a pixel is off the floor where `|difference|` reaches
 //!    [`MotionParams::parallax_noise_k`] times that noise, inside the warped frame's
 //!    coverage. The threshold so follows the camera's noise: 4 grey levels on the rig
@@ -1414,21 +1414,19 @@ fn finish_motion(
 /// The noise of a difference image, grey levels: `1.2533 x` the mean `|d|` over the valid
 /// pixels at or below the 95th percentile of `|d|` (for a Gaussian difference, `1.2533 x`
 /// its mean absolute value is its standard deviation; the trim keeps the structure off the
-/// floor out). `pos` and `neg` are the two saturated differences (`a - b`, `b - a`), so
-/// `|d|` is their larger. Errors: images of different sizes (naming the one that differs
-/// from `pos`). No valid pixel gives 0.
-pub fn difference_noise(pos: &Image<u8>, neg: &Image<u8>, valid: &Image<u8>) -> Result<f64> {
-    crate::image::ensure_same_size("neg", neg.dimensions(), "pos", pos.dimensions())?;
-    crate::image::ensure_same_size("valid", valid.dimensions(), "pos", pos.dimensions())?;
+/// floor out). `abs_diff` is `|d|`; `valid` marks the pixels to count. Errors: `valid` of
+/// another size. No valid pixel gives 0.
+pub fn difference_noise(abs_diff: &Image<u8>, valid: &Image<u8>) -> Result<f64> {
+    crate::image::ensure_same_size(
+        "valid",
+        valid.dimensions(),
+        "abs_diff",
+        abs_diff.dimensions(),
+    )?;
     let mut hist = [0u64; 256];
-    for ((&p, &n), &v) in pos
-        .as_slice()
-        .iter()
-        .zip(neg.as_slice())
-        .zip(valid.as_slice())
-    {
+    for (&d, &v) in abs_diff.as_slice().iter().zip(valid.as_slice()) {
         if v != 0 {
-            hist[p.max(n) as usize] += 1;
+            hist[d as usize] += 1;
         }
     }
     let total: u64 = hist.iter().sum();
@@ -1502,25 +1500,25 @@ fn floor_parallax(
     let kernel = crate::filter::GaussianKernel::new(mp.parallax_blur, 0.0)?;
     let a = rec.gaussian_blur_with(cur_grey, &kernel)?;
     let b = rec.gaussian_blur_with(&warped, &kernel)?;
+    // |a - b|: at most one of the two saturated differences is non-zero at a pixel, so
+    // their bitwise OR is the larger.
     let pos = rec.subtract_saturating(&a, &b)?;
     let neg = rec.subtract_saturating(&b, &a)?;
-    let (rp, rn) = (rec.readback::<u8>(&pos)?, rec.readback::<u8>(&neg)?);
+    let abs_diff = rec.mask_logic(MaskOp::Or, &pos, &neg)?;
+    let rd = rec.readback::<u8>(&abs_diff)?;
     let kept = if mp.keep_images {
         Some((rec.readback::<u8>(&a)?, rec.readback::<u8>(&b)?))
     } else {
         None
     };
     rec.submit()?;
-    let (pos_h, neg_h) = (rp.wait()?, rn.wait()?);
-    let noise = difference_noise(&pos_h, &neg_h, &valid)?;
+    let noise = difference_noise(&rd.wait()?, &valid)?;
     let t = (mp.parallax_noise_k * noise)
         .ceil()
         .clamp(mp.parallax_min_level.max(1) as f64, 255.0) as u8;
     // Off the floor: `|a - b| >= t`, inside the warped frame's coverage.
     let mut rec = ctx.recorder();
-    let hi_p = rec.in_range_gray(&pos, t, 255)?;
-    let hi_n = rec.in_range_gray(&neg, t, 255)?;
-    let off = rec.mask_logic(MaskOp::Or, &hi_p, &hi_n)?;
+    let off = rec.in_range_gray(&abs_diff, t, 255)?;
     let v = rec.upload(&valid)?;
     let v = if r > 0 {
         rec.erode(&v, square(r), 1)?
