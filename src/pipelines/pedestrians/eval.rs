@@ -464,6 +464,9 @@ pub struct SyntheticReport {
     pub track_frames: (usize, usize),
     /// Frames where the warning was due and given.
     pub warning_hits: usize,
+    /// Of [`SyntheticReport::warning_hits`], the frames where a found pedestrian (one matched
+    /// to the truth) alone gives the warning: a hit not owed to a false detection in the path.
+    pub warning_hits_found: usize,
     /// Frames where it was due.
     pub warning_due: usize,
     /// Frames where it was given but not due.
@@ -490,7 +493,7 @@ impl SyntheticReport {
             "contour_iou_median": self.tally.contour_iou_median(),
             "track_continuity": self.track_continuity(),
             "distance_error_median_m": median(&self.distance_errors),
-            "warning": {"due": self.warning_due, "hits": self.warning_hits, "false_alarms": self.false_alarms},
+            "warning": {"due": self.warning_due, "hits": self.warning_hits, "hits_by_found": self.warning_hits_found, "false_alarms": self.false_alarms},
         })
     }
 
@@ -498,7 +501,7 @@ impl SyntheticReport {
     pub fn table(&self, title: &str) -> String {
         let t = &self.tally;
         format!(
-            "{title}\n| frames | pedestrians (5-25 m) | found | recall | false / frame | contour IoU (median) | track continuity | distance error (median) | warnings due / hit / false |\n|---|---|---|---|---|---|---|---|---|\n| {} | {} | {} | {:.1}% | {:.3} | {:.3} | {:.1}% | {:.2} m | {} / {} / {} |\n",
+            "{title}\n| frames | pedestrians (5-25 m) | found | recall | false / frame | contour IoU (median) | track continuity | distance error (median) | warnings due / hit (by a found pedestrian) / false |\n|---|---|---|---|---|---|---|---|---|\n| {} | {} | {} | {:.1}% | {:.3} | {:.3} | {:.1}% | {:.2} m | {} / {} ({}) / {} |\n",
             t.images,
             t.pedestrians,
             t.found,
@@ -509,6 +512,7 @@ impl SyntheticReport {
             median(&self.distance_errors),
             self.warning_due,
             self.warning_hits,
+            self.warning_hits_found,
             self.false_alarms
         )
     }
@@ -586,6 +590,14 @@ pub fn run_synthetic(
             let peds: Vec<super::Pedestrian> =
                 tracked.iter().map(|t| t.pedestrian.clone()).collect();
             let given = super::warning(&peds, st.speed_kmh, WARN_KMH);
+            let found: Vec<super::Pedestrian> = peds
+                .iter()
+                .zip(&m)
+                .filter(|(_, hit)| hit.is_some())
+                .map(|(q, _)| q.clone())
+                .collect();
+            r.warning_hits_found +=
+                (due && super::warning(&found, st.speed_kmh, WARN_KMH)) as usize;
             r.warning_due += due as usize;
             r.warning_hits += (due && given) as usize;
             r.false_alarms += (given && !due) as usize;

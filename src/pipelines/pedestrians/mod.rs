@@ -25,11 +25,25 @@
 //!    [`PedestrianParams::min_score`], suppressed by box overlap (IoU > 0.4), at most
 //!    [`PedestrianParams::max_candidates`]. The paper thresholds the votes of an axis; it
 //!    gives no value nor says how the region's height is found, so this rule is ours.
-//! 4. **Snakes** (the `snake` family): an ellipse of [`PedestrianParams::points`] points, 0.35
-//!    H wide either side of the axis and 5% taller than the box, evolves on the field of the
-//!    (filtered) image: pulled toward the axis until it meets a vertical edge, held by the
-//!    gradient and the distance to vertical edges (Fig. 7), regularised by continuity,
-//!    curvature and the fourth-order term. All candidates of a frame converge in one dispatch.
+//! 4. **Snakes** (the `snake` family): a contour of [`PedestrianParams::points`] points evolves
+//!    on the field of the (filtered) image: pulled toward the axis until it meets a vertical
+//!    edge, held by the gradient and the distance to vertical edges (Fig. 7), regularised by
+//!    continuity, curvature and the fourth-order term. All candidates of a frame converge in
+//!    one dispatch. **Where it starts** (ours; the paper does not say): on a stereo pair, on
+//!    the candidate's silhouette in the band (`silhouette_contour`: the band pixels connected
+//!    to the region's axis whose disparity is within 1/12, at least 1 px, of the axis' median,
+//!    traced as a star from their centroid); else, and when the axis holds fewer than 8 band
+//!    pixels, an ellipse 0.35 H wide either side of the axis and 5% taller than the box.
+//!    Measured on the street rig's design seeds (24 sequences, every fourth frame, one frame
+//!    at a time): the ellipse start finds 109 of 152 pedestrians with 58 false boxes at a
+//!    median contour IoU of 0.495; the silhouette start 124 with 35 at 0.607. The snake then
+//!    moves the silhouette little (IoU 0.611 after 1 iteration, 0.613 after 100, on the first
+//!    12 seeds): StereoBM's 11 px blocks fill the gap between the legs and fatten the
+//!    outline (contour precision 0.70, recall 0.82), and the vertical edges the snake seeks
+//!    lie inside that outline. A disparity tolerance of 1/8 merged walkers 1-2 m apart (57
+//!    found on the first 12 seeds, 64 at 1/12 and 1/16); shrinking the outline by 1-3 px, a
+//!    row-extent outline instead of the star, StereoBM blocks of 7, 9 or 13 px and other
+//!    snake weights were no better there.
 //! 5. **Output**: the contour, its bounding box, the distance (stereo: the median disparity of
 //!    the band pixels in the box), the axis, and whether the axis is in the central columns
 //!    ([`PedestrianParams::path_fraction`] of the width). [`warning`]: speed above a threshold
@@ -40,7 +54,10 @@
 //! [`crate::pipelines::lanes::LaneDetector::detect_repitched`] returns for the frame.
 //!
 //! [`PedestrianTracker`] seeds each frame's snakes with the previous contours (the paper's
-//! tracking: small motion between frames), keeps identities, and adds new candidates.
+//! tracking: small motion between frames), keeps identities, and adds new candidates. On a
+//! stereo pair a track's start is its silhouette in the new frame, found from its last box
+//! (the walker has moved a few pixels and the snake alone lags behind): design seeds 85.4% ->
+//! 86.8% found, tracks kept 76.7% -> 79.9% of frames.
 //!
 //! A frame is two submissions: the filtering, gradients, accumulators and the snake field,
 //! then (after the host picks the candidates from the read-back accumulators) the evolution
@@ -618,6 +635,130 @@ fn initial_contour(c: &Candidate, n: usize) -> Contour {
     )
 }
 
+/// The starting contour of a candidate: on a stereo frame its silhouette in the distance band
+/// ([`silhouette_contour`]) when it has one, else the ellipse of the region.
+fn start_contour(c: &Candidate, prep: &Prepared, n: usize) -> Contour {
+    match (&prep.disp, &prep.mask) {
+        (Some(d), Some(m)) => {
+            silhouette_contour(c, d, m, n).unwrap_or_else(|| initial_contour(c, n))
+        }
+        _ => initial_contour(c, n),
+    }
+}
+
+/// The silhouette of a symmetric region in the distance band, as a star-shaped contour of `n`
+/// points: the band pixels (of `mask`) near the region whose disparity lies within 1/8 (at
+/// least 1 px) of the median disparity on the region's axis, connected to that axis; then from
+/// their centroid, along `n` rays (from the top, clockwise), the last silhouette pixel before
+/// the first gap wider than 4% of the region's height. `None` when the axis holds too few
+/// band pixels.
+fn silhouette_contour(
+    c: &Candidate,
+    disp: &Image<i16>,
+    mask: &Image<u8>,
+    n: usize,
+) -> Option<Contour> {
+    let (w, h) = (disp.width() as i32, disp.height() as i32);
+    let hh = c.height.max(8);
+    let ax = c.k / 2;
+    let x0 = (ax - (0.6 * hh as f64) as i32).max(0);
+    let x1 = (ax + (0.6 * hh as f64) as i32).min(w - 1);
+    let y0 = (c.bottom - (1.25 * hh as f64) as i32).max(0);
+    let y1 = (c.bottom + (0.15 * hh as f64) as i32).min(h - 1);
+    if x1 <= x0 || y1 <= y0 {
+        return None;
+    }
+    let at = |x: i32, y: i32| disp.row(y as u32)[x as usize];
+    let inb = |x: i32, y: i32| mask.row(y as u32)[x as usize] > 0;
+    let half = ((0.05 * hh as f64).round() as i32).max(1);
+    let mut seeds = Vec::new();
+    let mut vals = Vec::new();
+    for y in (c.bottom - (0.9 * hh as f64) as i32).max(y0)
+        ..=(c.bottom - (0.3 * hh as f64) as i32).min(y1)
+    {
+        for x in (ax - half).max(x0)..=(ax + half).min(x1) {
+            if inb(x, y) && at(x, y) > 0 {
+                seeds.push((x, y));
+                vals.push(at(x, y));
+            }
+        }
+    }
+    if vals.len() < 8 {
+        return None;
+    }
+    let m = vals.len() / 2;
+    let d0 = *vals.select_nth_unstable(m).1 as i32;
+    let tol = (d0 / 12).max(16);
+    let rw = (x1 - x0 + 1) as usize;
+    let rh = (y1 - y0 + 1) as usize;
+    let ok = |x: i32, y: i32| inb(x, y) && (at(x, y) as i32 - d0).abs() <= tol;
+    let mut comp = vec![false; rw * rh];
+    let mut stack: Vec<(i32, i32)> = seeds.into_iter().filter(|&(x, y)| ok(x, y)).collect();
+    for &(x, y) in &stack {
+        comp[(y - y0) as usize * rw + (x - x0) as usize] = true;
+    }
+    let (mut sx, mut sy, mut cnt) = (0i64, 0i64, 0i64);
+    while let Some((x, y)) = stack.pop() {
+        sx += x as i64;
+        sy += y as i64;
+        cnt += 1;
+        for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+            let (u, v) = (x + dx, y + dy);
+            if u < x0 || u > x1 || v < y0 || v > y1 {
+                continue;
+            }
+            let i = (v - y0) as usize * rw + (u - x0) as usize;
+            if !comp[i] && ok(u, v) {
+                comp[i] = true;
+                stack.push((u, v));
+            }
+        }
+    }
+    if cnt < 16 {
+        return None;
+    }
+    let (cx, cy) = (sx as f64 / cnt as f64, sy as f64 / cnt as f64);
+    let inside = |x: i32, y: i32| {
+        x >= x0 && x <= x1 && y >= y0 && y <= y1 && comp[(y - y0) as usize * rw + (x - x0) as usize]
+    };
+    let gap = ((0.04 * hh as f64).round() as i32).max(2);
+    let reach = (1.3 * hh as f64) as i32;
+    let points: Vec<(i32, i32)> = (0..n)
+        .map(|i| {
+            let t = i as f64 / n as f64 * std::f64::consts::TAU;
+            let (dx, dy) = (t.sin(), -t.cos());
+            let mut last = (cx.round() as i32, cy.round() as i32);
+            let mut out = 0;
+            for r in 0..reach {
+                let (x, y) = (
+                    (cx + dx * r as f64).round() as i32,
+                    (cy + dy * r as f64).round() as i32,
+                );
+                if inside(x, y) {
+                    last = (x, y);
+                    out = 0;
+                } else {
+                    out += 1;
+                    if out > gap {
+                        break;
+                    }
+                }
+            }
+            last
+        })
+        .collect();
+    let top = points.iter().map(|p| p.1).min()?;
+    let bottom = points.iter().map(|p| p.1).max()?;
+    let hw = points.iter().map(|p| (p.0 - ax).abs()).max()?;
+    Some(Contour {
+        points,
+        axis_x2: c.k,
+        axis_top: top,
+        axis_bottom: bottom.max(top),
+        reach: hw + 2,
+    })
+}
+
 /// How much nearer than the road (px of disparity) a pixel must be to be kept.
 pub const GROUND_MARGIN_PX: f64 = 1.0;
 
@@ -659,6 +800,8 @@ struct Prepared {
     cov: Coverage,
     field: DeviceImage,
     disp: Option<Image<i16>>,
+    /// The band mask (stereo frames): band AND above the road.
+    mask: Option<Image<u8>>,
 }
 
 fn check_inputs(
@@ -719,9 +862,16 @@ fn prepare(
             let above = rec.disparity_above_plane(&d, &plane, 16)?;
             let mask = rec.mask_logic(MaskOp::And, &band, &above)?;
             let kept = rec.mask_logic(MaskOp::And, &l, &mask)?;
-            (kept, Some(rec.readback::<i16>(&d)?))
+            (
+                kept,
+                Some((rec.readback::<i16>(&d)?, rec.readback::<u8>(&mask)?)),
+            )
         }
         None => (l, None),
+    };
+    let (disp, mask) = match disp {
+        Some((d, m)) => (Some(d), Some(m)),
+        None => (None, None),
     };
     let gv = rec.sobel(&img, 1, 0, 3, Border::Reflect101)?;
     let gh = rec.sobel(&img, 0, 1, 3, Border::Reflect101)?;
@@ -742,10 +892,12 @@ fn prepare(
     rec.submit()?;
     let accs: Vec<Image<u32>> = accs.into_iter().map(|a| a.wait()).collect::<Result<_>>()?;
     let disp = disp.map(|d| d.wait()).transpose()?;
+    let mask = mask.map(|m| m.wait()).transpose()?;
     Ok(Prepared {
         cov: Coverage::new(ranges, &accs),
         field,
         disp,
+        mask,
     })
 }
 
@@ -862,7 +1014,10 @@ fn detect_checked(
 ) -> Result<Vec<Pedestrian>> {
     let prep = prepare(ctx, left, right, cam, p)?;
     let cands = frame_candidates(&prep, colour, right.is_some(), cam, p)?;
-    let contours: Vec<Contour> = cands.iter().map(|c| initial_contour(c, p.points)).collect();
+    let contours: Vec<Contour> = cands
+        .iter()
+        .map(|c| start_contour(c, &prep, p.points))
+        .collect();
     let starts: Vec<(f64, f64, f64)> = cands
         .iter()
         .map(|c| (c.k as f64 / 2.0, c.score, c.height as f64))
@@ -1025,13 +1180,29 @@ impl PedestrianTracker {
             if t.last.contour.len() == n {
                 c.points = t.last.contour.clone();
             }
+            // On a stereo frame the track's silhouette of this frame, found from its last
+            // box, when it has one (the walker has moved; the snake alone lags behind).
+            let at = Candidate {
+                k,
+                bottom: b.3 as i32,
+                height: (b.3 - b.1 + 1) as i32,
+                score: t.last.score,
+                half_w: ((b.2 - b.0) / 2) as i32,
+                pad: 0,
+                box_half_w: (b.2 - b.0) as f64 / 2.0,
+            };
+            if let (Some(d), Some(m)) = (&prep.disp, &prep.mask) {
+                if let Some(s) = silhouette_contour(&at, d, m, n) {
+                    c = s;
+                }
+            }
             contours.push(c);
             starts.push((k as f64 / 2.0, t.last.score, (b.3 - b.1 + 1) as f64));
             seeded.push(true);
         }
         let cands = frame_candidates(&prep, colour, right.is_some(), cam, &p)?;
         for c in &cands {
-            contours.push(initial_contour(c, n));
+            contours.push(start_contour(c, &prep, n));
             starts.push((c.k as f64 / 2.0, c.score, c.height as f64));
             seeded.push(false);
         }
