@@ -57,9 +57,10 @@ fn the_synthetic_street_report_slice() {
     let r = run_synthetic(&ctx, 2026, 3, 10, &PedestrianParams::default()).unwrap();
     println!("{}", r.table("synthetic report slice"));
     let t = &r.tally;
-    // Measured: 25 of 59 (42.4%) at 0.27 false a frame, contour IoU 0.54, tracks 42.4%, the
-    // warning due 20 times and given 14 (12 by a found pedestrian), no false alarm. Before the
-    // silhouette starts: 27 at 0.43, IoU 0.47, 20 hits of which 16 by a found pedestrian.
+    // Measured: 24 of 59 (40.7%) at 0.30 false a frame, contour IoU 0.55, tracks 40.7%, the
+    // warning due 20 times and given 13 (11 by a found pedestrian), no false alarm. Before the
+    // silhouette starts: 27 at 0.43, IoU 0.47, 20 hits of which 16 by a found pedestrian (the
+    // 12 sequences of the note gain: 60.0% -> 68.9% at 0.51 -> 0.17 false a frame).
     assert!(t.pedestrians >= 40, "{t:?}");
     assert!(t.recall() >= 0.38, "recall {}", t.recall());
     assert!(t.false_per_image() <= 0.4, "false {}", t.false_per_image());

@@ -484,7 +484,12 @@ fn hypotheses(cam: &Camera, p: &PedestrianParams) -> Vec<(i32, Vec<i32>)> {
     out
 }
 
-fn candidates(cov: &Coverage, hyp: &[(i32, Vec<i32>)], p: &PedestrianParams) -> Vec<Candidate> {
+fn candidates(
+    cov: &Coverage,
+    hyp: &[(i32, Vec<i32>)],
+    p: &PedestrianParams,
+    depth: Option<(&Image<i16>, &Image<u8>)>,
+) -> Vec<Candidate> {
     let aw = cov.aw as i32;
     let all: Vec<Vec<Candidate>> = vehicle_vision_cpu::par::map_items(hyp, 1, |(y, hs)| {
         let mut v = Vec::new();
@@ -520,16 +525,39 @@ fn candidates(cov: &Coverage, hyp: &[(i32, Vec<i32>)], p: &PedestrianParams) -> 
             .then(a.bottom.cmp(&b.bottom))
             .then(a.height.cmp(&b.height))
     });
-    let mut kept: Vec<Candidate> = Vec::new();
+    // Overlapping regions suppress each other, except (on a stereo pair) where their axes lie
+    // at different depths: a walker seen past another.
+    let axis_d = |c: &Candidate| {
+        depth
+            .and_then(|(d, m)| axis_disparity(c, d, m))
+            .map(|s| s.1)
+    };
+    let mut kept: Vec<(Candidate, Option<i32>)> = Vec::new();
     for c in all {
         if kept.len() >= p.max_candidates {
             break;
         }
-        if kept.iter().all(|k| !overlaps(k.bbox(), c.bbox(), 0.4)) {
-            kept.push(c);
+        let mut d = None;
+        let mut clear = true;
+        for (k, kd) in &kept {
+            if !overlaps(k.bbox(), c.bbox(), 0.4) {
+                continue;
+            }
+            if depth.is_some() && d.is_none() {
+                d = Some(axis_d(&c));
+            }
+            let apart = matches!((kd, d.flatten()), (Some(a), Some(b)) if !same_depth(*a, b));
+            if !apart {
+                clear = false;
+                break;
+            }
+        }
+        if clear {
+            let d = d.unwrap_or_else(|| axis_d(&c));
+            kept.push((c, d));
         }
     }
-    kept
+    kept.into_iter().map(|(c, _)| c).collect()
 }
 
 /// The appearance proposals of a monocular frame (see [`Appearance`]): box and SVM score,
@@ -607,7 +635,7 @@ fn frame_candidates(
                 box_half_w: (b.2 - b.0) / 2.0,
             })
             .collect()),
-        _ => Ok(candidates(&prep.cov, &hypotheses(cam, p), p)),
+        _ => Ok(candidates(&prep.cov, &hypotheses(cam, p), p, prep.depth())),
     }
 }
 
@@ -646,6 +674,43 @@ fn start_contour(c: &Candidate, prep: &Prepared, n: usize) -> Contour {
     }
 }
 
+/// The band pixels on a region's axis (its column ± 5% of its height, rows 30-90% of its
+/// height above its feet) and their median disparity (1/16 px); `None` below 8 pixels.
+fn axis_disparity(
+    c: &Candidate,
+    disp: &Image<i16>,
+    mask: &Image<u8>,
+) -> Option<(Vec<(i32, i32)>, i32)> {
+    let (w, h) = (disp.width() as i32, disp.height() as i32);
+    let hh = c.height.max(8);
+    let ax = c.k / 2;
+    let half = ((0.05 * hh as f64).round() as i32).max(1);
+    let mut seeds = Vec::new();
+    let mut vals = Vec::new();
+    for y in (c.bottom - (0.9 * hh as f64) as i32).max(0)
+        ..=(c.bottom - (0.3 * hh as f64) as i32).min(h - 1)
+    {
+        for x in (ax - half).max(0)..=(ax + half).min(w - 1) {
+            let d = disp.row(y as u32)[x as usize];
+            if mask.row(y as u32)[x as usize] > 0 && d > 0 {
+                seeds.push((x, y));
+                vals.push(d);
+            }
+        }
+    }
+    if vals.len() < 8 {
+        return None;
+    }
+    let m = vals.len() / 2;
+    let d0 = *vals.select_nth_unstable(m).1 as i32;
+    Some((seeds, d0))
+}
+
+/// Disparities (1/16 px) of one surface: within 1/12 of the larger, at least 1 px.
+fn same_depth(a: i32, b: i32) -> bool {
+    (a - b).abs() <= (a.max(b) / 12).max(16)
+}
+
 /// The silhouette of a symmetric region in the distance band, as a star-shaped contour of `n`
 /// points: the band pixels (of `mask`) near the region whose disparity lies within 1/8 (at
 /// least 1 px) of the median disparity on the region's axis, connected to that axis; then from
@@ -670,24 +735,7 @@ fn silhouette_contour(
     }
     let at = |x: i32, y: i32| disp.row(y as u32)[x as usize];
     let inb = |x: i32, y: i32| mask.row(y as u32)[x as usize] > 0;
-    let half = ((0.05 * hh as f64).round() as i32).max(1);
-    let mut seeds = Vec::new();
-    let mut vals = Vec::new();
-    for y in (c.bottom - (0.9 * hh as f64) as i32).max(y0)
-        ..=(c.bottom - (0.3 * hh as f64) as i32).min(y1)
-    {
-        for x in (ax - half).max(x0)..=(ax + half).min(x1) {
-            if inb(x, y) && at(x, y) > 0 {
-                seeds.push((x, y));
-                vals.push(at(x, y));
-            }
-        }
-    }
-    if vals.len() < 8 {
-        return None;
-    }
-    let m = vals.len() / 2;
-    let d0 = *vals.select_nth_unstable(m).1 as i32;
+    let (seeds, d0) = axis_disparity(c, disp, mask)?;
     let tol = (d0 / 12).max(16);
     let rw = (x1 - x0 + 1) as usize;
     let rh = (y1 - y0 + 1) as usize;
@@ -759,6 +807,26 @@ fn silhouette_contour(
     })
 }
 
+/// Most share of its box a stereo detection's contour may fill (shoelace area over the box
+/// area). Fitted on the street rig's design seeds (24 sequences, every fourth frame, one
+/// frame at a time): the found pedestrians' filled contours cover a median 0.62 of their
+/// boxes (10th-90th percentile 0.45-0.72), the false detections' (blocks: bins, poles,
+/// parked cars) 0.66 (0.33-0.88). Found / false boxes: no limit 125 / 35, 0.78 125 / 29,
+/// 0.75 123 / 26, 0.72 119 / 24, 0.66 97 / 19; the loosest limit that loses no one is taken.
+pub const MAX_FILL: f64 = 0.78;
+
+/// The area of a closed polygon (shoelace), px².
+fn polygon_area(points: &[(i32, i32)]) -> f64 {
+    let n = points.len();
+    let twice: i64 = (0..n)
+        .map(|i| {
+            let (a, b) = (points[i], points[(i + 1) % n]);
+            a.0 as i64 * b.1 as i64 - b.0 as i64 * a.1 as i64
+        })
+        .sum();
+    twice.unsigned_abs() as f64 / 2.0
+}
+
 /// How much nearer than the road (px of disparity) a pixel must be to be kept.
 pub const GROUND_MARGIN_PX: f64 = 1.0;
 
@@ -802,6 +870,13 @@ struct Prepared {
     disp: Option<Image<i16>>,
     /// The band mask (stereo frames): band AND above the road.
     mask: Option<Image<u8>>,
+}
+
+impl Prepared {
+    /// The disparities and the band mask of a stereo frame.
+    fn depth(&self) -> Option<(&Image<i16>, &Image<u8>)> {
+        self.disp.as_ref().zip(self.mask.as_ref())
+    }
 }
 
 fn check_inputs(
@@ -964,6 +1039,10 @@ fn finish(
         let (bw, bh) = ((bbox.2 - bbox.0 + 1) as f64, (bbox.3 - bbox.1 + 1) as f64);
         let shaped =
             (0.15..=0.8).contains(&(bw / bh)) && (0.6..=1.4).contains(&(bh / hyp_h.max(1.0)));
+        // On a stereo pair the silhouette must not fill its box as a block does (a person's
+        // fills about 0.62 of it: head, arms and legs leave its corners empty).
+        let filled = prep.disp.is_some() && polygon_area(&ped.contour) > MAX_FILL * bw * bh;
+        let shaped = shaped && !filled;
         if shaped && out.iter().all(|q| !overlaps(fbox(q), fbox(&ped), 0.5)) {
             out.push(ped);
         }
@@ -1058,7 +1137,7 @@ pub fn candidate_regions(
 ) -> Result<Vec<(Bounds, f64)>> {
     check_inputs(left, right, cam, p)?;
     let prep = prepare(ctx, left, right, cam, p)?;
-    Ok(candidates(&prep.cov, &hypotheses(cam, p), p)
+    Ok(candidates(&prep.cov, &hypotheses(cam, p), p, prep.depth())
         .iter()
         .map(|c| (c.bbox(), c.score))
         .collect())
