@@ -52,20 +52,20 @@ fn the_hog_baseline_finds_what_opencv_finds() {
 
 #[test]
 fn the_synthetic_street_report_slice() {
-    // Report seeds 2026-2028, 10 frames each (the note gives 12 sequences of 20 frames).
+    // Report seeds 2026-2029, 20 frames each (the note gives 12 sequences of 20 frames).
     let ctx = Context::cpu();
-    let r = run_synthetic(&ctx, 2026, 3, 10, &PedestrianParams::default()).unwrap();
+    let r = run_synthetic(&ctx, 2026, 4, 20, &PedestrianParams::default()).unwrap();
     println!("{}", r.table("synthetic report slice"));
     let t = &r.tally;
-    // Measured: 24 of 59 (40.7%) at 0.30 false a frame, contour IoU 0.55, tracks 40.7%, the
-    // warning due 20 times and given 13 (11 by a found pedestrian), no false alarm. Before the
-    // silhouette starts: 27 at 0.43, IoU 0.47, 20 hits of which 16 by a found pedestrian (the
-    // 12 sequences of the note gain: 60.0% -> 68.9% at 0.51 -> 0.17 false a frame).
-    assert!(t.pedestrians >= 40, "{t:?}");
-    assert!(t.recall() >= 0.38, "recall {}", t.recall());
-    assert!(t.false_per_image() <= 0.4, "false {}", t.false_per_image());
-    assert!(t.contour_iou_median() >= 0.50, "{}", t.contour_iou_median());
-    assert!(r.track_continuity() >= 0.38, "{}", r.track_continuity());
+    // Measured: 58 of 135 (43.0%) at 0.19 false a frame, contour IoU 0.56, tracks 37.0%, the
+    // warning due 48 times and given 32 (29 by a found pedestrian), no false alarm. Before the
+    // silhouette starts: 52 at 0.38, IoU 0.47, 43 hits. These four seeds are the hardest of
+    // the report half (12 sequences: 72.0% at 0.20, IoU 0.60, tracks 65.4%).
+    assert!(t.pedestrians >= 100, "{t:?}");
+    assert!(t.recall() >= 0.40, "recall {}", t.recall());
+    assert!(t.false_per_image() <= 0.3, "false {}", t.false_per_image());
+    assert!(t.contour_iou_median() >= 0.52, "{}", t.contour_iou_median());
+    assert!(r.track_continuity() >= 0.34, "{}", r.track_continuity());
     assert!(r.warning_due > 0 && r.false_alarms == 0, "{r:?}");
     assert!(r.warning_hits_found <= r.warning_hits, "{r:?}");
     assert!(10 * r.warning_hits_found >= 5 * r.warning_due, "{r:?}");

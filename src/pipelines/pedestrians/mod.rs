@@ -35,7 +35,7 @@
 //!    traced as a star from their centroid); else, and when the axis holds fewer than 8 band
 //!    pixels, an ellipse 0.35 H wide either side of the axis and 5% taller than the box.
 //!    Measured on the street rig's design seeds (24 sequences, every fourth frame, one frame
-//!    at a time): the ellipse start finds 109 of 152 pedestrians with 58 false boxes at a
+//!    at a time, candidate score 0.7, before the fill and height checks): the ellipse start finds 109 of 152 pedestrians with 58 false boxes at a
 //!    median contour IoU of 0.495; the silhouette start 124 with 35 at 0.607. The snake then
 //!    moves the silhouette little (IoU 0.611 after 1 iteration, 0.613 after 100, on the first
 //!    12 seeds): StereoBM's 11 px blocks fill the gap between the legs and fatten the
@@ -87,7 +87,11 @@ pub struct PedestrianParams {
     pub height_m: (f64, f64),
     /// How many pair-distance ranges the symmetry votes are split into (1..=8).
     pub width_bands: usize,
-    /// Least candidate score (coverage contrast, 0..1).
+    /// Least candidate score (coverage contrast, 0..1). The stereo default 0.6 was fitted on
+    /// the street rig's design seeds (12 tracked sequences of 20 frames) as the most
+    /// pedestrians found at no more than 0.2 false detections a frame: 0.7 finds 87.5% at
+    /// 0.10, 0.6 91.0% at 0.16, 0.5 92.7% at 0.27 (with the silhouette starts, the fill limit
+    /// [`MAX_FILL`] and the metric height check of the detections).
     pub min_score: f64,
     /// Most candidates (snakes) a frame.
     pub max_candidates: usize,
@@ -166,7 +170,7 @@ impl Default for PedestrianParams {
             band_m: (5.0, 25.0),
             height_m: (1.0, 2.0),
             width_bands: 4,
-            min_score: 0.7,
+            min_score: 0.6,
             max_candidates: 24,
             symmetry: Selection::Vertical,
             points: 40,
@@ -1042,7 +1046,18 @@ fn finish(
         // On a stereo pair the silhouette must not fill its box as a block does (a person's
         // fills about 0.62 of it: head, arms and legs leave its corners empty).
         let filled = prep.disp.is_some() && polygon_area(&ped.contour) > MAX_FILL * bw * bh;
-        let shaped = shaped && !filled;
+        // And, where the disparities give its distance, be as tall as a person (the prior's
+        // heights, in metres). Measured on the design seeds, frame by frame at a candidate
+        // score of 0.4: found pedestrians measure 1.31-1.72 m (5th-95th percentile), false
+        // boxes 0.46-2.22 m; the check drops 40 of 108 false boxes and no found one.
+        let tall = match (&prep.disp, distance_m) {
+            (Some(_), Some(z)) => {
+                let m = bh * z / cam.intrinsics.fy;
+                m >= p.height_m.0 && m <= p.height_m.1
+            }
+            _ => true,
+        };
+        let shaped = shaped && !filled && tall;
         if shaped && out.iter().all(|q| !overlaps(fbox(q), fbox(&ped), 0.5)) {
             out.push(ped);
         }
