@@ -1398,3 +1398,89 @@ impl PedestrianTracker {
         Ok(out)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A disparity map (1/16 px) and band mask with a person-like shape at 20 px of
+    /// disparity (a torso over two legs with a gap between them) and a block at 12 px
+    /// touching its right side.
+    fn scene() -> (Image<i16>, Image<u8>, Image<u8>) {
+        let (w, h) = (200u32, 200u32);
+        let mut d = Image::<i16>::new(w, h).unwrap();
+        let mut m = Image::<u8>::new(w, h).unwrap();
+        let mut person = Image::<u8>::new(w, h).unwrap();
+        for y in 0..h {
+            for x in 0..w {
+                let (xi, yi) = (x as i32, y as i32);
+                let head = (xi - 100).pow(2) + (yi - 48).pow(2) <= 64;
+                let torso = (88..=112).contains(&xi) && (56..=110).contains(&yi);
+                let legs = (110..=160).contains(&yi)
+                    && ((88..=97).contains(&xi) || (103..=112).contains(&xi));
+                let block = (113..=150).contains(&xi) && (90..=160).contains(&yi);
+                let i = x as usize;
+                if head || torso || legs {
+                    d.row_mut(y)[i] = 320;
+                    m.row_mut(y)[i] = 255;
+                    person.row_mut(y)[i] = 255;
+                } else if block {
+                    d.row_mut(y)[i] = 192;
+                    m.row_mut(y)[i] = 255;
+                }
+            }
+        }
+        (d, m, person)
+    }
+
+    fn candidate(axis: i32, bottom: i32, height: i32) -> Candidate {
+        Candidate {
+            k: 2 * axis,
+            bottom,
+            height,
+            score: 1.0,
+            half_w: height / 3,
+            pad: 0,
+            box_half_w: height as f64 / 4.0,
+        }
+    }
+
+    #[test]
+    fn the_silhouette_follows_the_person_and_not_the_block_beside_it() {
+        let (d, m, person) = scene();
+        let c = silhouette_contour(&candidate(100, 160, 120), &d, &m, 40).unwrap();
+        assert_eq!(c.points.len(), 40);
+        let (x0, y0, x1, y1) = c.bbox();
+        assert!(x0 >= 86 && x1 <= 114, "{:?}", c.bbox());
+        // From the head down into the legs; rays from the centroid leave the two vertical
+        // legs part way down (the star's limit: the legs' lower halves are cut).
+        assert!(
+            (38..=42).contains(&y0) && y1 >= 130,
+            "{:?} {:?}",
+            c.bbox(),
+            c.points
+        );
+        let iou = eval::mask_iou(&c.points, &person, 255);
+        assert!(iou >= 0.65, "contour IoU {iou}"); // measured 0.68
+                                                   // The ray straight down stops at the gap between the legs.
+        let (_, bottom_mid) = c.points[20];
+        assert!((105..=115).contains(&bottom_mid), "{:?}", c.points[20]);
+    }
+
+    #[test]
+    fn an_axis_without_band_pixels_has_no_silhouette() {
+        let (d, m, _) = scene();
+        assert!(silhouette_contour(&candidate(30, 160, 120), &d, &m, 40).is_none());
+        assert!(axis_disparity(&candidate(30, 160, 120), &d, &m).is_none());
+        let (_, d0) = axis_disparity(&candidate(100, 160, 120), &d, &m).unwrap();
+        assert_eq!(d0, 320);
+        assert!(same_depth(320, 300) && !same_depth(320, 192) && same_depth(20, 35));
+    }
+
+    #[test]
+    fn the_shoelace_area_of_a_rectangle_and_a_triangle() {
+        assert_eq!(polygon_area(&[(0, 0), (10, 0), (10, 20), (0, 20)]), 200.0);
+        assert_eq!(polygon_area(&[(0, 0), (0, 20), (10, 20), (10, 0)]), 200.0);
+        assert_eq!(polygon_area(&[(0, 0), (4, 0), (0, 3)]), 6.0);
+    }
+}
