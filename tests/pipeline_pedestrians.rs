@@ -57,10 +57,10 @@ fn the_synthetic_street_report_slice() {
     let r = run_synthetic(&ctx, 2026, 4, 20, &PedestrianParams::default()).unwrap();
     println!("{}", r.table("synthetic report slice"));
     let t = &r.tally;
-    // Measured: 58 of 135 (43.0%) at 0.19 false a frame, contour IoU 0.56, tracks 37.0%, the
+    // Measured: 59 of 135 (43.7%) at 0.20 false a frame, contour IoU 0.56, tracks 38.5%, the
     // warning due 48 times and given 32 (29 by a found pedestrian), no false alarm. Before the
     // silhouette starts: 52 at 0.38, IoU 0.47, 43 hits. These four seeds are the hardest of
-    // the report half (12 sequences: 72.0% at 0.20, IoU 0.60, tracks 65.4%).
+    // the report half (12 sequences: 72.6% at 0.22, IoU 0.60, tracks 66.0%).
     assert!(t.pedestrians >= 100, "{t:?}");
     assert!(t.recall() >= 0.40, "recall {}", t.recall());
     assert!(t.false_per_image() <= 0.3, "false {}", t.false_per_image());

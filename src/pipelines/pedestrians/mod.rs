@@ -992,6 +992,7 @@ fn finish(
         crate::stereo::band_window(cam.intrinsics.fx, p.baseline_m, p.band_m.0, p.band_m.1)
             .unwrap_or((1, i16::MAX as i32));
     let mut out: Vec<Pedestrian> = Vec::new();
+    let mut out_depth: Vec<Option<i32>> = Vec::new();
     for (c, &(axis_x, score, hyp_h)) in contours.iter().zip(starts) {
         let b = c.bbox();
         let bbox = (
@@ -1058,8 +1059,27 @@ fn finish(
             _ => true,
         };
         let shaped = shaped && !filled && tall;
-        if shaped && out.iter().all(|q| !overlaps(fbox(q), fbox(&ped), 0.5)) {
+        // Overlapping detections suppress each other, except (on a stereo pair) where their
+        // axes lie at different depths.
+        let depth = prep.depth().and_then(|(d, m)| {
+            let at = Candidate {
+                k: c.axis_x2,
+                bottom: bbox.3 as i32,
+                height: (bbox.3 - bbox.1 + 1) as i32,
+                score,
+                half_w: 0,
+                pad: 0,
+                box_half_w: 0.0,
+            };
+            axis_disparity(&at, d, m).map(|a| a.1)
+        });
+        let clear = out_depth.iter().zip(&out).all(|(qd, q)| {
+            !overlaps(fbox(q), fbox(&ped), 0.5)
+                || matches!((qd, depth), (Some(a), Some(b)) if !same_depth(*a, b))
+        });
+        if shaped && clear {
             out.push(ped);
+            out_depth.push(depth);
         }
     }
     out
