@@ -91,7 +91,8 @@ pub struct PedestrianParams {
     /// the street rig's design seeds (12 tracked sequences of 20 frames) as the most
     /// pedestrians found at no more than 0.2 false detections a frame: 0.7 finds 87.5% at
     /// 0.10, 0.6 91.0% at 0.16, 0.5 92.7% at 0.27 (with the silhouette starts, the fill limit
-    /// [`MAX_FILL`] and the metric height check of the detections).
+    /// [`MAX_FILL`] and the metric height check of the detections; the depth-aware
+    /// suppression of detections added after takes 0.6 to 92.0% at 0.16).
     pub min_score: f64,
     /// Most candidates (snakes) a frame.
     pub max_candidates: usize,
