@@ -717,7 +717,7 @@ fn same_depth(a: i32, b: i32) -> bool {
 }
 
 /// The silhouette of a symmetric region in the distance band, as a star-shaped contour of `n`
-/// points: the band pixels (of `mask`) near the region whose disparity lies within 1/8 (at
+/// points: the band pixels (of `mask`) near the region whose disparity lies within 1/12 (at
 /// least 1 px) of the median disparity on the region's axis, connected to that axis; then from
 /// their centroid, along `n` rays (from the top, clockwise), the last silhouette pixel before
 /// the first gap wider than 4% of the region's height. `None` when the axis holds too few
