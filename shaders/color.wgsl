@@ -172,6 +172,22 @@ fn in_range_gray(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_wor
     dst[i] = word;
 }
 
+// u8 -> u8 through a 256-entry table (aux[v] holds table[v] in its low byte).
+@compute @workgroup_size(64, 1, 1)
+fn lut_gray(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear(gid, nwg);
+    if (i >= P.out_stride * P.height) {
+        return;
+    }
+    let w = src[i];
+    var word = 0u;
+    for (var k = 0u; k < 4u; k++) {
+        let v = (w >> (8u * k)) & 255u;
+        word = word | ((aux[v] & 255u) << (8u * k));
+    }
+    dst[i] = word;
+}
+
 // Bitwise mask logic, word by word: P.lo = 0 and, 1 or, 2 not.
 @compute @workgroup_size(64, 1, 1)
 fn mask_logic(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {

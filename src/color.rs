@@ -1,6 +1,6 @@
 //! Colour conversions and masks on the GPU: `shaders/color.wgsl`. Equals
-//! [`vehicle_vision_cpu::color`] (and OpenCV's `cvtColor` RGB2GRAY/RGB2HSV and `inRange`) byte
-//! for byte. Inputs are RGB images ([`PixelFormat::Rgb8`]); masks are `u8`.
+//! [`vehicle_vision_cpu::color`] (and OpenCV's `cvtColor` RGB2GRAY/RGB2HSV, `inRange` and `LUT`)
+//! byte for byte. Inputs are RGB images ([`PixelFormat::Rgb8`]); masks are `u8`.
 //!
 //! # Example
 //! ```
@@ -51,6 +51,7 @@ const CHANNEL: Kernel = k("channel");
 const TO_HSX: Kernel = k("to_hsx");
 const IN_RANGE_GRAY: Kernel = k("in_range_gray");
 const MASK_LOGIC: Kernel = k("mask_logic");
+const LUT_GRAY: Kernel = k("lut_gray");
 
 fn pack(c: [u8; 3]) -> u32 {
     u32::from_le_bytes([c[0], c[1], c[2], 0])
@@ -204,6 +205,38 @@ impl Recorder<'_> {
         Ok(out)
     }
 
+    /// `table[v]` for every pixel `v` of a grey image (see [`cpu::lut_gray`]); the table
+    /// travels with the dispatch (256 words).
+    pub fn lut_gray(&mut self, img: &DeviceImage, table: &[u8; 256]) -> Result<DeviceImage> {
+        self.check_inputs(PixelFormat::U8, &[("img", img)])?;
+        if let Some(c) = img.cpu::<u8>() {
+            return Ok(DeviceImage::from_cpu(
+                self.ctx.install(|| cpu::lut_gray(c, table))?,
+            ));
+        }
+        let (w, h) = img.dimensions();
+        let out = self.alloc_image(w, h, PixelFormat::U8)?;
+        let words: Vec<u32> = table.iter().map(|&v| v as u32).collect();
+        let t = self.upload_slice(&words)?;
+        self.dispatch(
+            LUT_GRAY,
+            &Params {
+                width: w,
+                height: h,
+                in_stride: img.stride_words(),
+                out_stride: out.stride_words(),
+                ..Default::default()
+            },
+            &[
+                (1, img.buffer().unwrap()),
+                (2, out.buffer().unwrap()),
+                (3, t.buffer().unwrap()),
+            ],
+            linear_groups(out.stride_words() as u64 * h as u64),
+        )?;
+        Ok(out)
+    }
+
     /// IVVI red enhancement (see [`cpu::red_enhance`]).
     pub fn red_enhance(&mut self, img: &DeviceImage, params: RedParams) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::Rgb8, &[("img", img)])?;
@@ -318,6 +351,11 @@ pub fn red_enhance(ctx: &Context, img: &Image<[u8; 3]>, params: RedParams) -> Re
 /// Achromatic mask of a host RGB image.
 pub fn achromatic_mask(ctx: &Context, img: &Image<[u8; 3]>, threshold: u32) -> Result<Image<u8>> {
     ctx.run(img, |r, i| r.achromatic_mask(i, threshold))
+}
+
+/// A look-up table on a host grey image (see [`Recorder::lut_gray`]).
+pub fn lut_gray(ctx: &Context, img: &Image<u8>, table: &[u8; 256]) -> Result<Image<u8>> {
+    ctx.run(img, |r, i| r.lut_gray(i, table))
 }
 
 /// Mask logic of host masks.

@@ -119,6 +119,19 @@ fn check(rng: &mut rand_pcg::Pcg64, label: &str, img: &Image<[u8; 3]>, ctxs: &[C
     let red_img = cpu::red_enhance(img, red).unwrap();
     let achro = cpu::achromatic_mask(img, t).unwrap();
     let gray_range = cpu::in_range_gray(&gray, glo, ghi).unwrap();
+    let table: [u8; 256] = std::array::from_fn(|_| rng.random());
+    // OpenCV's `LUT`, written out independently of either side.
+    let looked_up = Image::from_vec(
+        gray.width(),
+        gray.height(),
+        gray.as_slice().iter().map(|&v| table[v as usize]).collect(),
+    )
+    .unwrap();
+    assert_same(
+        &format!("{label} cpu lut_gray"),
+        &cpu::lut_gray(&gray, &table).unwrap(),
+        &looked_up,
+    );
     for ctx in ctxs {
         let who = format!("{label} on {}", ctx.adapter_info());
         assert_same(
@@ -164,6 +177,11 @@ fn check(rng: &mut rand_pcg::Pcg64, label: &str, img: &Image<[u8; 3]>, ctxs: &[C
         }
         let gr = ctx.run(&gray, |r, i| r.in_range_gray(i, glo, ghi)).unwrap();
         assert_same(&format!("{who} in_range_gray"), &gr, &gray_range);
+        assert_same(
+            &format!("{who} lut_gray"),
+            &gpu::lut_gray(ctx, &gray, &table).unwrap(),
+            &looked_up,
+        );
         for op in [MaskOp::And, MaskOp::Or, MaskOp::Not] {
             // Bitwise logic, written out independently of either side's mask_logic.
             let bits: Vec<u8> = range
@@ -259,6 +277,13 @@ fn bad_input() {
             ),
             "{who}"
         );
+        assert!(
+            matches!(
+                gpu::lut_gray(ctx, &Image::<u8>::new(0, 2).unwrap(), &[0; 256]),
+                Err(Error::InvalidInput { arg: "img", .. })
+            ),
+            "{who}"
+        );
         // Grey input to an RGB kernel.
         let mut rec = ctx.recorder();
         let grey = rec.upload(&Image::<u8>::new(4, 4).unwrap()).unwrap();
@@ -281,6 +306,14 @@ fn bad_input() {
             matches!(
                 rec.mask_logic(MaskOp::And, &grey, &other),
                 Err(Error::InvalidInput { arg: "b", .. })
+            ),
+            "{who}"
+        );
+        let rgb = rec.upload(&img).unwrap();
+        assert!(
+            matches!(
+                rec.lut_gray(&rgb, &[0; 256]),
+                Err(Error::InvalidInput { arg: "img", .. })
             ),
             "{who}"
         );

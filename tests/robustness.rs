@@ -302,6 +302,11 @@ proptest! {
         // A second mask of the same size, or of another one (refused).
         let b = if other { gray(w, h, Texture::Sparse(50), !seed) } else { gray(w + 1, h, Texture::Noise, seed) };
         same_everywhere("mask_logic", |c| col::mask_logic(c, op, &a, &b))?;
+        let table: [u8; 256] = std::array::from_fn(|v| (v as u64 ^ seed.rotate_left(v as u32)) as u8);
+        let grey = gray(w, h, t, seed);
+        let grey_copy = grey.clone();
+        same_everywhere("lut_gray", |c| col::lut_gray(c, &grey, &table))?;
+        untouched("color", &grey_copy, &grey)?;
         untouched("color", &copy, &img)?;
     }
 

@@ -9,6 +9,8 @@
 //!   only.
 //! - [`in_range`], [`red_enhance`] and [`achromatic_mask`] give 0/255 or strength images;
 //!   [`mask_logic`] combines masks bitwise.
+//! - [`lut_gray`]: a 256-entry look-up table on a grey image, OpenCV's `LUT` on `u8` (the
+//!   table is built on the host, once for both sides; e.g. an exposure gain).
 
 use crate::error::{Error, Result};
 use crate::image::{ensure_not_empty, Image};
@@ -151,6 +153,26 @@ pub fn in_range_gray(img: &Image<u8>, lo: u8, hi: u8) -> Result<Image<u8>> {
         } else {
             0
         }
+    });
+    Ok(out)
+}
+
+/// `table[v]` for every pixel `v` of a grey image: OpenCV's `LUT` on a `u8` image with a
+/// 256-entry `u8` table. Errors: an empty image.
+///
+/// ```
+/// use vehicle_vision_cpu::color::lut_gray;
+/// use vehicle_vision_cpu::Image;
+/// let img = Image::from_vec(3, 1, vec![0u8, 100, 255]).unwrap();
+/// let invert: [u8; 256] = std::array::from_fn(|v| 255 - v as u8);
+/// assert_eq!(lut_gray(&img, &invert).unwrap().as_slice(), &[255, 155, 0]);
+/// ```
+pub fn lut_gray(img: &Image<u8>, table: &[u8; 256]) -> Result<Image<u8>> {
+    ensure_not_empty("img", img)?;
+    let mut out = Image::<u8>::new(img.width(), img.height())?;
+    let w = img.width() as usize;
+    crate::par::map(img.as_slice(), out.as_mut_slice(), w, 1, |&v| {
+        table[v as usize]
     });
     Ok(out)
 }

@@ -47,6 +47,8 @@ pub enum Op {
     Red,
     /// IVVI achromatic mask, threshold 30.
     Achromatic,
+    /// A grey look-up table: an exposure gain of 1.1 (`lut_gray`).
+    Lut,
     /// Bird's-eye view of the bench camera's ground region, `(width, height)` of the output.
     Birdseye(u32, u32),
     /// Hough voting (rho 1 px, theta 1°) over the Canny edges of the frame; with a fraction,
@@ -190,6 +192,7 @@ const COLOR: CaseList = &[
     ),
     ("red enhancement", Op::Red),
     ("achromatic mask", Op::Achromatic),
+    ("grey LUT (gain 1.1)", Op::Lut),
 ];
 
 /// The kernel families that have cases, with their cases.
@@ -404,6 +407,10 @@ impl Case {
             }
             Op::Red => rec.red_enhance(img, Default::default()),
             Op::Achromatic => rec.achromatic_mask(img, 30),
+            Op::Lut => rec.lut_gray(
+                img,
+                &std::array::from_fn(|v| ((v * 11 + 5) / 10).min(255) as u8),
+            ),
             Op::HoughVote(fraction) => {
                 let table = crate::hough::HoughTable::new(
                     &crate::hough::HoughParams::default(),
