@@ -9,8 +9,9 @@ use common::*;
 use vehicle_vision::pipelines::mav::eval::{self, RIG_ROWS};
 use vehicle_vision::pipelines::mav::rig::{self, Experiment, RigParams};
 use vehicle_vision::pipelines::mav::{
-    command, difference_noise, edge_line, merge_segments, motion_line, Branch, ColourFilter,
-    Follower, LineSeg, MavParams, MotionMethod, NavParams, NavState, Navigator, TailParams,
+    command, difference_noise, edge_line, exposure_table, merge_segments, motion_line, Branch,
+    ColourFilter, Follower, LineSeg, MavParams, MotionMethod, NavParams, NavState, Navigator,
+    TailParams,
 };
 use vehicle_vision::{Context, Error, Image};
 
@@ -82,6 +83,89 @@ fn hanging_line_motion_and_fusion_beat_the_edge_branch() {
 }
 
 #[test]
+fn auto_exposure_steps_between_frames_keep_the_hanging_line() {
+    // Each frame's exposure within ±10%: without matching the exposure, the flow loses its
+    // corners and the floor's difference its threshold.
+    let rig = RigParams {
+        exposure: 0.1,
+        ..RigParams::default()
+    };
+    let p = eval::experiment_params(Experiment::Hanging);
+    let mut off = p;
+    off.motion.match_exposure = false;
+    let ctx = Context::cpu();
+    let (mut matched, mut unmatched) = (eval::Tally::default(), eval::Tally::default());
+    for s in 0..2 {
+        let frames = rig::sequence(Experiment::Hanging, SEED, s, &rig).unwrap();
+        for i in (2..frames.len()).step_by(2) {
+            let (a, b) = (&frames[i - 2].image, &frames[i].image);
+            let truth = frames[i].truth.as_ref();
+            for (t, q) in [(&mut matched, &p), (&mut unmatched, &off)] {
+                let m = motion_line(&ctx, a, b, q, false).unwrap();
+                t.add(
+                    m.motion.best.map(|l| l.seg).as_ref(),
+                    truth,
+                    640,
+                    360,
+                    p.tail.reference_row,
+                );
+            }
+        }
+    }
+    eprintln!(
+        "right direction: {} of {} matched, {} unmatched",
+        matched.direction, matched.frames, unmatched.direction
+    );
+    // Measured: 17 of 18 frames with the right direction matched, 3 unmatched.
+    assert_eq!(matched.frames, 18);
+    assert!(matched.direction >= 15, "{matched:?}");
+    assert!(
+        unmatched.direction + 8 <= matched.direction,
+        "{unmatched:?} vs {matched:?}"
+    );
+}
+
+#[test]
+fn exposure_table_reads_the_gain_and_keeps_the_identity_without_one() {
+    let b = Image::from_fn(200, 100, |x, y| (40 + (x * 7 + y * 3) % 150) as u8).unwrap();
+    // Frame a is b 20% darker, with the structure of one column band moved.
+    let a = Image::from_fn(200, 100, |x, y| {
+        let v = b
+            .get(if (50..60).contains(&x) { x + 30 } else { x }, y)
+            .unwrap();
+        ((v as u32 * 4 + 2) / 5) as u8
+    })
+    .unwrap();
+    let t = exposure_table(&a, &b, None).unwrap();
+    for v in [50u32, 100, 180] {
+        assert!(
+            (t[v as usize] as i32 - (v * 4 / 5) as i32).abs() <= 1,
+            "{v} -> {}",
+            t[v as usize]
+        );
+    }
+    // The same exposure, or too few pixels in range, give the identity.
+    let same = exposure_table(&b, &b, None).unwrap();
+    assert!(same.iter().enumerate().all(|(v, &o)| o as usize == v));
+    let dark = Image::from_vec(200, 100, vec![3u8; 20_000]).unwrap();
+    let id = exposure_table(&dark, &b, None).unwrap();
+    assert!(id.iter().enumerate().all(|(v, &o)| o as usize == v));
+    // A valid mask that marks nothing, and images of other sizes.
+    let none = Image::from_vec(200, 100, vec![0u8; 20_000]).unwrap();
+    let id = exposure_table(&a, &b, Some(&none)).unwrap();
+    assert!(id.iter().enumerate().all(|(v, &o)| o as usize == v));
+    let small = Image::<u8>::new(10, 10).unwrap();
+    assert!(matches!(
+        exposure_table(&a, &small, None),
+        Err(Error::InvalidInput { arg: "b", .. })
+    ));
+    assert!(matches!(
+        exposure_table(&a, &b, Some(&small)),
+        Err(Error::InvalidInput { arg: "valid", .. })
+    ));
+}
+
+#[test]
 fn pldu_report_slice_follows_true_lines_beside_the_baseline() {
     let Some(d) = require_data("pldu_report_slice") else {
         return;
@@ -107,6 +191,8 @@ fn the_same_lines_and_commands_on_every_backend() {
         1,
         &RigParams {
             frames: 5,
+            // A stepping exposure, so that a table other than the identity runs too.
+            exposure: 0.1,
             ..RigParams::default()
         },
     )
@@ -263,6 +349,27 @@ fn bad_input_is_named_and_leaves_the_follower_as_it_was() {
     )
     .unwrap();
     let f0 = &frames[0].image;
+    // The rig's exposure swing must lie in 0..1.
+    for e in [-0.1, 1.0, f64::NAN] {
+        assert!(
+            matches!(
+                rig::sequence(
+                    Experiment::Ground,
+                    SEED,
+                    0,
+                    &RigParams {
+                        exposure: e,
+                        ..RigParams::default()
+                    }
+                ),
+                Err(Error::InvalidInput {
+                    arg: "exposure",
+                    ..
+                })
+            ),
+            "{e}"
+        );
+    }
     // The floor parallax's settings are named, by the follower and by the branch.
     for (motion, arg) in [
         (

@@ -224,6 +224,10 @@ pub struct EvalArgs {
     /// The rig's seed (2026 is the report seed; thresholds were set on seed 1).
     #[arg(long, default_value_t = 2026)]
     seed: u64,
+    /// The rig's auto-exposure swing: each frame's exposure gain within 1 ± this (0.1 is
+    /// ±10%; 0, the default, keeps every frame at one exposure).
+    #[arg(long, default_value_t = 0.0)]
+    exposure: f64,
     /// The PLDU folder (images/N.jpg and masks/N.png), e.g.
     /// ../shared/data/powerline_pld_uav/PLDU.
     #[arg(long)]
@@ -266,7 +270,10 @@ fn pldu_json(t: &PlduTally) -> serde_json::Value {
 impl EvalArgs {
     pub fn run(self) -> Result<()> {
         let ctx = context(&self.backend)?;
-        let rig = RigParams::default();
+        let rig = RigParams {
+            exposure: self.exposure,
+            ..RigParams::default()
+        };
         let exps: Vec<Experiment> = match self.experiment {
             ExperimentArg::Ground => vec![Experiment::Ground],
             ExperimentArg::Hanging => vec![Experiment::Hanging],

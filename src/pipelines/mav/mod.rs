@@ -28,14 +28,18 @@
 //! 4. The earlier frame warped onto the current one by it (the remap family), both smoothed
 //!    by a Gaussian ([`MotionParams::parallax_blur`]): the floor now lines up, and what
 //!    stands off it does not.
-//! 5. `|difference|` (the OR of the two saturated differences), read back for the pair's noise ([`difference_noise`]);
-//!    a pixel is off the floor where `|difference|` reaches
+//! 5. Both smoothed frames are read back. A camera's auto exposure may step between the
+//!    two frames of a pair, and then the whole floor differs; so the earlier frame's grey
+//!    levels are scaled by the pair's exposure gain ([`exposure_table`]: the ratio of
+//!    their sums over the floor's coverage, as a table, [`MotionParams::match_exposure`]),
+//!    on the device (the colour family's `lut_gray`).
+//! 6. `|difference|` (the OR of the two saturated differences); the pair's noise
+//!    ([`difference_noise`]) is measured on the host from the same two frames and table.
+//!    A pixel is off the floor where `|difference|` reaches
 //!    [`MotionParams::parallax_noise_k`] times that noise, inside the warped frame's
 //!    coverage. The threshold so follows the camera's noise: 4 grey levels on the rig
-//!    (sensor noise σ 3), 9 at σ 8. Both frames must share their exposure (lock a camera's
-//!    auto exposure): a brightness step between them shifts the whole difference, which
-//!    this step does not take out.
-//! 6. Hough on that mask, in the frame's own pixels.
+//!    (sensor noise σ 3), 9 at σ 8.
+//! 7. Hough on that mask, in the frame's own pixels.
 //!
 //! Why not the paper's stereo by default: measured on the hanging rig (design seed 1), when
 //! the vehicle flies along the line the epipole lies just above the frame (the line's
@@ -361,6 +365,11 @@ pub struct MotionParams {
     /// [`MotionMethod::FloorParallax`]: pixels this close to the frame's edge or to the edge
     /// of the warped frame's coverage are dropped, px (3: the blur's reach plus one).
     pub parallax_border_px: u32,
+    /// [`MotionMethod::FloorParallax`]: scale the earlier frame's grey levels by the pair's
+    /// exposure gain before the difference ([`exposure_table`]; true). Off, a camera whose
+    /// auto exposure steps between the two frames loses the line: on the hanging rig with
+    /// a ±10% exposure swing a frame, see `tests/pipeline_mav.rs`.
+    pub match_exposure: bool,
 }
 
 impl MotionParams {
@@ -450,6 +459,7 @@ impl Default for MotionParams {
             parallax_noise_k: 3.0,
             parallax_min_level: 2,
             parallax_border_px: 3,
+            match_exposure: true,
         }
     }
 }
@@ -1115,6 +1125,25 @@ pub fn motion_on(
     crate::image::ensure_same_size("cur", cur_grey.dimensions(), "prev", prev_grey.dimensions())?;
     let mp = &p.motion;
     let (w, h) = cur_grey.dimensions();
+    // Auto exposure: the previous frame at the current one's exposure first (both read
+    // back, the table applied on the device), or the flow, which assumes constant
+    // brightness, loses its corners.
+    let matched;
+    let prev_grey = if mp.match_exposure {
+        let mut rec = ctx.recorder();
+        let (rc, rp) = (
+            rec.readback::<u8>(cur_grey)?,
+            rec.readback::<u8>(prev_grey)?,
+        );
+        rec.submit()?;
+        let table = exposure_table(&rc.wait()?, &rp.wait()?, None)?;
+        let mut rec = ctx.recorder();
+        matched = rec.lut_gray(prev_grey, &table)?;
+        rec.submit()?;
+        &matched
+    } else {
+        prev_grey
+    };
     // Matches from the current frame into the previous one: `a` in cur, `b` in prev.
     let m = crate::flow::matches_from(
         ctx,
@@ -1446,6 +1475,57 @@ pub fn difference_noise(abs_diff: &Image<u8>, valid: &Image<u8>) -> Result<f64> 
     Ok(1.2533 * sum as f64 / n.max(1) as f64)
 }
 
+/// Least grey level of a pixel counted by [`exposure_table`] (darker ones are near the
+/// sensor's black level, where a gain does not hold).
+pub const EXPOSURE_LOW: u8 = 16;
+/// Largest grey level counted by [`exposure_table`] (brighter ones may be clipped).
+pub const EXPOSURE_HIGH: u8 = 239;
+
+/// The table that brings frame `b`'s grey levels to frame `a`'s exposure: `table[v] =
+/// min(255, round(v · Σa / Σb))`, the sums over the pixels `valid` marks where both `a` and
+/// `b` lie within [`EXPOSURE_LOW`]`..=`[`EXPOSURE_HIGH`] (`None`: every pixel). The gain is clamped to 1/2..=2;
+/// fewer than 1,000 such pixels give the identity. Integer arithmetic only (rounding half
+/// up), so every backend gets the same table. Auto exposure scales the sensor's linear
+/// signal, and a power-law (gamma) response keeps that a gain on the grey levels; the
+/// structure off the floor moves between the frames but keeps its grey levels, so it
+/// barely moves the ratio. Errors: images of different sizes.
+///
+/// ```
+/// use vehicle_vision::pipelines::mav::exposure_table;
+/// use vehicle_vision::Image;
+/// let b = Image::from_fn(64, 32, |x, y| (60 + (x + y) % 100) as u8).unwrap();
+/// let a = Image::from_fn(64, 32, |x, y| (b.get(x, y).unwrap() as u32 * 11 / 10) as u8).unwrap();
+/// let t = exposure_table(&a, &b, None).unwrap();
+/// assert_eq!(t[100], 110); // a gain of 1.1 (within a rounding of the truncated a)
+/// ```
+pub fn exposure_table(
+    a: &Image<u8>,
+    b: &Image<u8>,
+    valid: Option<&Image<u8>>,
+) -> Result<[u8; 256]> {
+    crate::image::ensure_same_size("b", b.dimensions(), "a", a.dimensions())?;
+    if let Some(v) = valid {
+        crate::image::ensure_same_size("valid", v.dimensions(), "a", a.dimensions())?;
+    }
+    let ok = EXPOSURE_LOW..=EXPOSURE_HIGH;
+    let (mut sa, mut sb, mut n) = (0u64, 0u64, 0u64);
+    for (i, (&x, &y)) in a.as_slice().iter().zip(b.as_slice()).enumerate() {
+        if valid.is_none_or(|v| v.as_slice()[i] != 0) && ok.contains(&x) && ok.contains(&y) {
+            sa += x as u64;
+            sb += y as u64;
+            n += 1;
+        }
+    }
+    let identity: [u8; 256] = std::array::from_fn(|v| v as u8);
+    if n < 1000 {
+        return Ok(identity);
+    }
+    let (num, den) = (sa.clamp(sb / 2, sb * 2), sb);
+    Ok(std::array::from_fn(|v| {
+        ((2 * v as u64 * num + den) / (2 * den)).min(255) as u8
+    }))
+}
+
 /// [`MotionMethod::FloorParallax`] on the matches `m` (current frame `a`, earlier `b`).
 #[allow(clippy::too_many_arguments)]
 fn floor_parallax(
@@ -1500,24 +1580,38 @@ fn floor_parallax(
     let kernel = crate::filter::GaussianKernel::new(mp.parallax_blur, 0.0)?;
     let a = rec.gaussian_blur_with(cur_grey, &kernel)?;
     let b = rec.gaussian_blur_with(&warped, &kernel)?;
+    let (ra, rb) = (rec.readback::<u8>(&a)?, rec.readback::<u8>(&b)?);
+    rec.submit()?;
+    let (ah, bh) = (ra.wait()?, rb.wait()?);
+    let table = if mp.match_exposure {
+        exposure_table(&ah, &bh, Some(&valid))?
+    } else {
+        std::array::from_fn(|v| v as u8)
+    };
+    // The earlier frame at the current one's exposure, on the host as on the device.
+    let bh = crate::cpu::color::lut_gray(&bh, &table)?;
+    let host_diff = Image::from_vec(
+        w,
+        h,
+        ah.as_slice()
+            .iter()
+            .zip(bh.as_slice())
+            .map(|(&x, &y)| x.abs_diff(y))
+            .collect(),
+    )?;
+    let noise = difference_noise(&host_diff, &valid)?;
+    let t = (mp.parallax_noise_k * noise)
+        .ceil()
+        .clamp(mp.parallax_min_level.max(1) as f64, 255.0) as u8;
+    let kept = mp.keep_images.then_some((ah, bh));
+    let mut rec = ctx.recorder();
+    let b = rec.lut_gray(&b, &table)?;
     // |a - b|: at most one of the two saturated differences is non-zero at a pixel, so
     // their bitwise OR is the larger.
     let pos = rec.subtract_saturating(&a, &b)?;
     let neg = rec.subtract_saturating(&b, &a)?;
     let abs_diff = rec.mask_logic(MaskOp::Or, &pos, &neg)?;
-    let rd = rec.readback::<u8>(&abs_diff)?;
-    let kept = if mp.keep_images {
-        Some((rec.readback::<u8>(&a)?, rec.readback::<u8>(&b)?))
-    } else {
-        None
-    };
-    rec.submit()?;
-    let noise = difference_noise(&rd.wait()?, &valid)?;
-    let t = (mp.parallax_noise_k * noise)
-        .ceil()
-        .clamp(mp.parallax_min_level.max(1) as f64, 255.0) as u8;
     // Off the floor: `|a - b| >= t`, inside the warped frame's coverage.
-    let mut rec = ctx.recorder();
     let off = rec.in_range_gray(&abs_diff, t, 255)?;
     let v = rec.upload(&valid)?;
     let v = if r > 0 {
@@ -1539,7 +1633,6 @@ fn floor_parallax(
         mask.as_slice().iter().filter(|&&v| v != 0).count() as f64 / (w as f64 * h as f64);
     let images = match kept {
         Some((l, r)) => {
-            let (l, r) = (l.wait()?, r.wait()?);
             let d: Vec<i16> = l
                 .as_slice()
                 .iter()

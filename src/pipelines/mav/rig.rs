@@ -75,6 +75,10 @@ pub struct RigParams {
     pub frames: usize,
     /// Sensor noise, grey levels (standard deviation, 3).
     pub noise: f64,
+    /// Auto exposure's swing: each frame's exposure gain is drawn (seeded) from `1 - e
+    /// ..= 1 + e` and scales the scene's grey levels before the noise (0: every frame at the
+    /// same exposure, the default; the sequences' poses and noise do not depend on it).
+    pub exposure: f64,
 }
 
 impl Default for RigParams {
@@ -84,6 +88,7 @@ impl Default for RigParams {
             height: 360,
             frames: 20,
             noise: 3.0,
+            exposure: 0.0,
         }
     }
 }
@@ -276,6 +281,19 @@ pub fn render(
     noise_seed: u64,
     p: &RigParams,
 ) -> Result<Frame> {
+    render_at(exp, pose, line_z, salt, noise_seed, 1.0, p)
+}
+
+/// [`render`] at an exposure gain (the scene's grey levels times `gain`, before the noise).
+fn render_at(
+    exp: Experiment,
+    pose: &Pose,
+    line_z: f64,
+    salt: u64,
+    noise_seed: u64,
+    gain: f64,
+    p: &RigParams,
+) -> Result<Frame> {
     let (w, h) = (p.width, p.height);
     let f = focal_px(w);
     let (cx, cy) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
@@ -308,7 +326,7 @@ pub fn render(
                         } else {
                             0.0
                         };
-                        [0, 1, 2].map(|k| (acc[k] + n).round().clamp(0.0, 255.0) as u8)
+                        [0, 1, 2].map(|k| (gain * acc[k] + n).round().clamp(0.0, 255.0) as u8)
                     })
                     .collect()
             })
@@ -323,6 +341,12 @@ pub fn render(
 
 /// Sequence `index` of an experiment for `seed`: the same seed and index, the same frames.
 pub fn sequence(exp: Experiment, seed: u64, index: usize, p: &RigParams) -> Result<Vec<RigFrame>> {
+    if !(p.exposure.is_finite() && (0.0..1.0).contains(&p.exposure)) {
+        return Err(Error::invalid(
+            "exposure",
+            format!("{}: must be in 0..1", p.exposure),
+        ));
+    }
     if p.width < 64 || p.height < 48 || p.frames == 0 {
         return Err(Error::invalid(
             "rig",
@@ -359,6 +383,8 @@ pub fn sequence(exp: Experiment, seed: u64, index: usize, p: &RigParams) -> Resu
     let phase = rng.random_range(0.0..std::f64::consts::TAU);
     let x0 = rng.random_range(-50.0..50.0);
     let salt = hash(seed.wrapping_add(0xF100_0000) ^ exp as u64);
+    // Its own generator, so that the exposure leaves the poses and the noise as they are.
+    let mut exposure = Pcg64::seed_from_u64(hash(salt ^ hash(index as u64 + 0xE5)));
     let mut out = Vec::with_capacity(p.frames);
     for i in 0..p.frames {
         let t = i as f64 / fps;
@@ -375,12 +401,14 @@ pub fn sequence(exp: Experiment, seed: u64, index: usize, p: &RigParams) -> Resu
             tilt: 45f64.to_radians() + 0.03 * (t * 2.7 + phase).cos(),
             roll: 0.02 * (t * 1.9 + phase).sin(),
         };
-        let image = render(
+        let gain = 1.0 + p.exposure * (2.0 * exposure.random::<f64>() - 1.0);
+        let image = render_at(
             exp,
             &pose,
             line_z,
             salt,
             hash(seed ^ (index as u64) << 20 ^ i as u64),
+            gain,
             p,
         )?;
         out.push(RigFrame {
