@@ -1,6 +1,7 @@
 //! The MAV line follower on every backend in one run (see `benches/common`), on a 640x360
 //! frame pair of the hanging-line rig: the edge branch (one submission), the motion branch
-//! (corners, LK both ways, the floor's homography, the warped difference, the mask, Hough),
+//! (corners, LK both ways, the floor's homography, the warped difference, the mask, Hough;
+//! also without matching the pair's exposure, to time that step),
 //! the paper's stereo motion branch (plane and parallax, rectification, StereoBM), the
 //! fused branch (both and the joint candidate), and the baseline (grey Canny and the longest
 //! Hough segment).
@@ -30,6 +31,8 @@ fn follower(c: &mut Criterion) {
     let p = eval::experiment_params(exp);
     let mut paper = p;
     paper.motion.method = MotionMethod::Stereo;
+    let mut unmatched = p;
+    unmatched.motion.match_exposure = false;
     let mut g = c.benchmark_group("mav/640x360");
     g.sample_size(10);
     g.warm_up_time(Duration::from_millis(300));
@@ -41,6 +44,10 @@ fn follower(c: &mut Criterion) {
         g.bench_function(BenchmarkId::new(name.as_str(), "motion branch"), |b| {
             b.iter(|| motion_line(ctx, prev, cur, &p, false).unwrap())
         });
+        g.bench_function(
+            BenchmarkId::new(name.as_str(), "motion, exposure not matched"),
+            |b| b.iter(|| motion_line(ctx, prev, cur, &unmatched, false).unwrap()),
+        );
         g.bench_function(
             BenchmarkId::new(name.as_str(), "motion, paper's stereo"),
             |b| b.iter(|| motion_line(ctx, prev, cur, &paper, false).unwrap()),
