@@ -145,6 +145,19 @@ pub fn diagnose(dir: &std::path::Path) -> vehicle_vision::Result<()> {
                     Half::Design
                 }
         })
+        // VV_FIT_PARITY=odd|even: one design fold (to read a fold database's verdicts on the
+        // frames it never saw).
+        .filter(|(f, _)| match std::env::var("VV_FIT_PARITY").as_deref() {
+            Ok(p) => {
+                let n: u32 = f
+                    .split('.')
+                    .next()
+                    .and_then(|n| n.parse().ok())
+                    .unwrap_or(0);
+                (n % 2 == 1) == (p == "odd")
+            }
+            Err(_) => true,
+        })
         .collect();
     let db = match std::env::var("VV_SIGNS_DB") {
         Ok(d) => Some(vehicle_vision::pipelines::signs::SignDatabase::load(d)?),

@@ -675,6 +675,23 @@ mod fft {
         img: Vec<Complex<f64>>,
     }
 
+    /// The least `2^a 3^b 5^c >= n` (`n >= 1`).
+    pub fn smooth(n: usize) -> usize {
+        let mut m = n.max(1);
+        loop {
+            let mut r = m;
+            for p in [2, 3, 5] {
+                while r % p == 0 {
+                    r /= p;
+                }
+            }
+            if r == 1 {
+                return m;
+            }
+            m += 1;
+        }
+    }
+
     impl Spectrum {
         pub fn new(img: &Image<u8>) -> Spectrum {
             thread_local! {
@@ -682,7 +699,11 @@ mod fft {
                 static PLANNERS: std::cell::RefCell<(RealFftPlanner<f64>, FftPlanner<f64>)> =
                     std::cell::RefCell::new((RealFftPlanner::new(), FftPlanner::new()));
             }
-            let (w, h) = (img.width() as usize, img.height() as usize);
+            // The transform sizes: the image's, raised to the next 2^a 3^b 5^c (fast in every
+            // radix; a prime size takes Bluestein's algorithm). The zeros past the image never
+            // reach a valid position (x + tw <= width), so the sums are the same.
+            let (iw, ih) = (img.width() as usize, img.height() as usize);
+            let (w, h) = (smooth(iw), smooth(ih));
             let (r2c, c2r, col_fwd, col_inv) = PLANNERS.with(|p| {
                 let (rp, cp) = &mut *p.borrow_mut();
                 (
@@ -701,8 +722,13 @@ mod fft {
                 col_inv,
                 img: Vec::new(),
             };
-            let data: Vec<f64> = img.as_slice().iter().map(|&v| v as f64).collect();
-            s.img = s.forward(&data, h);
+            let mut data = vec![0f64; w * ih];
+            for y in 0..ih {
+                for (d, &v) in data[y * w..y * w + iw].iter_mut().zip(img.row(y as u32)) {
+                    *d = v as f64;
+                }
+            }
+            s.img = s.forward(&data, ih);
             s
         }
 
@@ -987,6 +1013,28 @@ mod tests {
                     match_templates(&img, std::slice::from_ref(&t), m).unwrap()
                 );
             }
+        }
+    }
+
+    #[test]
+    fn the_padded_transform_gives_the_direct_sums() {
+        assert_eq!(
+            [1, 7, 13, 97, 121, 127, 128].map(fft::smooth),
+            [1, 8, 15, 100, 125, 128, 128]
+        );
+        // Prime and smooth sizes, so that the transform is padded (or not) on either axis.
+        for (w, h, tw, th) in [(97, 61, 13, 11), (64, 45, 20, 20), (131, 29, 27, 9)] {
+            let img =
+                Image::from_fn(w, h, |x, y| ((x * 37 + y * 101 + x * y) % 256) as u8).unwrap();
+            let templ = Image::from_fn(tw, th, |x, y| ((x * 53 + y * 29) % 256) as u8).unwrap();
+            let t = Template::new(&templ, None).unwrap();
+            let (ow, oh) = t.output_size(&img).unwrap();
+            let by_fft = fft::Spectrum::new(&img).correlate(&templ, ow, oh);
+            assert_eq!(
+                by_fft,
+                Some(cross_sums(&img, &t).unwrap()),
+                "{w}x{h}, {tw}x{th}"
+            );
         }
     }
 
