@@ -523,12 +523,40 @@ fn windows_needed_impl(
     let (top, bot) = (y * bs.w, (y + th) * bs.w);
     let (top1, bot1) = (&bs.s1[top..top + span], &bs.s1[bot..bot + span]);
     let (top2, bot2) = (&bs.s2[top..top + span], &bs.s2[bot..bot + span]);
-    let least = thr as f64 - 0.5;
+    // `ccoeff_normed_bound(..) >= thr - 1/2` without its root and quotient: with `F = 1 -
+    // 2^-29 - 1/Dmin` it reads `R >= (2 thr - 2) F`, so squared `(2^16 a)^2 >= L^2 F^2 b c`
+    // with `L = max(2 thr - 2, 0)`. `F` is taken no larger than it is (`1/Dmin` from above:
+    // `Dmin^2 >= 2^40` gives `1/Dmin <= 2^-20`, `>= 2^24` gives `2^-12`, else its root) and
+    // the right side is shrunk by 2^-40 for the products' rounding, so every window the bound
+    // keeps is kept (some more may be scored exactly, which the contract allows).
+    const LIM: f64 = (1u64 << 29) as f64;
+    let l = (2.0 * thr as f64 - 2.0).max(0.0);
+    let l2 = l * l * (1.0 - 1.0 / (1u64 << 40) as f64);
     for (i, (nd, &xv)) in need.iter_mut().zip(xr).enumerate() {
         // Every sum is below 2^31 (MAX_TEMPLATE_AREA), so the i32 conversions are exact.
         let s1 = rect(top1, bot1, i, tw) as i32 as f64;
         let s2 = rect(top2, bot2, i, tw) as i32 as f64;
-        *nd = ccoeff_normed_bound(n, t1, b, s1, s2, xv as i32 as f64).is_none_or(|q| q >= least);
+        let a = n * (xv as i32 as f64) - t1 * s1;
+        let c = n * s2 - s1 * s1;
+        *nd = if a <= 0.0 || c <= 0.0 {
+            false
+        } else {
+            let d2 = b.min(LIM) * c.min(LIM);
+            if d2 < 16.0 {
+                true
+            } else {
+                let u = if d2 >= (1u64 << 40) as f64 {
+                    1.0 / (1u64 << 20) as f64
+                } else if d2 >= (1u64 << 24) as f64 {
+                    1.0 / (1u64 << 12) as f64
+                } else {
+                    1.0 / d2.sqrt()
+                };
+                let f = 1.0 - 1.0 / LIM - u;
+                let lhs = 65536.0 * a;
+                lhs * lhs >= l2 * (f * f) * b * c
+            }
+        };
     }
 }
 
@@ -681,7 +709,7 @@ mod fft {
         loop {
             let mut r = m;
             for p in [2, 3, 5] {
-                while r % p == 0 {
+                while r.is_multiple_of(p) {
                     r /= p;
                 }
             }
@@ -792,11 +820,16 @@ mod fft {
                     .expect("sizes match the plan");
                 for &v in &out[..ow as usize] {
                     let v = v * scale;
-                    let r = v.round();
-                    if (v - r).abs() > 0.25 || !(0.0..4_294_967_296.0).contains(&r) {
+                    // Rounded half up by truncation (`f64::round` is a libm call without
+                    // SSE4.1); a value near a half fails the 1/4 check either way.
+                    if !(-0.25..4_294_967_295.25).contains(&v) {
                         return None;
                     }
-                    x.push(r as u32);
+                    let r = (v + 0.5) as u32;
+                    if (v - r as f64).abs() > 0.25 {
+                        return None;
+                    }
+                    x.push(r);
                 }
             }
             Some(x)
@@ -932,6 +965,63 @@ mod tests {
         assert_eq!(s.get(11, 5), Some(SCORE_ONE));
         let s = match_template(&img, &templ, Method::SqDiff, None).unwrap();
         assert_eq!(s.get(11, 5), Some(0));
+    }
+
+    #[test]
+    fn the_rootless_test_keeps_every_window_the_bound_keeps() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+        let (mut kept, mut extra) = (0usize, 0usize);
+        for case in 0..120 {
+            let (w, h) = (rng.random_range(8..90u32), rng.random_range(8..60u32));
+            let flat = case % 3 == 0;
+            let img = Image::from_fn(w, h, |_, _| {
+                if flat {
+                    100 + rng.random_range(0..3u8)
+                } else {
+                    rng.random::<u8>()
+                }
+            })
+            .unwrap();
+            let (tw, th) = (
+                rng.random_range(2..=w.min(30)),
+                rng.random_range(2..=h.min(30)),
+            );
+            let templ = Image::from_fn(tw, th, |_, _| rng.random::<u8>()).unwrap();
+            let t = Template::new(&templ, None).unwrap();
+            let (ow, oh) = t.output_size(&img).unwrap();
+            let bs = BoxSums::new(&img);
+            let x = cross_sums(&img, &t).unwrap();
+            let b = (t.n as u64 * t.t2 as u64 - t.t1 as u64 * t.t1 as u64) as f64;
+            for thr in [1, 500, 3000, 9830, 20000] {
+                let mut need = vec![true; ow as usize];
+                for y in 0..oh {
+                    let xr = &x[(y * ow) as usize..((y + 1) * ow) as usize];
+                    windows_needed(&bs, &t, y as usize, xr, thr, &mut need);
+                    for (i, (&nd, &xv)) in need.iter().zip(xr).enumerate() {
+                        let (s1, s2) = bs.window(i as u32, y, tw, th);
+                        let by_bound = ccoeff_normed_bound(
+                            t.n as f64,
+                            t.t1 as f64,
+                            b,
+                            s1 as f64,
+                            s2 as f64,
+                            xv as f64,
+                        )
+                        .is_none_or(|q| q >= thr as f64 - 0.5);
+                        assert!(
+                            nd || !by_bound,
+                            "case {case}, threshold {thr}, window {i},{y}"
+                        );
+                        kept += by_bound as usize;
+                        extra += (nd && !by_bound) as usize;
+                    }
+                }
+            }
+        }
+        // It scores hardly more windows than the bound (measured: 2 more of 102,351).
+        assert!(kept > 10_000, "{kept}");
+        assert!(extra * 100 <= kept, "{extra} more than the bound's {kept}");
     }
 
     #[test]
