@@ -526,7 +526,8 @@ fn windows_needed_impl(
     // `ccoeff_normed_bound(..) >= thr - 1/2` without its root and quotient: with `F = 1 -
     // 2^-29 - 1/Dmin` it reads `R >= (2 thr - 2) F`, so squared `(2^16 a)^2 >= L^2 F^2 b c`
     // with `L = max(2 thr - 2, 0)`. `F` is taken no larger than it is (`1/Dmin` from above:
-    // `Dmin^2 >= 2^40` gives `1/Dmin <= 2^-20`, `>= 2^24` gives `2^-12`, else its root) and
+    // `Dmin^2 >= 2^40` gives `1/Dmin <= 2^-20`, `>= 2^24` gives `2^-12`, and so on down to
+    // `>= 16` (below it the bound does not hold and the window is kept) giving 1/4) and
     // the right side is shrunk by 2^-40 for the products' rounding, so every window the bound
     // keeps is kept (some more may be scored exactly, which the contract allows).
     const LIM: f64 = (1u64 << 29) as f64;
@@ -538,25 +539,22 @@ fn windows_needed_impl(
         let s2 = rect(top2, bot2, i, tw) as i32 as f64;
         let a = n * (xv as i32 as f64) - t1 * s1;
         let c = n * s2 - s1 * s1;
-        *nd = if a <= 0.0 || c <= 0.0 {
-            false
+        // Without branches, so that the loop vectorises.
+        let d2 = b.min(LIM) * c.min(LIM);
+        let u = if d2 >= (1u64 << 40) as f64 {
+            1.0 / (1u64 << 20) as f64
+        } else if d2 >= (1u64 << 24) as f64 {
+            1.0 / (1u64 << 12) as f64
+        } else if d2 >= 65536.0 {
+            1.0 / 256.0
+        } else if d2 >= 256.0 {
+            1.0 / 16.0
         } else {
-            let d2 = b.min(LIM) * c.min(LIM);
-            if d2 < 16.0 {
-                true
-            } else {
-                let u = if d2 >= (1u64 << 40) as f64 {
-                    1.0 / (1u64 << 20) as f64
-                } else if d2 >= (1u64 << 24) as f64 {
-                    1.0 / (1u64 << 12) as f64
-                } else {
-                    1.0 / d2.sqrt()
-                };
-                let f = 1.0 - 1.0 / LIM - u;
-                let lhs = 65536.0 * a;
-                lhs * lhs >= l2 * (f * f) * b * c
-            }
+            0.25
         };
+        let f = 1.0 - 1.0 / LIM - u;
+        let lhs = 65536.0 * a;
+        *nd = (a > 0.0) & (c > 0.0) & ((d2 < 16.0) | (lhs * lhs >= l2 * (f * f) * b * c));
     }
 }
 
