@@ -1319,21 +1319,27 @@ pub fn classify_detections(
         return Ok(());
     }
     if let Some(lc) = db.linear() {
-        for d in found.iter_mut() {
-            d.class = lc
-                .classify_box(frame, d.bbox(), params.sign_probability)?
-                .map(|(class_id, p)| Classification {
-                    class_id,
-                    confidence: p,
-                    entry: lc
-                        .pictogram
-                        .as_deref()
-                        .unwrap_or(lc)
-                        .classes
-                        .binary_search(&class_id)
-                        .unwrap_or(0),
-                    by: Classifier::Linear,
-                });
+        // Each verdict reads only its own box: shared out over the threads, the same for any
+        // number of them.
+        let boxes: &[Detection] = found;
+        let verdicts = ctx.install(|| {
+            crate::cpu::par::map_items(boxes, 4, |d| {
+                lc.classify_box(frame, d.bbox(), params.sign_probability)
+            })
+        });
+        for (d, v) in found.iter_mut().zip(verdicts) {
+            d.class = v?.map(|(class_id, p)| Classification {
+                class_id,
+                confidence: p,
+                entry: lc
+                    .pictogram
+                    .as_deref()
+                    .unwrap_or(lc)
+                    .classes
+                    .binary_search(&class_id)
+                    .unwrap_or(0),
+                by: Classifier::Linear,
+            });
         }
         return Ok(());
     }
