@@ -803,8 +803,10 @@ mod fft {
             let mut row = self.c2r.make_input_vec();
             let mut out = self.c2r.make_output_vec();
             let scale = 1.0 / (w as f64 * h as f64);
-            let mut x = Vec::with_capacity(ow as usize * oh as usize);
-            for y in 0..oh as usize {
+            let ow = ow as usize;
+            let mut x = vec![0u32; ow * oh as usize];
+            let mut ok = true;
+            for (y, xs) in x.chunks_exact_mut(ow).enumerate() {
                 for (c, v) in row.iter_mut().enumerate().take(nc) {
                     *v = spec[c * h + y];
                 }
@@ -816,21 +818,17 @@ mod fft {
                 self.c2r
                     .process(&mut row, &mut out)
                     .expect("sizes match the plan");
-                for &v in &out[..ow as usize] {
+                // Rounded half up by truncation (`f64::round` is a libm call without SSE4.1;
+                // a value near a half fails the 1/4 check either way), checked without
+                // branches so that the loop vectorises.
+                for (o, &v) in xs.iter_mut().zip(&out[..ow]) {
                     let v = v * scale;
-                    // Rounded half up by truncation (`f64::round` is a libm call without
-                    // SSE4.1); a value near a half fails the 1/4 check either way.
-                    if !(-0.25..4_294_967_295.25).contains(&v) {
-                        return None;
-                    }
                     let r = (v + 0.5) as u32;
-                    if (v - r as f64).abs() > 0.25 {
-                        return None;
-                    }
-                    x.push(r);
+                    ok &= (v >= -0.25) & (v < 4_294_967_295.25) & ((v - r as f64).abs() <= 0.25);
+                    *o = r;
                 }
             }
-            Some(x)
+            ok.then_some(x)
         }
     }
 }
