@@ -824,7 +824,7 @@ mod fft {
                 for (o, &v) in xs.iter_mut().zip(&out[..ow]) {
                     let v = v * scale;
                     let r = (v + 0.5) as u32;
-                    ok &= (v >= -0.25) & (v < 4_294_967_295.25) & ((v - r as f64).abs() <= 0.25);
+                    ok &= (-0.25..4_294_967_295.25).contains(&v) & ((v - r as f64).abs() <= 0.25);
                     *o = r;
                 }
             }
