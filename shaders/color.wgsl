@@ -154,24 +154,6 @@ fn to_hsx(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     dst[p] = pack3(select(hsv(c), hsi(c), P.lo == 1u));
 }
 
-// u8 -> u8: 255 where lo <= v <= hi (bounds in the low bytes of P.lo, P.hi).
-@compute @workgroup_size(64, 1, 1)
-fn in_range_gray(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = linear(gid, nwg);
-    if (i >= P.out_stride * P.height) {
-        return;
-    }
-    let w = src[i];
-    var word = 0u;
-    for (var k = 0u; k < 4u; k++) {
-        let v = (w >> (8u * k)) & 255u;
-        if (P.lo <= v && v <= P.hi) {
-            word = word | (255u << (8u * k));
-        }
-    }
-    dst[i] = word;
-}
-
 // u8 -> u8 through a 256-entry table (aux[v] holds table[v] in its low byte).
 @compute @workgroup_size(64, 1, 1)
 fn lut_gray(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {

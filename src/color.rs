@@ -49,7 +49,6 @@ const RED: Kernel = k("red_enhance");
 const ACHROMATIC: Kernel = k("achromatic");
 const CHANNEL: Kernel = k("channel");
 const TO_HSX: Kernel = k("to_hsx");
-const IN_RANGE_GRAY: Kernel = k("in_range_gray");
 const MASK_LOGIC: Kernel = k("mask_logic");
 const LUT_GRAY: Kernel = k("lut_gray");
 
@@ -178,7 +177,8 @@ impl Recorder<'_> {
         self.rgb_to_u8(img, IN_RANGE, pack(lo), pack(hi))
     }
 
-    /// 255 where `lo <= v <= hi` on a grey image.
+    /// 255 where `lo <= v <= hi` on a grey image (see [`cpu::in_range_gray`]; on the GPU,
+    /// [`Recorder::lut_gray`] with that table).
     pub fn in_range_gray(&mut self, img: &DeviceImage, lo: u8, hi: u8) -> Result<DeviceImage> {
         self.check_inputs(PixelFormat::U8, &[("img", img)])?;
         if let Some(c) = img.cpu::<u8>() {
@@ -186,23 +186,14 @@ impl Recorder<'_> {
                 self.ctx.install(|| cpu::in_range_gray(c, lo, hi))?,
             ));
         }
-        let (w, h) = img.dimensions();
-        let out = self.alloc_image(w, h, PixelFormat::U8)?;
-        self.dispatch(
-            IN_RANGE_GRAY,
-            &Params {
-                width: w,
-                height: h,
-                in_stride: img.stride_words(),
-                out_stride: out.stride_words(),
-                lo: lo as u32,
-                hi: hi as u32,
-                ..Default::default()
-            },
-            &[(1, img.buffer().unwrap()), (2, out.buffer().unwrap())],
-            linear_groups(out.stride_words() as u64 * h as u64),
-        )?;
-        Ok(out)
+        let table: [u8; 256] = std::array::from_fn(|v| {
+            if (lo as usize..=hi as usize).contains(&v) {
+                255
+            } else {
+                0
+            }
+        });
+        self.lut_gray(img, &table)
     }
 
     /// `table[v]` for every pixel `v` of a grey image (see [`cpu::lut_gray`]); the table
