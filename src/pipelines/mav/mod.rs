@@ -964,7 +964,8 @@ pub struct MotionImages {
     /// the current grey frame, smoothed.
     pub left: Image<u8>,
     /// The earlier frame, rectified (the right image); for [`MotionMethod::FloorParallax`]
-    /// the earlier frame warped onto the current one by the floor's homography, smoothed.
+    /// the earlier frame warped onto the current one by the floor's homography, smoothed,
+    /// at the current one's exposure ([`MotionParams::match_exposure`]).
     pub right: Image<u8>,
     /// StereoBM's disparity of the pair, 1/16 px; for [`MotionMethod::FloorParallax`] the
     /// signed difference `left - right`, grey levels.
@@ -1112,7 +1113,9 @@ fn record_frame<'c>(
 
 /// [`motion_line`] of frames already on the device: the previous frame's grey image, the
 /// current frame's RGB and grey images and its corners (three more submissions: the
-/// forward and backward tracks, then rectification, block matching, the mask and Hough).
+/// forward and backward tracks, then rectification, block matching, the mask and Hough;
+/// with [`MotionParams::match_exposure`], two more first: both grey images read back, and
+/// the previous one brought to the current exposure).
 pub fn motion_on(
     ctx: &Context,
     prev_grey: &DeviceImage,
@@ -1890,9 +1893,11 @@ pub struct FollowOutput {
 /// The motion and fused branches keep the grey images of the last
 /// [`MotionParams::max_gap`] frames on the device (bounded memory) and pair the current
 /// frame with one of them ([`choose_gap`]). A frame takes one submission on the edge
-/// branch; four on the others (the upload, grey image, corners and edge branch; the
-/// forward tracks; the backward tracks; rectification, block matching, the masks and
-/// Hough), each frame uploaded once.
+/// branch. The others take: the upload, grey image, corners and edge branch; the exposure
+/// match (two, with [`MotionParams::match_exposure`]); the forward tracks; the backward
+/// tracks; then the floor parallax's warp and smoothed pair (read back) and its difference,
+/// mask and Hough, or the paper's rectification, block matching, masks and Hough. Each
+/// frame is uploaded once.
 pub struct Follower<'c> {
     ctx: &'c Context,
     params: MavParams,
