@@ -454,6 +454,9 @@ pub fn match_templates_above(
     match_templates_with(img, templates, method, floor)
 }
 
+/// The cap `2^29` of the definition's shifted `b'` and `c'` (see [`ccoeff_normed_bound`]).
+const LIM: f64 = (1u64 << 29) as f64;
+
 /// An upper bound of the `CCoeffNormed` score (Q15) of a window with sums `s1`, `s2`, `x`,
 /// for a template of `n` pixels with `b = n T2 - T1²` (> 0); `None` when no useful bound
 /// holds (the sums are too small for the bound's slack), or `Some(q)` with the exact score
@@ -468,7 +471,6 @@ pub fn match_templates_above(
 /// bound is far below the 1/2 of slack the caller leaves.
 #[inline(always)]
 pub fn ccoeff_normed_bound(n: f64, t1: f64, b: f64, s1: f64, s2: f64, x: f64) -> Option<f64> {
-    const LIM: f64 = (1u64 << 29) as f64;
     let a = n * x - t1 * s1;
     let c = n * s2 - s1 * s1;
     if a <= 0.0 || c <= 0.0 {
@@ -530,7 +532,6 @@ fn windows_needed_impl(
     // `>= 16` (below it the bound does not hold and the window is kept) giving 1/4) and
     // the right side is shrunk by 2^-40 for the products' rounding, so every window the bound
     // keeps is kept (some more may be scored exactly, which the contract allows).
-    const LIM: f64 = (1u64 << 29) as f64;
     let l = (2.0 * thr as f64 - 2.0).max(0.0);
     let l2 = l * l * (1.0 - 1.0 / (1u64 << 40) as f64);
     for (i, (nd, &xv)) in need.iter_mut().zip(xr).enumerate() {

@@ -1586,13 +1586,15 @@ fn floor_parallax(
     let (ra, rb) = (rec.readback::<u8>(&a)?, rec.readback::<u8>(&b)?);
     rec.submit()?;
     let (ah, bh) = (ra.wait()?, rb.wait()?);
-    let table = if mp.match_exposure {
-        exposure_table(&ah, &bh, Some(&valid))?
-    } else {
-        std::array::from_fn(|v| v as u8)
-    };
+    let table = mp
+        .match_exposure
+        .then(|| exposure_table(&ah, &bh, Some(&valid)))
+        .transpose()?;
     // The earlier frame at the current one's exposure, on the host as on the device.
-    let bh = crate::cpu::color::lut_gray(&bh, &table)?;
+    let bh = match &table {
+        Some(t) => crate::cpu::color::lut_gray(&bh, t)?,
+        None => bh,
+    };
     let host_diff = Image::from_vec(
         w,
         h,
@@ -1608,7 +1610,10 @@ fn floor_parallax(
         .clamp(mp.parallax_min_level.max(1) as f64, 255.0) as u8;
     let kept = mp.keep_images.then_some((ah, bh));
     let mut rec = ctx.recorder();
-    let b = rec.lut_gray(&b, &table)?;
+    let b = match &table {
+        Some(t) => rec.lut_gray(&b, t)?,
+        None => b,
+    };
     // |a - b|: at most one of the two saturated differences is non-zero at a pixel, so
     // their bitwise OR is the larger.
     let pos = rec.subtract_saturating(&a, &b)?;
