@@ -43,7 +43,14 @@
 //!    lie inside that outline. A disparity tolerance of 1/8 merged walkers 1-2 m apart (57
 //!    found on the first 12 seeds, 64 at 1/12 and 1/16); shrinking the outline by 1-3 px, a
 //!    row-extent outline instead of the star, StereoBM blocks of 7, 9 or 13 px and other
-//!    snake weights were no better there.
+//!    snake weights were no better there. So on a stereo pair the snake's field is made from
+//!    the edges of the **whole left image**, not of the band-masked one (whose strongest
+//!    edges are the fattened outline itself): on the first 12 design seeds the median
+//!    contour IoU goes from 0.60 to 0.64 (precision 0.69 -> 0.80, recall 0.81 -> 0.77).
+//!    Two more checks on a stereo pair (ours): a candidate whose silhouette is a slice of a
+//!    wider surface at its depth ([`WIDE_ROWS`]: a parked car or a wall) is dropped, and a
+//!    contour that ends above the ground contact of its distance (trousers of the road's
+//!    tone, legs too thin for the blocks) is stretched down to it ([`CONTACT_REACH`]).
 //! 5. **Output**: the contour, its bounding box, the distance (stereo: the median disparity of
 //!    the band pixels in the box), the axis, and whether the axis is in the central columns
 //!    ([`PedestrianParams::path_fraction`] of the width). [`warning`]: speed above a threshold
@@ -92,7 +99,9 @@ pub struct PedestrianParams {
     /// pedestrians found at no more than 0.2 false detections a frame: 0.7 finds 87.5% at
     /// 0.10, 0.6 91.0% at 0.16, 0.5 92.7% at 0.27 (with the silhouette starts, the fill limit
     /// [`MAX_FILL`] and the metric height check of the detections; the depth-aware
-    /// suppression of detections added after takes 0.6 to 92.0% at 0.16).
+    /// suppression of detections added after takes 0.6 to 92.0% at 0.16). Refitted on 36
+    /// design sequences with the whole image's edges, [`WIDE_ROWS`] and [`CONTACT_REACH`]:
+    /// 0.55 finds 89.0% at 0.24, 0.6 87.6% at 0.19, 0.65 86.4% at 0.16; 0.6 stays.
     pub min_score: f64,
     /// Most candidates (snakes) a frame.
     pub max_candidates: usize,
@@ -101,7 +110,12 @@ pub struct PedestrianParams {
     /// better on the street rig, worse on PennFudan, where a person's two sides often face
     /// backgrounds of different brightness).
     pub symmetry: Selection,
-    /// Points of a contour.
+    /// Points of a contour. 64 on a stereo pair (the default): a 40-point star traced on the
+    /// true masks of the street rig's found pedestrians reaches a median IoU of only 0.75
+    /// (thin legs and arms), a 64-point one 0.86; measured on the design seeds (12
+    /// sequences) 40 points give a median contour IoU of 0.65, 64 0.66-0.67 for the same
+    /// pedestrians found. [`PedestrianParams::monocular`] keeps 40, the better on PennFudan's
+    /// design half (0.68 against 0.66).
     pub points: usize,
     /// The snakes.
     pub snake: SnakeParams,
@@ -174,7 +188,7 @@ impl Default for PedestrianParams {
             min_score: 0.6,
             max_candidates: 24,
             symmetry: Selection::Vertical,
-            points: 40,
+            points: 64,
             snake: SnakeParams::default(),
             baseline_m: 0.3,
             stereo: StereoBmParams {
@@ -197,6 +211,7 @@ impl PedestrianParams {
     pub fn monocular() -> Self {
         PedestrianParams {
             min_score: 0.4,
+            points: 40,
             appearance: Some(Appearance::default()),
             ..Default::default()
         }
@@ -670,12 +685,14 @@ fn initial_contour(c: &Candidate, n: usize) -> Contour {
 
 /// The starting contour of a candidate: on a stereo frame its silhouette in the distance band
 /// ([`silhouette_contour`]) when it has one, else the ellipse of the region.
-fn start_contour(c: &Candidate, prep: &Prepared, n: usize) -> Contour {
+fn start_contour(c: &Candidate, prep: &Prepared, n: usize) -> Option<Contour> {
     match (&prep.disp, &prep.mask) {
-        (Some(d), Some(m)) => {
-            silhouette_contour(c, d, m, n).unwrap_or_else(|| initial_contour(c, n))
-        }
-        _ => initial_contour(c, n),
+        (Some(d), Some(m)) => match silhouette_contour(c, d, m, n) {
+            Some((_, true)) => None,
+            Some((s, false)) => Some(s),
+            None => Some(initial_contour(c, n)),
+        },
+        _ => Some(initial_contour(c, n)),
     }
 }
 
@@ -727,7 +744,7 @@ fn silhouette_contour(
     disp: &Image<i16>,
     mask: &Image<u8>,
     n: usize,
-) -> Option<Contour> {
+) -> Option<(Contour, bool)> {
     let (w, h) = (disp.width() as i32, disp.height() as i32);
     let hh = c.height.max(8);
     let ax = c.k / 2;
@@ -770,6 +787,21 @@ fn silhouette_contour(
     if cnt < 16 {
         return None;
     }
+    // A slice of a wider surface at the same depth (a block, a wall) reaches the sides of
+    // the search window on many of its rows; a person standing clear of others does not.
+    let wide = {
+        let (mut rows, mut touching) = (0usize, 0usize);
+        for y in 0..rh {
+            let row = &comp[y * rw..(y + 1) * rw];
+            if row.iter().any(|&b| b) {
+                rows += 1;
+                if (x0 > 0 && row[0]) || (x1 < w - 1 && row[rw - 1]) {
+                    touching += 1;
+                }
+            }
+        }
+        touching as f64 >= WIDE_ROWS * rows as f64
+    };
     let (cx, cy) = (sx as f64 / cnt as f64, sy as f64 / cnt as f64);
     let inside = |x: i32, y: i32| {
         x >= x0 && x <= x1 && y >= y0 && y <= y1 && comp[(y - y0) as usize * rw + (x - x0) as usize]
@@ -803,13 +835,16 @@ fn silhouette_contour(
     let top = points.iter().map(|p| p.1).min()?;
     let bottom = points.iter().map(|p| p.1).max()?;
     let hw = points.iter().map(|p| (p.0 - ax).abs()).max()?;
-    Some(Contour {
-        points,
-        axis_x2: c.k,
-        axis_top: top,
-        axis_bottom: bottom.max(top),
-        reach: hw + 2,
-    })
+    Some((
+        Contour {
+            points,
+            axis_x2: c.k,
+            axis_top: top,
+            axis_bottom: bottom.max(top),
+            reach: hw + 2,
+        },
+        wide,
+    ))
 }
 
 /// Most share of its box a stereo detection's contour may fill (shoelace area over the box
@@ -819,6 +854,48 @@ fn silhouette_contour(
 /// parked cars) 0.66 (0.33-0.88). Found / false boxes: no limit 125 / 35, 0.78 125 / 29,
 /// 0.75 123 / 26, 0.72 119 / 24, 0.66 97 / 19; the loosest limit that loses no one is taken.
 pub const MAX_FILL: f64 = 0.78;
+
+/// The image row where the road lies at camera depth `depth` (m) under column `x`: the ground
+/// contact of something standing at that depth. `None` when the column sees no road there.
+fn contact_row(cam: &Camera, x: f64, depth: f64) -> Option<f64> {
+    let r = cam.rotation();
+    let c = cam.centre();
+    let z_at = |v: f64| -> Option<f64> {
+        let g = cam.pixel_to_ground(DVec2::new(x, v))?;
+        Some((r * (DVec3::new(g.x, g.y, 0.0) - c)).z)
+    };
+    let h = cam.height as f64;
+    // Depth falls down the rows below the horizon: bisect for the row of `depth`.
+    let (mut lo, mut hi) = (cam.horizon_row(x).unwrap_or(0.0).max(0.0) + 0.5, h - 0.5);
+    if z_at(hi)? > depth {
+        return None;
+    }
+    for _ in 0..40 {
+        let mid = 0.5 * (lo + hi);
+        match z_at(mid) {
+            Some(z) if z > depth => lo = mid,
+            Some(_) => hi = mid,
+            None => lo = mid,
+        }
+    }
+    Some(0.5 * (lo + hi))
+}
+
+/// Most a stereo detection's box is stretched down to its ground contact (the road's row at
+/// its measured distance under its axis), as a share of the contour's height. Measured on the
+/// street rig's design seeds (36 sequences of 20 frames, tracked), with the edges of the whole
+/// left image and the wide-surface check: no stretch finds 820 of 947 pedestrians at 161
+/// false boxes (a cut contour fails the height checks, and its box the IoU of 0.5), 0.3 822
+/// at 148, 0.6 830 at 139, 1.0 833 at 141.
+pub const CONTACT_REACH: f64 = 0.6;
+
+/// A candidate's silhouette is a slice of a wider surface at its depth (a parked car, a
+/// wall, a block) when it reaches the sides of its search window (the axis ± 0.6 of the
+/// region's height) on at least this share of its rows; such a candidate is dropped (a person
+/// standing clear of others reaches neither side). Measured as [`CONTACT_REACH`] is: 0.25,
+/// 0.5 and 0.75 give the same (830 found at 139-140 false boxes, against 834 at 176 without
+/// the check); falling back to the ellipse start for them instead keeps 217 false boxes.
+pub const WIDE_ROWS: f64 = 0.5;
 
 /// The area of a closed polygon (shoelace), px².
 fn polygon_area(points: &[(i32, i32)]) -> f64 {
@@ -927,6 +1004,7 @@ fn prepare(
     }
     let mut rec = ctx.recorder();
     let l = rec.upload(left)?;
+    let raw = l.clone();
     let (img, disp) = match right {
         Some(r) => {
             let r = rec.upload(r)?;
@@ -968,7 +1046,15 @@ fn prepare(
         let acc = rec.symmetry_accumulate(&gv, &gh, &sp)?;
         accs.push(rec.readback::<u32>(&acc)?);
     }
-    let field = rec.snake_field_of_gradients(&gv, &gh, p.tv)?;
+    // On a stereo pair the snakes read the edges of the whole left image: the band-masked
+    // image's own edges are the band's outline, which StereoBM's blocks fatten.
+    let field = if disp.is_some() {
+        let gv = rec.sobel(&raw, 1, 0, 3, Border::Reflect101)?;
+        let gh = rec.sobel(&raw, 0, 1, 3, Border::Reflect101)?;
+        rec.snake_field_of_gradients(&gv, &gh, p.tv)?
+    } else {
+        rec.snake_field_of_gradients(&gv, &gh, p.tv)?
+    };
     rec.submit()?;
     let accs: Vec<Image<u32>> = accs.into_iter().map(|a| a.wait()).collect::<Result<_>>()?;
     let disp = disp.map(|d| d.wait()).transpose()?;
@@ -1024,8 +1110,29 @@ fn finish(
         };
         let half = p.path_fraction * cam.width as f64 / 2.0;
         let in_path = (axis_x - cam.width as f64 / 2.0).abs() <= half;
+        let mut points = c.points.clone();
+        let mut bbox = bbox;
+        // A stereo detection stands on the road: a contour that ends above the ground contact
+        // of its distance (legs of the road's tone, too thin for the blocks) is stretched
+        // down to it, its lower half scaled about the box's middle row.
+        if prep.disp.is_some() {
+            if let Some(v) = distance_m.and_then(|z| contact_row(cam, axis_x, z)) {
+                let (top, bot) = (bbox.1 as f64, bbox.3 as f64);
+                let v = v.round().min(h as f64 - 1.0);
+                if v > bot + 1.0 && v - bot <= CONTACT_REACH * (bot - top + 1.0) {
+                    let m = 0.5 * (top + bot);
+                    let k = (v - m) / (bot - m).max(1.0);
+                    for q in points.iter_mut() {
+                        if (q.1 as f64) > m {
+                            q.1 = (m + (q.1 as f64 - m) * k).round() as i32;
+                        }
+                    }
+                    bbox.3 = v as u32;
+                }
+            }
+        }
         let ped = Pedestrian {
-            contour: c.points.clone(),
+            contour: points,
             bbox,
             distance_m,
             axis_x,
@@ -1128,11 +1235,12 @@ fn detect_checked(
     p: &PedestrianParams,
 ) -> Result<Vec<Pedestrian>> {
     let prep = prepare(ctx, left, right, cam, p)?;
-    let cands = frame_candidates(&prep, colour, right.is_some(), cam, p)?;
-    let contours: Vec<Contour> = cands
-        .iter()
-        .map(|c| start_contour(c, &prep, p.points))
-        .collect();
+    let cands: Vec<(Candidate, Contour)> =
+        frame_candidates(&prep, colour, right.is_some(), cam, p)?
+            .into_iter()
+            .filter_map(|c| start_contour(&c, &prep, p.points).map(|s| (c, s)))
+            .collect();
+    let (cands, contours): (Vec<Candidate>, Vec<Contour>) = cands.into_iter().unzip();
     let starts: Vec<(f64, f64, f64)> = cands
         .iter()
         .map(|c| (c.k as f64 / 2.0, c.score, c.height as f64))
@@ -1307,7 +1415,7 @@ impl PedestrianTracker {
                 box_half_w: (b.2 - b.0) as f64 / 2.0,
             };
             if let (Some(d), Some(m)) = (&prep.disp, &prep.mask) {
-                if let Some(s) = silhouette_contour(&at, d, m, n) {
+                if let Some((s, _)) = silhouette_contour(&at, d, m, n) {
                     c = s;
                 }
             }
@@ -1317,7 +1425,10 @@ impl PedestrianTracker {
         }
         let cands = frame_candidates(&prep, colour, right.is_some(), cam, &p)?;
         for c in &cands {
-            contours.push(start_contour(c, &prep, n));
+            let Some(s) = start_contour(c, &prep, n) else {
+                continue;
+            };
+            contours.push(s);
             starts.push((c.k as f64 / 2.0, c.score, c.height as f64));
             seeded.push(false);
         }
@@ -1469,7 +1580,8 @@ mod tests {
     #[test]
     fn the_silhouette_follows_the_person_and_not_the_block_beside_it() {
         let (d, m, person) = scene();
-        let c = silhouette_contour(&candidate(100, 160, 120), &d, &m, 40).unwrap();
+        let (c, wide) = silhouette_contour(&candidate(100, 160, 120), &d, &m, 40).unwrap();
+        assert!(!wide);
         assert_eq!(c.points.len(), 40);
         let (x0, y0, x1, y1) = c.bbox();
         assert!(x0 >= 86 && x1 <= 114, "{:?}", c.bbox());
@@ -1486,6 +1598,39 @@ mod tests {
                                                    // The ray straight down stops at the gap between the legs.
         let (_, bottom_mid) = c.points[20];
         assert!((105..=115).contains(&bottom_mid), "{:?}", c.points[20]);
+    }
+
+    #[test]
+    fn a_slice_of_a_wide_surface_is_flagged_and_a_person_clear_of_it_is_not() {
+        let (w, h) = (200u32, 200u32);
+        let mut d = Image::<i16>::new(w, h).unwrap();
+        let mut m = Image::<u8>::new(w, h).unwrap();
+        // A wall of one depth over rows 80..=160 and every column.
+        for y in 80..=160 {
+            d.row_mut(y).fill(320);
+            m.row_mut(y).fill(255);
+        }
+        let (c, wide) = silhouette_contour(&candidate(100, 160, 60), &d, &m, 40).unwrap();
+        assert!(wide, "{:?}", c.bbox());
+        // The scene's person stands 8 px of disparity in front of its block: not wide.
+        let (d, m, _) = scene();
+        assert!(
+            !silhouette_contour(&candidate(100, 160, 120), &d, &m, 40)
+                .unwrap()
+                .1
+        );
+    }
+
+    #[test]
+    fn the_ground_contact_row_of_a_depth() {
+        let cam = rig::rig_camera();
+        // Level camera 1.2 m high, f = 500 px, horizon on row 240: row 240 + 500 * 1.2 / z.
+        for z in [6.0, 12.0, 24.0] {
+            let v = contact_row(&cam, 320.0, z).unwrap();
+            assert!((v - (240.0 + 600.0 / z)).abs() < 0.01, "{z} m: row {v}");
+        }
+        // Nearer than the bottom row sees (z < 600 / 239.5 m): no contact in the image.
+        assert!(contact_row(&cam, 320.0, 2.0).is_none());
     }
 
     #[test]
