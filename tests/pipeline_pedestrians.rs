@@ -57,17 +57,17 @@ fn the_synthetic_street_report_slice() {
     let r = run_synthetic(&ctx, 2026, 4, 20, &PedestrianParams::default()).unwrap();
     println!("{}", r.table("synthetic report slice"));
     let t = &r.tally;
-    // Measured: 67 of 135 (49.6%) at 0.14 false a frame, contour IoU 0.605, tracks 41.5%, the
+    // Measured: 68 of 135 (50.4%) at 0.11 false a frame, contour IoU 0.62, tracks 42.2%, the
     // warning due 48 times and given 38 (35 by a found pedestrian), no false alarm. Before the
-    // whole image's edges, the wide-surface check and the ground-contact stretch: 59 at 0.20,
-    // IoU 0.56, tracks 38.5%; before the silhouette starts: 52 at 0.38, IoU 0.47. These four
-    // seeds are the hardest of the report half (12 sequences: 75.7% at 0.13, IoU 0.67,
-    // tracks 68.0%).
+    // whole image's edges, the wide-surface and block checks and the ground-contact stretch:
+    // 59 at 0.20, IoU 0.56, tracks 38.5%; before the silhouette starts: 52 at 0.38, IoU 0.47.
+    // These four seeds are the hardest of the report half (12 sequences: 76.0% at 0.12, IoU
+    // 0.66, tracks 68.0%).
     assert!(t.pedestrians >= 100, "{t:?}");
-    assert!(t.recall() >= 0.46, "recall {}", t.recall());
-    assert!(t.false_per_image() <= 0.2, "false {}", t.false_per_image());
-    assert!(t.contour_iou_median() >= 0.58, "{}", t.contour_iou_median());
-    assert!(r.track_continuity() >= 0.38, "{}", r.track_continuity());
+    assert!(t.recall() >= 0.47, "recall {}", t.recall());
+    assert!(t.false_per_image() <= 0.18, "false {}", t.false_per_image());
+    assert!(t.contour_iou_median() >= 0.59, "{}", t.contour_iou_median());
+    assert!(r.track_continuity() >= 0.39, "{}", r.track_continuity());
     assert!(r.warning_due > 0 && r.false_alarms == 0, "{r:?}");
     assert!(r.warning_hits_found <= r.warning_hits, "{r:?}");
     assert!(10 * r.warning_hits_found >= 5 * r.warning_due, "{r:?}");
