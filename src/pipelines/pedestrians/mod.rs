@@ -772,10 +772,12 @@ fn silhouette_contour(
         comp[(y - y0) as usize * rw + (x - x0) as usize] = true;
     }
     let (mut sx, mut sy, mut cnt) = (0i64, 0i64, 0i64);
+    let (mut bx0, mut bx1, mut by0, mut by1) = (x1, x0, y1, y0);
     while let Some((x, y)) = stack.pop() {
         sx += x as i64;
         sy += y as i64;
         cnt += 1;
+        (bx0, bx1, by0, by1) = (bx0.min(x), bx1.max(x), by0.min(y), by1.max(y));
         for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
             let (u, v) = (x + dx, y + dy);
             if u < x0 || u > x1 || v < y0 || v > y1 {
@@ -807,20 +809,8 @@ fn silhouette_contour(
         touching as f64 >= WIDE_ROWS * rows as f64
     };
     // And a block's silhouette fills its box; a person's head, arms and legs leave corners.
-    let not_person = wide || {
-        let (mut ax0, mut ax1, mut ay0, mut ay1) = (i32::MAX, i32::MIN, i32::MAX, i32::MIN);
-        for y in 0..rh {
-            for x in 0..rw {
-                if comp[y * rw + x] {
-                    ax0 = ax0.min(x as i32);
-                    ax1 = ax1.max(x as i32);
-                    ay0 = ay0.min(y as i32);
-                    ay1 = ay1.max(y as i32);
-                }
-            }
-        }
-        cnt as f64 / ((ax1 - ax0 + 1) as f64 * (ay1 - ay0 + 1) as f64) > MAX_SILHOUETTE_FILL
-    };
+    let box_area = (bx1 - bx0 + 1) as f64 * (by1 - by0 + 1) as f64;
+    let not_person = wide || cnt as f64 / box_area > MAX_SILHOUETTE_FILL;
     let (cx, cy) = (sx as f64 / cnt as f64, sy as f64 / cnt as f64);
     let inside = |x: i32, y: i32| {
         x >= x0 && x <= x1 && y >= y0 && y <= y1 && comp[(y - y0) as usize * rw + (x - x0) as usize]
@@ -874,15 +864,17 @@ fn silhouette_contour(
 /// 0.75 123 / 26, 0.72 119 / 24, 0.66 97 / 19; the loosest limit that loses no one is taken.
 pub const MAX_FILL: f64 = 0.78;
 
+/// The camera depth (m, along the optical axis) of the road seen at pixel `(u, v)`; `None`
+/// above the horizon.
+fn road_depth(cam: &Camera, u: f64, v: f64) -> Option<f64> {
+    let g = cam.pixel_to_ground(DVec2::new(u, v))?;
+    Some((cam.rotation() * (DVec3::new(g.x, g.y, 0.0) - cam.centre())).z)
+}
+
 /// The image row where the road lies at camera depth `depth` (m) under column `x`: the ground
 /// contact of something standing at that depth. `None` when the column sees no road there.
 fn contact_row(cam: &Camera, x: f64, depth: f64) -> Option<f64> {
-    let r = cam.rotation();
-    let c = cam.centre();
-    let z_at = |v: f64| -> Option<f64> {
-        let g = cam.pixel_to_ground(DVec2::new(x, v))?;
-        Some((r * (DVec3::new(g.x, g.y, 0.0) - c)).z)
-    };
+    let z_at = |v: f64| road_depth(cam, x, v);
     let h = cam.height as f64;
     // Depth falls down the rows below the horizon: bisect for the row of `depth`.
     let (mut lo, mut hi) = (cam.horizon_row(x).unwrap_or(0.0).max(0.0) + 0.5, h - 0.5);
@@ -947,12 +939,9 @@ pub fn ground_plane(
     baseline_m: f64,
     margin_px: f64,
 ) -> Result<crate::stereo::DisparityPlane> {
-    let r = cam.rotation();
-    let c = cam.centre();
     let (w, h) = (cam.width as f64, cam.height as f64);
     let disp = |u: f64, v: f64| -> Option<f64> {
-        let g = cam.pixel_to_ground(DVec2::new(u, v))?;
-        let z = (r * (DVec3::new(g.x, g.y, 0.0) - c)).z;
+        let z = road_depth(cam, u, v)?;
         (z > 1e-6).then(|| cam.intrinsics.fx * baseline_m / z)
     };
     let v = h - 1.0;
