@@ -407,13 +407,23 @@ impl Coverage {
         let (aw, h) = (accs[0].width() as usize, accs[0].height() as usize);
         let prefix = vehicle_vision_cpu::par::map_items(accs, 1, |acc| {
             let mut p = vec![0u32; (h + 1) * aw];
+            let mut near = vec![0u32; aw];
             for y in 0..h {
                 let row = acc.row(y as u32);
-                for k in 0..aw {
-                    let near = row[k.saturating_sub(2)..(k + 3).min(aw)]
-                        .iter()
-                        .any(|&v| v > 0);
-                    p[(y + 1) * aw + k] = p[y * aw + k] + near as u32;
+                // A running count of the votes in the window k - 2 ..= k + 2 (clamped).
+                let mut n: u32 = row[..aw.min(2)].iter().map(|&v| (v > 0) as u32).sum();
+                for (k, o) in near.iter_mut().enumerate() {
+                    if k + 2 < aw {
+                        n += (row[k + 2] > 0) as u32;
+                    }
+                    if k >= 3 {
+                        n -= (row[k - 3] > 0) as u32;
+                    }
+                    *o = (n > 0) as u32;
+                }
+                let (done, next) = p.split_at_mut((y + 1) * aw);
+                for ((o, &a), &b) in next[..aw].iter_mut().zip(&done[y * aw..]).zip(&near) {
+                    *o = a + b;
                 }
             }
             p
@@ -459,17 +469,76 @@ impl Coverage {
     /// side, minus the mean coverage of the strips 0.15 H above the head and below the feet
     /// (a box cut short of the symmetric region it sits in scores less than the whole).
     fn score(&self, k: i64, bottom: i64, height: i64) -> f64 {
-        let b = self.band_of(0.3 * height as f64);
-        let top = bottom - height;
-        let off = (0.8 * height as f64).round() as i64; // 0.4 H in half pixels
-        let strip = ((0.15 * height as f64).round() as i64).max(1);
-        let c = self.share(b, k, top, bottom);
-        let side =
-            0.5 * (self.share(b, k - off, top, bottom) + self.share(b, k + off, top, bottom));
+        let g = ScoreGeometry::of(self, bottom, height);
+        let c = self.share(g.b, k, g.top, bottom);
+        let side = 0.5
+            * (self.share(g.b, k - g.off, g.top, bottom)
+                + self.share(g.b, k + g.off, g.top, bottom));
         let ends = 0.5
-            * (self.share(b, k, top - strip, top - 1)
-                + self.share(b, k, bottom + 1, bottom + strip));
+            * (self.share(g.b, k, g.top - g.strip, g.top - 1)
+                + self.share(g.b, k, bottom + 1, bottom + g.strip));
         c - side - ends
+    }
+
+    /// [`Coverage::share`] at every index `k` of `0..aw` at once.
+    fn shares(&self, b: usize, y0: i64, y1: i64) -> Vec<f64> {
+        let aw = self.aw;
+        let a = y0.max(0) as usize;
+        if y1 < 0 || (y1.min(self.h as i64 - 1) as usize) < a {
+            return vec![0.0; aw];
+        }
+        let z = y1.min(self.h as i64 - 1) as usize;
+        let rows = (y1 - y0 + 1).max(1) as f64;
+        let p = &self.prefix[b];
+        p[(z + 1) * aw..(z + 2) * aw]
+            .iter()
+            .zip(&p[a * aw..(a + 1) * aw])
+            .map(|(&hi, &lo)| (hi - lo) as f64 / rows)
+            .collect()
+    }
+
+    /// [`Coverage::score`] of every even index `k` (axis steps of 1 px) for one region
+    /// bottom and height: the same values, from whole rows of the tables.
+    fn score_row(&self, bottom: i64, height: i64) -> Vec<f64> {
+        let g = ScoreGeometry::of(self, bottom, height);
+        let c = self.shares(g.b, g.top, bottom);
+        let above = self.shares(g.b, g.top - g.strip, g.top - 1);
+        let below = self.shares(g.b, bottom + 1, bottom + g.strip);
+        let at = |k: i64| {
+            if k < 0 || k >= self.aw as i64 {
+                0.0
+            } else {
+                c[k as usize]
+            }
+        };
+        (0..self.aw)
+            .step_by(2)
+            .map(|k| {
+                let side = 0.5 * (at(k as i64 - g.off) + at(k as i64 + g.off));
+                let ends = 0.5 * (above[k] + below[k]);
+                c[k] - side - ends
+            })
+            .collect()
+    }
+}
+
+/// The accumulator, top row, side offset (half px) and end strip of [`Coverage::score`]'s
+/// region.
+struct ScoreGeometry {
+    b: usize,
+    top: i64,
+    off: i64,
+    strip: i64,
+}
+
+impl ScoreGeometry {
+    fn of(cov: &Coverage, bottom: i64, height: i64) -> ScoreGeometry {
+        ScoreGeometry {
+            b: cov.band_of(0.3 * height as f64),
+            top: bottom - height,
+            off: (0.8 * height as f64).round() as i64, // 0.4 H in half pixels
+            strip: ((0.15 * height as f64).round() as i64).max(1),
+        }
     }
 }
 
@@ -512,15 +581,11 @@ fn candidates(
     p: &PedestrianParams,
     depth: Option<(&Image<i16>, &Image<u8>)>,
 ) -> Vec<Candidate> {
-    let aw = cov.aw as i32;
     let all: Vec<Vec<Candidate>> = vehicle_vision_cpu::par::map_items(hyp, 1, |(y, hs)| {
         let mut v = Vec::new();
         for &hgt in hs {
             // Axis steps of 1 px (2 half px); a local maximum along the row of axes.
-            let scores: Vec<f64> = (0..aw)
-                .step_by(2)
-                .map(|k| cov.score(k as i64, *y as i64, hgt as i64))
-                .collect();
+            let scores = cov.score_row(*y as i64, hgt as i64);
             for (i, &s) in scores.iter().enumerate() {
                 let left = if i > 0 { scores[i - 1] } else { f64::MIN };
                 let right = scores.get(i + 1).copied().unwrap_or(f64::MIN);
@@ -1549,6 +1614,45 @@ impl PedestrianTracker {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_pcg::Pcg64;
+
+    /// The coverage tables' running window and the whole-row scores give exactly what a
+    /// direct count and [`Coverage::score`] give, on sparse random accumulators (narrow
+    /// ones included) over regions that leave the image at the top and the bottom.
+    #[test]
+    fn coverage_rows_equal_the_direct_sums() {
+        let mut rng = Pcg64::seed_from_u64(7);
+        for (aw, h) in [(1u32, 9u32), (2, 5), (5, 7), (64, 40), (131, 61)] {
+            let accs: Vec<Image<u32>> = (0..3)
+                .map(|_| {
+                    Image::from_fn(aw, h, |_, _| (rng.random_range(0..10) == 0) as u32).unwrap()
+                })
+                .collect();
+            let cov = Coverage::new(vec![(2, 6), (5, 12), (11, 30)], &accs);
+            let (aw, h) = (aw as usize, h as usize);
+            for (b, acc) in accs.iter().enumerate() {
+                for y in 0..h {
+                    for k in 0..aw {
+                        let near = (k.saturating_sub(2)..(k + 3).min(aw))
+                            .any(|i| acc.get(i as u32, y as u32).unwrap() > 0);
+                        let p = &cov.prefix[b];
+                        assert_eq!(p[(y + 1) * aw + k] - p[y * aw + k], near as u32);
+                    }
+                }
+            }
+            for bottom in -3..h as i64 + 4 {
+                for height in [1i64, 2, 7, 20, 45] {
+                    let row = cov.score_row(bottom, height);
+                    assert_eq!(row.len(), aw.div_ceil(2));
+                    for (i, &s) in row.iter().enumerate() {
+                        let want = cov.score(2 * i as i64, bottom, height);
+                        assert_eq!(s.to_bits(), want.to_bits(), "k {} bottom {bottom}", 2 * i);
+                    }
+                }
+            }
+        }
+    }
 
     /// A disparity map (1/16 px) and band mask with a person-like shape at 20 px of
     /// disparity (a torso over two legs with a gap between them) and a block at 12 px
