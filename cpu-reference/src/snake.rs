@@ -252,6 +252,19 @@ pub fn isqrt(v: u32) -> u32 {
     r
 }
 
+/// `min(isqrt(v), 255)` without a loop: 255 from `255²` up, below it the `f32` root's floor,
+/// which is exact there (every `v < 2^16` is an `f32`, the root is correctly rounded, and
+/// `sqrt(k² - 1)` lies more than `1 / 512` below `k <= 255`, far above an `f32` ulp; a test
+/// compares every value).
+#[inline(always)]
+fn root_255(v: u32) -> u32 {
+    if v >= 255 * 255 {
+        255
+    } else {
+        (v as f32).sqrt() as u32
+    }
+}
+
 /// Bits of a [`field`] word.
 pub mod bits {
     /// `min((|gv| + |gh|) / 8, 255)`, bits 0..8.
@@ -294,7 +307,7 @@ pub fn field(
                     count = (count + 1).min(65535);
                 }
                 let mag = ((a + (gy[x] as i32).unsigned_abs()) >> 3).min(255);
-                let dist = isqrt(d[x].min(1 << 29)).min(255);
+                let dist = root_255(d[x]);
                 row[x] = mag | dist << bits::DIST_SHIFT | count << bits::COUNT_SHIFT;
             }
         }
@@ -496,6 +509,13 @@ pub fn evolve(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_field_root_is_the_clamped_integer_root() {
+        for v in (0..70_000u32).chain([1 << 29, (1 << 30) - 1, u32::MAX]) {
+            assert_eq!(root_255(v), isqrt(v.min(1 << 29)).min(255), "{v}");
+        }
+    }
 
     #[test]
     fn isqrt_is_the_floor_root() {

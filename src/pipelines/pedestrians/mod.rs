@@ -406,7 +406,9 @@ impl Coverage {
     fn new(ranges: Vec<(u32, u32)>, accs: &[Image<u32>]) -> Coverage {
         let (aw, h) = (accs[0].width() as usize, accs[0].height() as usize);
         let prefix = vehicle_vision_cpu::par::map_items(accs, 1, |acc| {
-            let mut p = vec![0u32; (h + 1) * aw];
+            // Row 0 is zeros; every later row is pushed (no zeroing of the whole table).
+            let mut p = Vec::with_capacity((h + 1) * aw);
+            p.resize(aw, 0u32);
             let mut near = vec![0u32; aw];
             for y in 0..h {
                 let row = acc.row(y as u32);
@@ -421,9 +423,9 @@ impl Coverage {
                     }
                     *o = (n > 0) as u32;
                 }
-                let (done, next) = p.split_at_mut((y + 1) * aw);
-                for ((o, &a), &b) in next[..aw].iter_mut().zip(&done[y * aw..]).zip(&near) {
-                    *o = a + b;
+                p.extend_from_within(y * aw..(y + 1) * aw);
+                for (o, &b) in p[(y + 1) * aw..].iter_mut().zip(&near) {
+                    *o += b;
                 }
             }
             p
