@@ -123,7 +123,11 @@ pub struct PedestrianParams {
     pub snake: SnakeParams,
     /// Stereo baseline, metres (used with a right image).
     pub baseline_m: f64,
-    /// StereoBM settings (used with a right image).
+    /// StereoBM settings (used with a right image). Its disparities must reach the band's
+    /// nearest distance, `fx * baseline_m / band_m.0` px: the default 32 covers the rig's
+    /// 6-30 px (5-25 m at fx 500 px and 0.3 m). Chosen on design seeds 1-36 against 64: recall
+    /// 89.0% -> 89.4%, tracks 84.7% -> 86.1%, false detections 0.175 -> 0.182 a frame (48 gave
+    /// 89.0%, 84.8%, 0.194); a camera with a longer focal length or baseline needs more.
     pub stereo: StereoBmParams,
     /// Share of the image width, centred, that is the vehicle's path.
     pub path_fraction: f64,
@@ -194,7 +198,7 @@ impl Default for PedestrianParams {
             snake: SnakeParams::default(),
             baseline_m: 0.3,
             stereo: StereoBmParams {
-                num_disparities: 64,
+                num_disparities: 32,
                 block_size: 11,
                 uniqueness_ratio: 10,
                 ..StereoBmParams::default()
