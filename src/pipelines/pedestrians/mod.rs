@@ -459,16 +459,22 @@ impl Coverage {
         if k < 0 || k >= self.aw as i64 {
             return 0.0;
         }
-        let (a, z) = (
-            y0.max(0) as usize,
-            (y1.min(self.h as i64 - 1)).max(-1) as usize,
-        );
-        let rows = (y1 - y0 + 1).max(1) as f64;
-        if y1 < 0 || z < a {
+        let Some((a, z, rows)) = self.span(y0, y1) else {
             return 0.0;
-        }
+        };
         let p = &self.prefix[b];
         (p[(z + 1) * self.aw + k as usize] - p[a * self.aw + k as usize]) as f64 / rows
+    }
+
+    /// The rows `y0 ..= y1` clamped to the image, `(first, last, the unclamped count)`;
+    /// `None` when none lies inside.
+    fn span(&self, y0: i64, y1: i64) -> Option<(usize, usize, f64)> {
+        let a = y0.max(0) as usize;
+        if y1 < 0 || (y1.min(self.h as i64 - 1) as usize) < a {
+            return None;
+        }
+        let z = y1.min(self.h as i64 - 1) as usize;
+        Some((a, z, (y1 - y0 + 1).max(1) as f64))
     }
 
     /// The score of a region: coverage at the axis, minus the mean coverage 0.4 H to either
@@ -489,12 +495,9 @@ impl Coverage {
     /// [`Coverage::share`] at every index `k` of `0..aw` at once.
     fn shares(&self, b: usize, y0: i64, y1: i64) -> Vec<f64> {
         let aw = self.aw;
-        let a = y0.max(0) as usize;
-        if y1 < 0 || (y1.min(self.h as i64 - 1) as usize) < a {
+        let Some((a, z, rows)) = self.span(y0, y1) else {
             return vec![0.0; aw];
-        }
-        let z = y1.min(self.h as i64 - 1) as usize;
-        let rows = (y1 - y0 + 1).max(1) as f64;
+        };
         let p = &self.prefix[b];
         p[(z + 1) * aw..(z + 2) * aw]
             .iter()
