@@ -175,12 +175,12 @@ fn pldu_report_slice_follows_true_lines_beside_the_baseline() {
     eprintln!("{}", eval::pldu_text(&r));
     let (e, b) = (&r.edge[1], &r.baseline[1]);
     assert_eq!(e.images, 20);
-    // Measured on this slice: 100% followed (the baseline 70.0%), 93.9% recovered (95.0%
-    // and 89.8% with the 7 px top-hat; 85.0% followed before lines were scored by their
-    // extent).
+    // Measured on this slice: 100% followed (the baseline 70.0%), 95.9% recovered (93.9%
+    // with 1° Hough bins; 95.0% and 89.8% with the 7 px top-hat; 85.0% followed before
+    // lines were scored by their extent).
     assert!(e.followed_pct() >= 95.0, "{e:?}");
     assert!(e.followed_on_line > b.followed_on_line, "{e:?} vs {b:?}");
-    assert!(e.recovered_pct() >= 90.0, "{e:?}");
+    assert!(e.recovered_pct() >= 93.0, "{e:?}");
 }
 
 #[test]
@@ -233,6 +233,25 @@ fn the_same_lines_and_commands_on_every_backend() {
         let mut g = Follower::new(&cpu, p, Branch::Fused).unwrap();
         for (fr, o) in frames.iter().zip(&outs) {
             assert_eq!(&g.push(&fr.image).unwrap(), o, "{who}: fused follower");
+        }
+    }
+}
+
+#[test]
+fn pldu_settings_give_the_same_lines_on_every_backend() {
+    let Some(d) = require_data("pldu_backends") else {
+        return;
+    };
+    let dir = d.join("powerline_pld_uav/PLDU");
+    let p = eval::pldu_params();
+    // Two images of each half: the thin filter and the 0.5-degree Hough on real wires.
+    for (_, img, _) in eval::pldu_files(&dir, Some(2)).unwrap() {
+        let frame = Image::<[u8; 3]>::open_rgb(&img).unwrap();
+        let want = edge_line(&Context::cpu(), &frame, &p.edge, &p.tail).unwrap();
+        assert!(want.best.is_some(), "{}: no line", img.display());
+        for ctx in all_contexts() {
+            let got = edge_line(ctx, &frame, &p.edge, &p.tail).unwrap();
+            assert_eq!(got, want, "{} on {}", img.display(), ctx.adapter_info());
         }
     }
 }

@@ -439,7 +439,14 @@ pub fn on_line(seg: &LineSeg, t: &TrueLine) -> bool {
 /// power is flat from 2 to 6 and the count weight from 0 to 30); and the top-hat's square
 /// 11 px (it was 7: the nearest wires are about 10 px wide, e.g. in design image 372, and
 /// a 7 px opening keeps them, so the top-hat misses them; 59 -> 60 of the 63 design images,
-/// equal at 11, 15 and 21 px, the smallest taken as it admits the least foliage).
+/// equal at 11, 15 and 21 px, the smallest taken as it admits the least foliage); and Hough
+/// angles in steps of 0.5°, not 1°. A wire crosses the whole 540x360 frame, and over
+/// 540 px a line half a 1° bin off the bin's angle drifts 4.7 px across: its votes spread
+/// over several rho bins, while the chance alignments of dense foliage fill every bin
+/// alike, so the nearest (thickest) wires over foliage got no peak among the 20 (design
+/// images 376 and 462: no merged line on a wire at all). Measured on the 63 design images:
+/// 1° 60, 0.75° 63, **0.5° 63**, 0.33° 62, 0.25° 62; at 0.5°, an NMS radius of 1, 2, 3 bins
+/// gives 60, 63, 62 and a corridor of 1, 2, 3 px 61, 63, 60 (both kept at 2).
 pub fn pldu_params() -> MavParams {
     let mut p = MavParams::default();
     p.edge = EdgeParams {
@@ -454,6 +461,7 @@ pub fn pldu_params() -> MavParams {
         ..p.edge
     };
     p.tail.segments.max_line_gap = 5;
+    p.tail.segments.hough.theta_step = 0.5f64.to_radians();
     p.tail.merge_distance_px = 2.0;
     p.tail.count_weight = 10.0;
     p.tail.fill_power = 4.0;
