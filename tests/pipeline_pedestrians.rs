@@ -10,7 +10,7 @@ use vehicle_vision::pipelines::pedestrians::eval::{
 };
 use vehicle_vision::pipelines::pedestrians::{
     appearance_regions, baseline, detect_pedestrians, detect_pedestrians_rgb, rig, warning,
-    Appearance, PedestrianParams, PedestrianTracker,
+    Appearance, PedestrianParams, PedestrianTracker, StartShape,
 };
 use vehicle_vision::pipelines::vehicles::eval::Half;
 use vehicle_vision::{Context, Error, Image, RgbImage};
@@ -88,11 +88,12 @@ fn pennfudan_and_kitti_report_halves() {
     assert_eq!((r.ours.images, r.ours.pedestrians), (6, 15));
     // The HOG baseline as OpenCV: 6 of 15 at 1.0 false an image.
     assert_eq!((r.baseline.found, r.baseline.false_detections), (6, 6));
-    // Ours (appearance proposals, snakes): 7 of 15 at 1.0 false an image, contour IoU 0.57.
+    // Ours (appearance proposals, snakes from the person template): 7 of 15 at 1.0 false an
+    // image, contour IoU 0.615 (0.570 from the ellipse).
     assert!(r.ours.found >= 6, "{:?}", r.ours);
     assert!(r.ours.found >= r.baseline.found, "{:?}", r.ours);
     assert!(r.ours.false_per_image() <= 1.5, "{:?}", r.ours);
-    assert!(r.ours.contour_iou_median() >= 0.5, "{:?}", r.ours);
+    assert!(r.ours.contour_iou_median() >= 0.6, "{:?}", r.ours);
     let k = run_kitti(
         &ctx,
         &dir.join("vehicle_kitti_tiny"),
@@ -414,6 +415,11 @@ fn generated_input_gives_ok_or_a_typed_error() {
                     ..Default::default()
                 },
                 start_half_width: any(&mut rng) / 30.0,
+                start: if case % 8 == 5 {
+                    StartShape::Ellipse
+                } else {
+                    StartShape::Template
+                },
                 size_tolerance: (case % 8 == 1).then(|| any(&mut rng)),
             });
         }

@@ -142,9 +142,12 @@ pub struct PedestrianParams {
 /// So on a monocular frame a HOG people detector ([`baseline`]'s, with a border so that a
 /// person filling the image height, whose window's margin does not fit inside the image, is
 /// found) proposes the boxes, the ground-plane size prior ([`Appearance::size_tolerance`])
-/// keeps those that can be a person standing in the band, and the snakes start on them: an
-/// ellipse as tall as the box and [`Appearance::start_half_width`] of its width either side
-/// of its centre line.
+/// keeps those that can be a person standing in the band, and the snakes start on them from
+/// the mean person of a HOG box ([`StartShape::Template`], [`person_template`]; ours, the paper
+/// starts from the symmetric region). Measured on PennFudan, against the ellipse of
+/// [`StartShape::Ellipse`]: the design half's median contour IoU 0.678 -> 0.695 (the same 11
+/// of 17 found at 0.67 false an image), so the template is the default; the report half's
+/// 0.570 -> 0.615 (the same 7 of 15 at 1.00). Both halves are small (11 and 7 people found).
 ///
 /// Measured on PennFudan's design half and not used: the symmetry score of a proposal (the
 /// coverage contrast of [`PedestrianParams::min_score`]) does not separate people from the
@@ -155,11 +158,14 @@ pub struct Appearance {
     /// The HOG detector that proposes: OpenCV's defaults with a 24 px border (on the design
     /// half 16 px finds one person fewer, 32 px two more false boxes).
     pub hog: baseline::HogParams,
-    /// Half width of the snake's starting ellipse, a share of the proposal's box width. 0.35,
+    /// Half width of the snake's starting ellipse ([`StartShape::Ellipse`]), a share of the
+    /// proposal's box width. 0.35,
     /// chosen on PennFudan's design half as the most people found with a median mask IoU of
     /// at least 0.65 (the target's 0.6 with a margin): 0.3 finds 11 of 17 at IoU 0.70, 0.35
     /// 11 at 0.68, 0.4 12 at 0.63 (it starts outside the body, where edges hold the contour).
     pub start_half_width: f64,
+    /// The shape the snakes start from in a proposal's box.
+    pub start: StartShape,
     /// The ground-plane size prior on the proposals: `Some(t)` keeps a box whose bottom row
     /// is ground within [`PedestrianParams::band_m`] and whose height is that of a person of
     /// [`PedestrianParams::height_m`] standing there, to a factor `t` either way; `None`
@@ -171,6 +177,104 @@ pub struct Appearance {
     pub size_tolerance: Option<f64>,
 }
 
+/// The contour a monocular snake starts from in an appearance proposal's box.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StartShape {
+    /// An ellipse as tall as the box, [`Appearance::start_half_width`] of its width either
+    /// side of its centre line.
+    Ellipse,
+    /// The mean person of a HOG box ([`person_template`]), traced as a star. The default.
+    Template,
+}
+
+/// Columns of [`person_template`]'s grid.
+pub const TEMPLATE_COLS: usize = 32;
+/// Rows of [`person_template`]'s grid.
+pub const TEMPLATE_ROWS: usize = 64;
+/// Margin of [`person_template`]'s grid around the box, a share of the box's size each side.
+pub const TEMPLATE_MARGIN: f64 = 0.1;
+
+/// The mean person inside a HOG proposal's box: a [`TEMPLATE_COLS`] x [`TEMPLATE_ROWS`]
+/// grid (row-major, `true` inside) over the box widened by [`TEMPLATE_MARGIN`] on every side.
+///
+/// Built from PennFudan's design half by `examples/ped_template.rs`: each HOG proposal that
+/// matches a person (IoU >= 0.5; 12 people) adds that person's instance mask, resampled to
+/// the grid; the mean is averaged with its mirror image (people are left-right symmetric on
+/// average) and kept where at least half the people cover it (threshold 0.5; 0.4 and 0.6
+/// gave a lower median IoU with the design masks). The filled grid meets the people's masks
+/// at a median IoU of 0.739 on the design half, against 0.599 for the start ellipse; on the
+/// report half, 0.574 against 0.521.
+pub fn person_template() -> &'static [bool] {
+    static GRID: std::sync::OnceLock<Vec<bool>> = std::sync::OnceLock::new();
+    GRID.get_or_init(|| {
+        let g: Vec<bool> = include_str!("person_template.txt")
+            .lines()
+            .flat_map(|l| l.bytes().map(|b| b == b'#'))
+            .collect();
+        debug_assert_eq!(g.len(), TEMPLATE_COLS * TEMPLATE_ROWS);
+        g
+    })
+}
+
+/// [`person_template`] in the box `b` as a star of `n` points (from the top, clockwise) about
+/// the template's centroid: along each ray, the last grid cell inside before the first
+/// outside.
+fn template_contour(b: Bounds, n: usize) -> Contour {
+    let g = person_template();
+    let (gw, gh) = (TEMPLATE_COLS as i64, TEMPLATE_ROWS as i64);
+    let inside = |x: i64, y: i64| x >= 0 && y >= 0 && x < gw && y < gh && g[(y * gw + x) as usize];
+    let (mut sx, mut sy, mut cnt) = (0.0f64, 0.0f64, 0.0f64);
+    for (i, _) in g.iter().enumerate().filter(|(_, &v)| v) {
+        sx += (i as i64 % gw) as f64 + 0.5;
+        sy += (i as i64 / gw) as f64 + 0.5;
+        cnt += 1.0;
+    }
+    let (cx, cy) = (sx / cnt.max(1.0), sy / cnt.max(1.0));
+    let (w, h) = (b.2 - b.0 + 1.0, b.3 - b.1 + 1.0);
+    let k = 1.0 + 2.0 * TEMPLATE_MARGIN;
+    // Grid coordinates (cell units) to image pixels.
+    let to_px = |u: f64, v: f64| {
+        (
+            (b.0 + (u / gw as f64 * k - TEMPLATE_MARGIN) * w).round() as i32,
+            (b.1 + (v / gh as f64 * k - TEMPLATE_MARGIN) * h).round() as i32,
+        )
+    };
+    // Rays in box-shaped coordinates: one cell of the grid is 1/32 of the width across and
+    // 1/64 of the height down, so a ray's step is half a cell.
+    let points = (0..n)
+        .map(|i| {
+            let t = i as f64 / n as f64 * std::f64::consts::TAU;
+            let (dx, dy) = (t.sin(), -t.cos());
+            let mut last = (cx, cy);
+            let mut r = 0.0;
+            loop {
+                let (u, v) = (cx + dx * r, cy + dy * r);
+                if !inside(u.floor() as i64, v.floor() as i64) {
+                    break;
+                }
+                last = (u, v);
+                r += 0.5;
+            }
+            to_px(last.0, last.1)
+        })
+        .collect::<Vec<_>>();
+    let axis_x2 = (b.0 + b.2).round() as i32;
+    let top = points.iter().map(|p| p.1).min().unwrap_or(b.1 as i32);
+    let bottom = points.iter().map(|p| p.1).max().unwrap_or(b.3 as i32);
+    let hw = points
+        .iter()
+        .map(|p| (2 * p.0 - axis_x2).abs() / 2)
+        .max()
+        .unwrap_or(1);
+    Contour {
+        points,
+        axis_x2,
+        axis_top: top,
+        axis_bottom: bottom.max(top),
+        reach: hw.max(1) + 2,
+    }
+}
+
 impl Default for Appearance {
     fn default() -> Self {
         Appearance {
@@ -179,6 +283,7 @@ impl Default for Appearance {
                 ..Default::default()
             },
             start_half_width: 0.35,
+            start: StartShape::Template,
             size_tolerance: Some(2.0),
         }
     }
@@ -762,15 +867,33 @@ fn initial_contour(c: &Candidate, n: usize) -> Contour {
 /// The starting contour of a candidate: on a stereo frame its silhouette in the distance band
 /// ([`silhouette_contour`]) when it has one, else the ellipse of the region; `None` (the
 /// candidate is dropped) when its silhouette is not a person's.
-fn start_contour(c: &Candidate, prep: &Prepared, n: usize) -> Option<Contour> {
+fn start_contour(
+    c: &Candidate,
+    prep: &Prepared,
+    n: usize,
+    shape: Option<StartShape>,
+) -> Option<Contour> {
     match (&prep.disp, &prep.mask) {
         (Some(d), Some(m)) => match silhouette_contour(c, d, m, n) {
             Some((_, true)) => None,
             Some((s, false)) => Some(s),
             None => Some(initial_contour(c, n)),
         },
+        _ if shape == Some(StartShape::Template) => Some(template_contour(c.bbox(), n)),
         _ => Some(initial_contour(c, n)),
     }
+}
+
+/// The start shape of the frame's appearance proposals, when they run (a monocular frame
+/// with [`PedestrianParams::appearance`] and colours).
+fn proposal_shape(
+    p: &PedestrianParams,
+    colour: Option<&RgbImage>,
+    stereo: bool,
+) -> Option<StartShape> {
+    p.appearance
+        .filter(|_| colour.is_some() && !stereo)
+        .map(|a| a.start)
 }
 
 /// The band pixels on a region's axis (its column ± 5% of its height, rows 30-90% of its
@@ -1327,7 +1450,15 @@ fn detect_checked(
     let cands: Vec<(Candidate, Contour)> =
         frame_candidates(&prep, colour, right.is_some(), cam, p)?
             .into_iter()
-            .filter_map(|c| start_contour(&c, &prep, p.points).map(|s| (c, s)))
+            .filter_map(|c| {
+                start_contour(
+                    &c,
+                    &prep,
+                    p.points,
+                    proposal_shape(p, colour, right.is_some()),
+                )
+                .map(|s| (c, s))
+            })
             .collect();
     let (cands, contours): (Vec<Candidate>, Vec<Contour>) = cands.into_iter().unzip();
     let starts: Vec<(f64, f64, f64)> = cands
@@ -1514,7 +1645,8 @@ impl PedestrianTracker {
         }
         let cands = frame_candidates(&prep, colour, right.is_some(), cam, &p)?;
         for c in &cands {
-            let Some(s) = start_contour(c, &prep, n) else {
+            let Some(s) = start_contour(c, &prep, n, proposal_shape(&p, colour, right.is_some()))
+            else {
                 continue;
             };
             contours.push(s);
@@ -1778,6 +1910,52 @@ mod tests {
         let (_, d0) = axis_disparity(&candidate(100, 160, 120), &d, &m).unwrap();
         assert_eq!(d0, 320);
         assert!(same_depth(320, 300) && !same_depth(320, 192) && same_depth(20, 35));
+    }
+
+    #[test]
+    fn the_template_start_is_a_person_in_its_box() {
+        let g = person_template();
+        assert_eq!(g.len(), TEMPLATE_COLS * TEMPLATE_ROWS);
+        // Mirror-symmetric, as built.
+        for y in 0..TEMPLATE_ROWS {
+            for x in 0..TEMPLATE_COLS {
+                let i = y * TEMPLATE_COLS + x;
+                assert_eq!(
+                    g[i],
+                    g[y * TEMPLATE_COLS + TEMPLATE_COLS - 1 - x],
+                    "({x}, {y})"
+                );
+            }
+        }
+        let b = (100.0, 50.0, 163.0, 177.0);
+        for n in [5, 40, 64] {
+            let c = template_contour(b, n);
+            assert_eq!(c.points.len(), n);
+            let (x0, y0, x1, y1) = c.bbox();
+            // Inside the box widened by the grid's margin, as tall as most of the box, and a
+            // person's width: under half its height.
+            let (mw, mh) = (TEMPLATE_MARGIN * 64.0, TEMPLATE_MARGIN * 128.0);
+            assert!(
+                x0 as f64 >= b.0 - mw && x1 as f64 <= b.2 + mw,
+                "{n}: {:?}",
+                c.bbox()
+            );
+            assert!(
+                y0 as f64 >= b.1 - mh && y1 as f64 <= b.3 + mh,
+                "{n}: {:?}",
+                c.bbox()
+            );
+            if n >= 40 {
+                assert!((y1 - y0) as f64 >= 0.8 * 128.0, "{n}: {:?}", c.bbox());
+                assert!(
+                    ((x1 - x0) as f64) < 0.5 * (y1 - y0) as f64,
+                    "{n}: {:?}",
+                    c.bbox()
+                );
+            }
+            assert_eq!(c.axis_x2, 263);
+            c.validate(0).unwrap();
+        }
     }
 
     #[test]
