@@ -5,10 +5,10 @@
 //!
 //! `cargo run --release --example ped_template -- PENNFUDAN_DIR [THRESHOLD] [OUT.txt]`
 //!
-//! Each HOG proposal (the detector's own, `appearance_regions`) that matches a person at IoU
-//! >= 0.5 adds that person's instance mask, resampled to the grid over the proposal's box
-//! widened by `TEMPLATE_MARGIN`; the mean is averaged with its mirror image and kept where it
-//! reaches THRESHOLD (0.5).
+//! Each HOG proposal (the detector's own, `appearance_regions`) that matches a person (IoU of
+//! at least 0.5) adds that person's instance mask, resampled to the grid over the proposal's
+//! box widened by `TEMPLATE_MARGIN`; the mean is averaged with its mirror image and kept where
+//! it reaches THRESHOLD (0.5).
 use vehicle_vision::pipelines::pedestrians::eval::{
     load_pennfudan, mask_iou, pennfudan_camera, pennfudan_half, pennfudan_params, PennFudanImage,
 };
@@ -24,7 +24,7 @@ fn cell(b: Bounds, x: f64, y: f64) -> Option<(usize, usize)> {
     let u = ((x - b.0) / w + M) / (1.0 + 2.0 * M);
     let v = ((y - b.1) / h + M) / (1.0 + 2.0 * M);
     ((0.0..1.0).contains(&u) && (0.0..1.0).contains(&v))
-        .then(|| ((u * GW as f64) as usize, (v * GH as f64) as usize))
+        .then_some(((u * GW as f64) as usize, (v * GH as f64) as usize))
 }
 
 /// One proposal matched to a person: its image, box and the person's mask label.
