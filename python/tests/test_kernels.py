@@ -111,29 +111,54 @@ def test_stereo_bm_positive_min_disparity_left_border():
          bm.compute(left, right), "StereoBM venus min 2")
 
 
+def normed_scores(img, templ, method):
+    """TM_SQDIFF_NORMED, TM_CCORR_NORMED or TM_CCOEFF_NORMED from their definitions, float64."""
+    win = np.lib.stride_tricks.sliding_window_view(img.astype(np.float64), templ.shape)
+    t = templ.astype(np.float64)
+    if method == cv2.TM_CCOEFF_NORMED:
+        win = win - win.mean(axis=(2, 3), keepdims=True)
+        t = t - t.mean()
+    pt = np.einsum("yxij,ij->yx", win, t)
+    pp = np.einsum("yxij,yxij->yx", win, win)
+    den = np.sqrt(pp * (t * t).sum())
+    num = pp - 2.0 * pt + (t * t).sum() if method == cv2.TM_SQDIFF_NORMED else pt
+    r = np.divide(num, den, out=np.zeros_like(num), where=den > 0)
+    # OpenCV's limits: a ratio past 1 (rounding) is +-1 up to 1.125, and beyond that 1 for
+    # TM_SQDIFF_NORMED, 0 for the others.
+    past = np.where(np.abs(r) < 1.125, np.sign(r), 1.0 if method == cv2.TM_SQDIFF_NORMED else 0.0)
+    return np.where(np.abs(r) < 1.0, r, past)
+
+
 def test_match_template(ctx, frames):
     rng = np.random.default_rng(7)
-    # Textured frames (the Rust test's 1e-4 holds where windows have contrast; on the flat
-    # floor board OpenCV's float rounding reaches 4e-4 in TM_CCOEFF_NORMED).
+    # Textured frames (on the flat floor board OpenCV's float rounding reaches 4e-4 in
+    # TM_CCOEFF_NORMED).
     for name, _, g in frames[1:5]:
         img = g[150:270, 120:280].copy()
         templ = np.clip(img[40:56, 60:84].astype(int) + rng.integers(-6, 7, (16, 24)), 0, 255).astype(np.uint8)
-        # Windows with contrast (grey-level standard deviation >= 16): where OpenCV's float
-        # scores are good to 1e-4. Its TM_CCOEFF_NORMED error grows as 1 / std (4.5e-4 at
-        # std 4, 1e-2 in near-flat windows), so elsewhere only the range is checked.
+        # Windows with contrast (grey-level standard deviation >= 16). OpenCV's
+        # TM_CCOEFF_NORMED error grows as 1 / std (4.5e-4 at std 4, 1e-2 in near-flat
+        # windows), so elsewhere only the range is checked.
         s1, s2 = cv2.integral2(img, sdepth=cv2.CV_64F)
         th, tw = templ.shape
         box = lambda a: a[th:, tw:] - a[:-th, tw:] - a[th:, :-tw] + a[:-th, :-tw]  # noqa: E731
         var = box(s2) / templ.size - (box(s1) / templ.size) ** 2
         textured = var >= 256.0
         assert textured.mean() > 0.1, name
+        std = np.sqrt(np.maximum(var, 0.0))
         for m in range(6):
             want = cv2.matchTemplate(img, templ, m)
             got = vv.match_template(ctx, img, templ, m)
             assert got.dtype == np.float32 and got.shape == want.shape
             if m in (cv2.TM_SQDIFF_NORMED, cv2.TM_CCORR_NORMED, cv2.TM_CCOEFF_NORMED):
-                err = np.abs(got - want)[textured].max()
-                assert err <= 1e-4, f"{name} method {m}: {err}"
+                # Ours against the definition in float64: good to float32 rounding.
+                err = np.abs(got - normed_scores(img, templ, m))[textured].max()
+                assert err <= 3e-5, f"{name} method {m}: {err} from the definition"
+                # Against OpenCV, whose float32 sums err as 1 / std: measured up to 2.8e-3 /
+                # std with OpenCV 5.1 on an AVX-512 CPU (there 1.2e-4 from the definition at
+                # std 17, where ours is within 1.5e-5).
+                err = (np.abs(got - want) * std)[textured].max()
+                assert err <= 4e-3, f"{name} method {m}: {err} / std from OpenCV"
                 assert np.abs(got).max() <= 1.0, f"{name} method {m}"
             else:
                 # Ours are exact integers (TM_CCOEFF rounded to the nearest); OpenCV's sums are
