@@ -865,8 +865,9 @@ fn initial_contour(c: &Candidate, n: usize) -> Contour {
 }
 
 /// The starting contour of a candidate: on a stereo frame its silhouette in the distance band
-/// ([`silhouette_contour`]) when it has one, else the ellipse of the region; `None` (the
-/// candidate is dropped) when its silhouette is not a person's.
+/// ([`silhouette_contour`]) when it has one, else the ellipse of the region; on a monocular
+/// frame the `shape` of its appearance proposal ([`person_template`]'s star or the ellipse);
+/// `None` (the candidate is dropped) when its silhouette is not a person's.
 fn start_contour(
     c: &Candidate,
     prep: &Prepared,
@@ -1447,18 +1448,11 @@ fn detect_checked(
     p: &PedestrianParams,
 ) -> Result<Vec<Pedestrian>> {
     let prep = prepare(ctx, left, right, cam, p)?;
+    let shape = proposal_shape(p, colour, right.is_some());
     let cands: Vec<(Candidate, Contour)> =
         frame_candidates(&prep, colour, right.is_some(), cam, p)?
             .into_iter()
-            .filter_map(|c| {
-                start_contour(
-                    &c,
-                    &prep,
-                    p.points,
-                    proposal_shape(p, colour, right.is_some()),
-                )
-                .map(|s| (c, s))
-            })
+            .filter_map(|c| start_contour(&c, &prep, p.points, shape).map(|s| (c, s)))
             .collect();
     let (cands, contours): (Vec<Candidate>, Vec<Contour>) = cands.into_iter().unzip();
     let starts: Vec<(f64, f64, f64)> = cands
@@ -1644,9 +1638,9 @@ impl PedestrianTracker {
             seeded.push(true);
         }
         let cands = frame_candidates(&prep, colour, right.is_some(), cam, &p)?;
+        let shape = proposal_shape(&p, colour, right.is_some());
         for c in &cands {
-            let Some(s) = start_contour(c, &prep, n, proposal_shape(&p, colour, right.is_some()))
-            else {
+            let Some(s) = start_contour(c, &prep, n, shape) else {
                 continue;
             };
             contours.push(s);
