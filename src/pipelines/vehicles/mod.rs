@@ -591,13 +591,21 @@ fn prepare(
 /// The exhaustive grid of a level (see the module docs), boxes `h + 1` level px high in
 /// `heights` only.
 fn grid(level: &Level, heights: (i32, i32)) -> Vec<Individual> {
-    let (w, h) = level.size();
+    grid_of(&level.road, level.size(), heights)
+}
+
+/// [`grid`] over a road band of a `w x h` level. A box's left column is clamped into the
+/// frame, so the centres left (right) of the frame all give the box at column 0 (at the
+/// right edge): the grid walks its centre step only over the first of those, the frame and
+/// the last, which bounds it by the frame's width whatever the camera (a camera turned
+/// nearly across the road puts the band's columns millions of px outside the frame).
+fn grid_of(road: &Road, (w, h): (u32, u32), heights: (i32, i32)) -> Vec<Individual> {
     let mut out = Vec::new();
-    for &v in &level.road.valid_rows {
-        let rr = level.road.rows[v as usize].unwrap();
+    for &v in &road.valid_rows {
+        let rr = road.rows[v as usize].unwrap();
         let mut bw = rr.w.0;
         while bw <= rr.w.1 {
-            let a = level.road.aspect;
+            let a = road.aspect;
             let h0 =
                 rr.h.0
                     .max((bw as f64 * a.0).ceil() as i32)
@@ -615,12 +623,24 @@ fn grid(level: &Level, heights: (i32, i32)) -> Vec<Individual> {
                 if i > 0 && bh == hs[i - 1] {
                     continue;
                 }
-                let step = (bw / 8).max(1);
-                let mut c = rr.c.0;
-                while c <= rr.c.1 {
-                    let mut ind = nominal(c - bw / 2, v - bh, bw, bh);
-                    if repair(&mut ind, &level.road, None, w, h) && ind.w == bw && ind.h == bh {
+                let step = i64::from((bw / 8).max(1));
+                let half = i64::from(bw / 2);
+                let x_max = i64::from((w as i32 - 1 - bw).max(0));
+                let (c0, c1) = (i64::from(rr.c.0), i64::from(rr.c.1));
+                // The last centre of the walk whose box starts at or left of column 0 (or
+                // the band's last, if that is further left).
+                let mut c = if c0 < half {
+                    c0 + ((half - c0) / step).min((c1 - c0).max(0) / step) * step
+                } else {
+                    c0
+                };
+                while c <= c1 {
+                    let mut ind = nominal((c - half) as i32, v - bh, bw, bh);
+                    if repair(&mut ind, road, None, w, h) && ind.w == bw && ind.h == bh {
                         out.push(ind);
+                    }
+                    if c - half >= x_max {
+                        break;
                     }
                     c += step;
                 }
@@ -1133,4 +1153,131 @@ pub fn analyse_energy(
         truth_terms: terms(&fitted)?,
         wrong_terms: terms(&wrong_inds)?,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn one_row(c: (i32, i32)) -> Road {
+        let mut rows = vec![None; 48];
+        rows[40] = Some(RowRange {
+            w: (6, 40),
+            h: (5, 30),
+            c,
+        });
+        Road {
+            rows,
+            valid_rows: vec![40],
+            aspect: (0.3, 1.2),
+        }
+    }
+
+    /// The walk before the bound: every centre of the band, duplicates of the clamped edge
+    /// boxes kept.
+    fn every_centre(road: &Road, (w, h): (u32, u32)) -> Vec<Individual> {
+        let mut out = Vec::new();
+        for &v in &road.valid_rows {
+            let rr = road.rows[v as usize].unwrap();
+            let mut bw = rr.w.0;
+            while bw <= rr.w.1 {
+                let h0 = rr.h.0.max((bw as f64 * road.aspect.0).ceil() as i32);
+                let h1 = rr.h.1.min((bw as f64 * road.aspect.1).floor() as i32);
+                if h1 >= h0 {
+                    let hs = [h0, ((h0 as f64 * h1 as f64).sqrt().round() as i32), h1];
+                    for (i, &bh) in hs.iter().enumerate() {
+                        if i > 0 && bh == hs[i - 1] {
+                            continue;
+                        }
+                        let mut c = rr.c.0;
+                        while c <= rr.c.1 {
+                            let mut ind = nominal(c - bw / 2, v - bh, bw, bh);
+                            if repair(&mut ind, road, None, w, h) && ind.w == bw && ind.h == bh {
+                                out.push(ind);
+                            }
+                            c += (bw / 8).max(1);
+                        }
+                    }
+                }
+                bw = (bw + 1).max((bw as f64 * 1.12).round() as i32);
+            }
+        }
+        out.dedup();
+        out
+    }
+
+    #[test]
+    fn the_grid_is_every_centre_without_repeated_edge_boxes() {
+        let mut bands = vec![
+            (-90, 150),
+            (-7, 20),
+            (10, 11),
+            (30, 300),
+            (-300, -200),
+            (70, 90),
+        ];
+        for a in (-130..200).step_by(23) {
+            bands.extend((0..260).step_by(29).map(|d| (a, a + d)));
+        }
+        for c in bands {
+            let road = one_row(c);
+            assert_eq!(
+                grid_of(&road, (64, 48), (0, i32::MAX / 2)),
+                every_centre(&road, (64, 48)),
+                "centres {c:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_band_far_outside_the_frame_gives_a_grid_bounded_by_the_frame() {
+        // Saturated columns (a camera turned across the road) once made the walk push
+        // billions of copies of the edge boxes.
+        let road = one_row((i32::MIN, i32::MAX));
+        let g = grid_of(&road, (64, 48), (0, i32::MAX / 2));
+        assert!(!g.is_empty());
+        // Widths 6..=40 (at most 16 of them), 3 heights, at most 64 + 2 columns.
+        assert!(g.len() <= 16 * 3 * 66, "{} boxes", g.len());
+        assert!(g.iter().all(|i| i.is_valid(64, 48)));
+        assert!(g.iter().any(|i| i.x == 0) && g.iter().any(|i| i.x + i.w == 63));
+    }
+
+    #[test]
+    fn a_camera_turned_from_the_road_gives_a_grid_bounded_by_the_frame() {
+        use crate::camera::{Distortion, Intrinsics, Pose};
+        // Yawed 30 degrees, the road band's columns reach 144,000 px at the horizon: the
+        // unbounded walk pushed hundreds of millions of boxes (a robustness run was killed
+        // at 24 GB).
+        let cam = Camera {
+            width: 200,
+            height: 150,
+            intrinsics: Intrinsics {
+                fx: 200.0,
+                fy: 200.0,
+                cx: 100.0,
+                cy: 75.0,
+                distortion: Distortion::default(),
+            },
+            pose: Pose {
+                height: 1.5,
+                pitch: 5f64.to_radians(),
+                yaw: 30f64.to_radians(),
+                roll: 0.0,
+                lateral: 0.0,
+                longitudinal: 0.0,
+            },
+        };
+        let road = road(&cam, &VehicleParams::default(), 1.0, 200, 150);
+        let far = road
+            .valid_rows
+            .iter()
+            .map(|&v| road.rows[v as usize].unwrap().c.1)
+            .max()
+            .unwrap();
+        assert!(far > 100_000, "the band reaches column {far}");
+        let g = grid_of(&road, (200, 150), (0, i32::MAX / 2));
+        // At most 3 heights of ~20 widths at 202 columns a row.
+        let bound = road.valid_rows.len() * 20 * 3 * 202;
+        assert!(!g.is_empty() && g.len() <= bound, "{} boxes", g.len());
+    }
 }
