@@ -608,9 +608,11 @@ impl Drive {
     /// A random drive of `seconds` at `fps` frames a second on `width` x `height` frames;
     /// `half_width_m` is the car's half-width for the crossing times (the tracker's
     /// `vehicle_half_width_m`). Manoeuvres come every 6-12 s: a lane change where a broken
-    /// line is beside the lane (3-6 s long, indicator on for half of them, from 1 s before),
-    /// else a drift over the road edge (the car's side 0.35-0.6 m over it, 4-6 s there and
-    /// back, the indicator on for a third).
+    /// line is beside the lane (3-6 s long, the indicator on from 1 s before for every other
+    /// one), else a drift over the road edge (the car's side 0.35-0.6 m over it, 4-6 s there
+    /// and back, the indicator on for every third). The alternations start at random; they
+    /// are not drawn afresh each time, so that no drive is all indicated lane changes (a
+    /// test's three drives once drew one warning due in seven manoeuvres).
     pub fn random(
         rng: &mut impl Rng,
         seconds: f64,
@@ -633,6 +635,8 @@ impl Drive {
         let mut base = vec![road.lane_centre(lane); frames];
         let mut indicator = vec![Indicator::Off; frames];
         let mut plans = Vec::new();
+        // Which lane change (drift) of the alternation comes first.
+        let (mut changes, mut drifts) = (rng.random_range(0..2u32), rng.random_range(0..3u32));
         let mut t = rng.random_range(3.0..6.0);
         while t + 7.0 < seconds {
             let i0 = (t * fps) as usize;
@@ -664,9 +668,16 @@ impl Drive {
                 )
             };
             let sign = if side == Side::Left { -1.0 } else { 1.0 };
+            // Alternated, not drawn, so that every drive has its share of warnings due.
             let on = match kind {
-                Manoeuvre::LaneChange => rng.random_bool(0.5),
-                Manoeuvre::Drift => rng.random_bool(1.0 / 3.0),
+                Manoeuvre::LaneChange => {
+                    changes += 1;
+                    changes % 2 == 0
+                }
+                Manoeuvre::Drift => {
+                    drifts += 1;
+                    drifts % 3 == 0
+                }
             };
             let start = base[i0];
             for (i, b) in base.iter_mut().enumerate().skip(i0) {
