@@ -88,8 +88,10 @@ fn rig_drives_warn_departures_in_time() {
     )
     .unwrap();
     eprint!("{}", r.text());
+    // At least two manoeuvres a drive, the indicator alternated: at least 3 due (seed
+    // 1798146593302898469 drew 1 of 7 when the indicator was drawn afresh each time).
     assert!(r.due >= 3, "{} manoeuvres due a warning", r.due);
-    // The design drives warned all 19 at least 0.5 s early; a floor of 80 % here.
+    // Replay seeds 1-8 warned all 43 due at least 0.5 s early; a floor of 80 % here.
     assert!(
         r.in_time as f64 >= 0.8 * r.due as f64,
         "{} of {} warned in time",
@@ -100,8 +102,8 @@ fn rig_drives_warn_departures_in_time() {
         r.intended_warned, 0,
         "lane changes with the indicator warned"
     );
-    // 0 in 9,000 design frames (seed 2), but random seeds draw clusters: seed
-    // 1797482285430119568 gave 5 in 1,800 frames. A floor of 3 a 1,000 frames.
+    // Replay seeds 1-8: 0-3 in 1,800 frames (5 in all); random seeds draw clusters (seed
+    // 1797482285430119568 gave 5 in 1,800 frames). A ceiling of 3 a 1,000 frames.
     assert!(
         r.false_alarms as f64 <= 3.0 * r.frames as f64 / 1000.0,
         "{} false alarms in {} frames",
@@ -112,12 +114,12 @@ fn rig_drives_warn_departures_in_time() {
     // Taken 6 m ahead, against the truth at the car: 71 mm on the design drives.
     assert!(off <= 0.12, "tracked offset error {off:.3} m");
     let right: usize = (0..4).map(|k| r.roads[k][k]).sum();
-    // Replay seeds 1-8: 88.9-100%. CI's seed 1798137720279709581 drew two two-way drives
-    // whose far edge line, partly outside the camera's view for the first ~10 s, was typed
-    // dashed, so the road type stayed unknown there (82.5%, 315 frames). A floor of 80%:
-    // three such drives in one run fail it.
+    // Replay seeds 1-8: 90.2-100% (six at 100%); CI's seeds 1798137720279709581 and
+    // 1798146593302898469: 91.8% and 100%. Lines are typed over the rows in view: typed over
+    // all rows, a far edge line partly outside the view was dashed and the first seed gave
+    // 82.5%. A floor of 85%.
     assert!(
-        right as f64 >= 0.8 * r.frames as f64,
+        right as f64 >= 0.85 * r.frames as f64,
         "road types {:?}",
         r.roads
     );
@@ -278,4 +280,90 @@ fn bad_input_is_named() {
     .unwrap();
     let e = load_set(&dir).unwrap_err().to_string();
     assert!(e.contains("line 2"), "{e}");
+}
+
+/// A bird's-eye mark image of the default view (16 x 30 m at 0.05 m) with a vertical line
+/// at column 100 painted on the rows `paint` says.
+fn painted(paint: impl Fn(u32) -> bool) -> Image<u8> {
+    Image::from_fn(320, 600, |x, y| {
+        if (99..=101).contains(&x) && paint(y) {
+            255
+        } else {
+            0
+        }
+    })
+    .unwrap()
+}
+
+fn vertical() -> vehicle_vision::hough::Line {
+    vehicle_vision::hough::Line {
+        rho: 100.0,
+        theta: 0.0,
+        votes: 100,
+        rho_bin: 0,
+        theta_bin: 0,
+    }
+}
+
+#[test]
+fn a_line_is_typed_over_the_rows_in_view() {
+    use vehicle_vision::pipelines::lanes::{line_type_in_view, LineType};
+    let p = LaneParams::default();
+    // A solid edge line whose near 45% lies below the frame's corner: unseen, not a gap.
+    let view = Image::from_fn(320, 600, |_, y| if y < 330 { 255 } else { 0 }).unwrap();
+    let marks = painted(|y| y < 330);
+    let (kind, duty) = line_type_in_view(&marks, &view, &vertical(), &p).unwrap();
+    assert_eq!(kind, LineType::Continuous, "duty {duty}");
+    assert_eq!(duty, 1.0);
+    // Dashes (3.05 m, 9.15 m gaps) seen over the far 16.5 m only stay dashes.
+    let dashes = painted(|y| y < 330 && (y as f64 * 0.05 + 1.0) % 12.2 < 3.05);
+    assert_eq!(
+        line_type_in_view(&dashes, &view, &vertical(), &p)
+            .unwrap()
+            .0,
+        LineType::Dashed
+    );
+    // A view of another size is refused by name.
+    let small = Image::from_fn(10, 10, |_, _| 255u8).unwrap();
+    match line_type_in_view(&marks, &small, &vertical(), &p) {
+        Err(Error::InvalidInput { arg, .. }) => assert_eq!(arg, "view"),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn dashes_and_dots_are_typed_at_every_phase_and_view_length() {
+    use vehicle_vision::pipelines::lanes::{line_type_in_view, LineType};
+    // Normal dashes (12.2 m periods) fill 1.2-2.5 periods of a 15-30 m view; their second
+    // harmonic (6.1 m) lies near the merge bound (6 m) and outweighs the fundamental split
+    // over two bins (the strongest bin alone typed 132 of these 5,488 dashes merge).
+    let p = LaneParams::default();
+    let mut wrong = Vec::new();
+    for rows in (300..=600).step_by(20) {
+        let view = Image::from_fn(320, 600, |_, y| if y < rows { 255 } else { 0 }).unwrap();
+        let typed = |marks: &Image<u8>| line_type_in_view(marks, &view, &vertical(), &p).unwrap().0;
+        for q in 0..49 {
+            let phase = q as f64 * 0.25;
+            // Dashes 2-5 m long as wear and blur leave them, 3.05 m painted.
+            for dash in [2.0f64, 2.5, 3.05, 3.5, 4.0, 4.5, 5.0] {
+                let marks = painted(|y| y < rows && (y as f64 * 0.05 + phase) % 12.2 < dash);
+                if typed(&marks) != LineType::Dashed {
+                    wrong.push(format!(
+                        "dashes {dash} m, view {rows} rows, phase {phase} m"
+                    ));
+                }
+            }
+            // Merge dots (0.9 m, 2.7 m gaps).
+            let dots = painted(|y| y < rows && (y as f64 * 0.05 + phase) % 3.6 < 0.9);
+            if typed(&dots) != LineType::Merge {
+                wrong.push(format!("dots, view {rows} rows, phase {phase} m"));
+            }
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "{} mistyped: {:?}",
+        wrong.len(),
+        &wrong[..wrong.len().min(8)]
+    );
 }

@@ -209,6 +209,7 @@ pub struct LaneDetector<'c> {
     params: LaneParams,
     region: BirdseyeRegion,
     map: DeviceMap,
+    view: Image<u8>,
     marks: MarkParams,
     hough: HoughParams,
     /// The detector of the last re-pitched pass, by pitch in 0.1° steps (a stream's pitch
@@ -258,6 +259,7 @@ impl<'c> LaneDetector<'c> {
             m_per_px: p.m_per_px,
         };
         let map = crate::remap::birdseye_map(camera, &region)?;
+        let view = view_of(&map, camera)?;
         let mut rec = ctx.recorder();
         let dmap = rec.upload_map(&map)?;
         rec.submit()?;
@@ -278,6 +280,7 @@ impl<'c> LaneDetector<'c> {
             params: p,
             region,
             map: dmap,
+            view,
             marks,
             hough,
             repitched: std::sync::Mutex::new(None),
@@ -292,6 +295,12 @@ impl<'c> LaneDetector<'c> {
     /// The parameters.
     pub fn params(&self) -> &LaneParams {
         &self.params
+    }
+
+    /// The bird's-eye pixels the camera sees (255; 0 where the view's ground lies outside
+    /// the frame), the size of the bird's-eye view.
+    pub fn view(&self) -> &Image<u8> {
+        &self.view
     }
 
     /// The bird's-eye view and its mark image of a grey frame (for drawing and tests), in one
@@ -511,7 +520,7 @@ impl<'c> LaneDetector<'c> {
             if n < 1e-12 {
                 continue;
             }
-            let (kind, duty) = line_type(marks, l, p);
+            let (kind, duty) = type_of(marks, Some(&self.view), l, p);
             kept.push(LaneLine {
                 near,
                 far,
@@ -599,19 +608,90 @@ impl<'c> LaneDetector<'c> {
 /// within `type_radius_m` of it) is solid when its duty reaches `solid_duty`; else the power
 /// spectrum of the mean-free profile over the first 21 frequencies decides. A peak holding
 /// `peak_share` of their power means a broken line, whose period (the view's length over
-/// the peak's frequency) tells merge (< `merge_period_m`) from normal dashes; without such a
-/// peak the gaps are wear and the line is solid. A solid line with two marks beside it on
-/// `double_share` of its marked rows is double. The mark image is the kernels' exact output,
-/// so the type is the same on every backend.
+/// the fundamental's frequency: the lowest frequency with half the peak's power, since a
+/// dash pattern's harmonics can outweigh it) tells merge (< `merge_period_m`) from normal
+/// dashes; without such a peak the gaps are wear and the line is solid. A solid line with
+/// two marks beside it on `double_share` of its marked rows is double. The mark image is the
+/// kernels' exact output, so the type is the same on every backend. The detector types its
+/// lines over the rows in view ([`line_type_in_view`]).
 pub fn line_type(marks: &Image<u8>, l: &Line, p: &LaneParams) -> (LineType, f64) {
+    type_of(marks, None, l, p)
+}
+
+/// [`line_type`] over the rows where the line is in the camera's view only (`view`: the
+/// bird's-eye pixels the camera sees, [`LaneDetector::view`]): the profile is the longest
+/// run of rows whose pixel on the line is in view, so that ground outside the frame (a far
+/// edge line beside the car, below the frame's corner) is not taken for gaps between dashes.
+/// Errors: `view` of another size than `marks`.
+pub fn line_type_in_view(
+    marks: &Image<u8>,
+    view: &Image<u8>,
+    l: &Line,
+    p: &LaneParams,
+) -> Result<(LineType, f64)> {
+    crate::image::ensure_same_size("view", view.dimensions(), "marks", marks.dimensions())?;
+    Ok(type_of(marks, Some(view), l, p))
+}
+
+/// The bird's-eye pixels of `map` that sample inside `camera`'s frame (255), else 0.
+fn view_of(map: &crate::remap::RemapMap, camera: &Camera) -> Result<Image<u8>> {
+    let s = 1i64 << vehicle_vision_cpu::remap::SUBPIXEL_BITS;
+    let (xm, ym) = (
+        (camera.width as i64 - 1) * s,
+        (camera.height as i64 - 1) * s,
+    );
+    let xy = map.coords();
+    let w = map.width();
+    Image::from_fn(w, map.height(), |x, y| {
+        let [u, v] = xy[(y * w + x) as usize];
+        let inside = (0..=xm).contains(&(u as i64)) && (0..=ym).contains(&(v as i64));
+        if inside {
+            255
+        } else {
+            0
+        }
+    })
+}
+
+fn type_of(
+    marks: &Image<u8>,
+    view: Option<&Image<u8>>,
+    l: &Line,
+    p: &LaneParams,
+) -> (LineType, f64) {
     let (w, h) = marks.dimensions();
     let (c, s) = (l.theta.cos(), l.theta.sin());
     let r = (p.type_radius_m / p.m_per_px).round() as i64;
     let rd = ((p.type_radius_m + 0.15) / p.m_per_px).round() as i64;
-    let mut profile = Vec::with_capacity(h as usize);
+    let centre = |y: u32| ((l.rho - y as f64 * s) / c).round() as i64;
+    // The rows of the profile: all, or the longest run in view.
+    let (y0, y1) = match view {
+        None => (0, h),
+        Some(view) => {
+            let seen = |y: u32| {
+                let x = centre(y);
+                x >= 0 && x < w as i64 && view.get(x as u32, y).is_some_and(|v| v != 0)
+            };
+            let (mut best, mut start) = ((0, 0), None);
+            for y in 0..=h {
+                match (y < h && seen(y), start) {
+                    (true, None) => start = Some(y),
+                    (false, Some(a)) => {
+                        if y - a > best.1 - best.0 {
+                            best = (a, y);
+                        }
+                        start = None;
+                    }
+                    _ => {}
+                }
+            }
+            best
+        }
+    };
+    let mut profile = Vec::with_capacity((y1 - y0) as usize);
     let (mut marked, mut doubled) = (0usize, 0usize);
-    for y in 0..h {
-        let xc = ((l.rho - y as f64 * s) / c).round() as i64;
+    for y in y0..y1 {
+        let xc = centre(y);
         let row = marks.row(y);
         let at = |x: i64| x >= 0 && x < w as i64 && row[x as usize] != 0;
         let hit = (xc - r..=xc + r).any(at);
@@ -657,6 +737,13 @@ pub fn line_type(marks: &Image<u8>, l: &Line, p: &LaneParams) -> (LineType, f64)
     if total <= 0.0 || peak < p.peak_share * total {
         return (solid, duty);
     }
+    // The fundamental: the lowest frequency with half the peak's power. Normal dashes
+    // (12.2 m) fill fewer than three periods of a 30 m view, and their second harmonic
+    // (6.1 m) can outweigh the fundamental, whose power two bins share.
+    let k = power
+        .iter()
+        .position(|&v| v >= 0.5 * peak)
+        .map_or(k, |i| i + 1);
     let period_m = n as f64 * p.m_per_px / k as f64;
     let kind = if period_m < p.merge_period_m {
         LineType::Merge
