@@ -367,3 +367,40 @@ fn dashes_and_dots_are_typed_at_every_phase_and_view_length() {
         &wrong[..wrong.len().min(8)]
     );
 }
+
+#[test]
+fn the_view_is_the_ground_the_camera_sees() {
+    use vehicle_vision::remap::BirdseyeRegion;
+    // A low wide-angle camera turned 8 degrees: the view's near corners on one side and
+    // its far corners on the other lie outside the frame.
+    let cam = rig::rig_camera(640, 360, 1.2, 4.0, 8.0);
+    let p = LaneParams::default();
+    let ctx = Context::cpu();
+    let det = LaneDetector::new(&ctx, &cam, p).unwrap();
+    let region = BirdseyeRegion {
+        x_min: -p.half_width_m,
+        x_max: p.half_width_m,
+        y_min: p.near_m,
+        y_max: p.far_m,
+        m_per_px: p.m_per_px,
+    };
+    let view = det.view();
+    let (mut seen, mut wrong) = (0usize, 0usize);
+    for y in 0..view.height() {
+        for x in 0..view.width() {
+            let q = cam.ground_to_pixel(region.ground_of(x, y));
+            // Within 1/16 px of the frame's edge the map's 1/32 px rounding decides.
+            let m = 1.0 / 16.0;
+            let inside =
+                q.is_some_and(|q| q.x >= m && q.y >= m && q.x <= 639.0 - m && q.y <= 359.0 - m);
+            let outside =
+                q.is_none_or(|q| q.x < -m || q.y < -m || q.x > 639.0 + m || q.y > 359.0 + m);
+            let v = view.get(x, y).unwrap() != 0;
+            seen += v as usize;
+            wrong += ((v && outside) || (!v && inside)) as usize;
+        }
+    }
+    let all = (view.width() * view.height()) as usize;
+    assert_eq!(wrong, 0);
+    assert!(seen > all / 4 && seen < all, "{seen} of {all} pixels seen");
+}

@@ -19,7 +19,8 @@
 //!
 //! Each line is refined by least squares over the centres of its marks (the Hough bins are
 //! coarse for the vanishing point) and typed from the power spectrum of its profile in the
-//! mark image ([`line_type`]: continuous, dashed, merge, double).
+//! mark image ([`line_type`]: continuous, dashed, merge, double), over the rows of the view
+//! the camera sees ([`line_type_in_view`]; ground outside the frame is not a gap).
 //! [`LaneDetector::detect_repitched`] re-runs a frame at its own vanishing point's pitch.
 //!
 //! [`LaneTracker`] follows the ego lane over a stream, warns of lane departures (with the
