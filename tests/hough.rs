@@ -326,6 +326,21 @@ fn bad_input() {
             matches!(gpu::hough_lines(ctx, &edges, &huge, None), Err(Error::TooLarge { limit, .. }) if limit == cpu::MAX_ACCUMULATOR),
             "{who}"
         );
+        // More angle bins than an image has rows, in an accumulator of few cells (a 1x1
+        // image): the CPU's accumulator image refused them and a GPU's buffer did not (found
+        // by a 100,000-case generated run).
+        let tall = HoughParams {
+            theta_min: 0.0,
+            theta_max: 1.5,
+            theta_step: 1.4775417610599093e-5,
+            ..base
+        };
+        let dot = Image::from_fn(1, 1, |_, _| 255u8).unwrap();
+        let tall_err = |r: &vehicle_vision::Result<()>| matches!(r, Err(Error::TooLarge { what, size: 101_520, limit: 32_768 }) if what.contains("angle bins"));
+        let r = gpu::hough_lines(ctx, &dot, &tall, None).map(|_| ());
+        assert!(tall_err(&r), "{who}: {r:?}");
+        let r = gpu::hough_segments(ctx, &dot, &SegmentParams::new(tall, 0, 0), None).map(|_| ());
+        assert!(tall_err(&r), "{who}: {r:?}");
         assert!(
             matches!(
                 gpu::hough_lines(

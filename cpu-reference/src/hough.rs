@@ -15,7 +15,7 @@
 //! ~0.1% of pixel-angle pairs) and the NMS window is `(2 r + 1)²`.
 
 use crate::error::{Error, Result};
-use crate::image::{ensure_not_empty, Image};
+use crate::image::{ensure_not_empty, Image, MAX_SIDE};
 
 /// Fraction bits of the trigonometric table.
 pub const TRIG_BITS: u32 = 12;
@@ -186,6 +186,19 @@ impl HoughTable {
                 size: cells as u64,
                 limit: MAX_ACCUMULATOR,
             });
+        }
+        // The accumulator is an image on every backend: `num_rho` wide, `num_theta` tall.
+        for (what, v) in [
+            ("Hough accumulator height (angle bins)", num_theta),
+            ("Hough accumulator width (rho bins)", num_rho),
+        ] {
+            if v > MAX_SIDE as f64 {
+                return Err(Error::TooLarge {
+                    what,
+                    size: v as u64,
+                    limit: MAX_SIDE as u64,
+                });
+            }
         }
         let (num_theta, num_rho) = (num_theta as u32, num_rho as u32);
         let scale = (1u32 << TRIG_BITS) as f64 / p.rho_step;
