@@ -370,20 +370,13 @@ fn dashes_and_dots_are_typed_at_every_phase_and_view_length() {
 
 #[test]
 fn the_view_is_the_ground_the_camera_sees() {
-    use vehicle_vision::remap::BirdseyeRegion;
     // A low wide-angle camera turned 8 degrees: the view's near corners on one side and
     // its far corners on the other lie outside the frame.
     let cam = rig::rig_camera(640, 360, 1.2, 4.0, 8.0);
     let p = LaneParams::default();
     let ctx = Context::cpu();
     let det = LaneDetector::new(&ctx, &cam, p).unwrap();
-    let region = BirdseyeRegion {
-        x_min: -p.half_width_m,
-        x_max: p.half_width_m,
-        y_min: p.near_m,
-        y_max: p.far_m,
-        m_per_px: p.m_per_px,
-    };
+    let region = det.region();
     let view = det.view();
     let (mut seen, mut wrong) = (0usize, 0usize);
     for y in 0..view.height() {

@@ -298,6 +298,12 @@ impl<'c> LaneDetector<'c> {
         &self.params
     }
 
+    /// The ground the bird's-eye view covers (from the parameters' half-width, near and far
+    /// edges and scale, metres).
+    pub fn region(&self) -> &BirdseyeRegion {
+        &self.region
+    }
+
     /// The bird's-eye pixels the camera sees (255; 0 where the view's ground lies outside
     /// the frame), the size of the bird's-eye view.
     pub fn view(&self) -> &Image<u8> {
