@@ -80,7 +80,7 @@ fn rows(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         return;
     }
     let row = y * P.width;
-    let w = i32(P.width);
+    let w = i32(runtime_bound(P.width, gid));
     var q = 0;
     s_buf[row] = 0;
     t_buf[row] = 0;

@@ -81,7 +81,8 @@ fn field(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
         return;
     }
     var count = 0u;
-    for (var x = 0u; x < P.width; x++) {
+    let width = runtime_bound(P.width, gid);
+    for (var x = 0u; x < width; x++) {
         let a = abs16(gv[y * P.stride16 + (x >> 1u)], x);
         let b = abs16(gh[y * P.stride16 + (x >> 1u)], x);
         if (i32(a) > P.tv) {

@@ -1,6 +1,9 @@
-//! A CI-sized soak: 2,000 frames through the PISALA detector's stream and 40 StereoBM pairs
-//! on lavapipe and on the CPU reference, with resident memory and live device buffers flat within 10% after the
-//! warm-up (the first 10% of the samples). The long runs (100,000 frames, 10,000 pairs) are
+//! A CI-sized soak on lavapipe and on the CPU reference: 2,000 frames through the PISALA
+//! detector's stream, 40 StereoBM pairs and 1,000 small edge fields (Sobel, distance
+//! transform, snake field; lavapipe's leak of about 0.16 MB a dispatch grew this run by 73%
+//! before the shaders hid their loop bounds from it, see `bench::dispatch`), with resident
+//! memory and live device buffers flat within 10% after the warm-up (the first 10% of the
+//! samples). The long runs (100,000 frames, 10,000 pairs, 10,000 pedestrian frames) are
 //! `examples/soak.rs`. One test in this binary, so no other test's memory is in the samples.
 
 mod common;
@@ -28,6 +31,10 @@ fn memory_and_device_buffers_stay_flat_over_a_long_run() {
             (
                 "stereo",
                 soak::stereo_pairs(ctx, n / 50, 1, |_| {}).unwrap(),
+            ),
+            (
+                "edge fields",
+                soak::edge_fields(ctx, n / 2, n / 40, |_| {}).unwrap(),
             ),
         ] {
             let (rss, buffers) = soak::growth(&samples, 0.1);

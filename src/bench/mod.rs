@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 #[path = "peers.rs"]
 pub mod peers;
 
+pub mod dispatch;
 pub mod soak;
 
 /// The frame sizes every family is measured at: QCIF (PISALA's 176x144), VGA, 720p, 1080p.

@@ -1,6 +1,7 @@
-//! Long runs that watch for leaks: frames through the PISALA detector's stream and stereo
-//! pairs through StereoBM, with the process's resident memory and the context's live device
-//! objects ([`Context::device_objects`]) sampled as they go. Shared by `examples/soak.rs`
+//! Long runs that watch for leaks: frames through the PISALA detector's stream, stereo
+//! pairs through StereoBM and stereo frames through the pedestrian tracker, with the
+//! process's resident memory and the context's live device objects
+//! ([`Context::device_objects`]) sampled as they go. Shared by `examples/soak.rs`
 //! (the long runs and their curves) and `tests/soak.rs` (a CI-sized run with a bound on
 //! growth).
 
@@ -111,6 +112,78 @@ pub fn stereo_pairs(
         stereo::stereo_bm(ctx, l, r, &p)?;
         let done = i + 1;
         if done.is_multiple_of(every) || done == pairs {
+            out.push(sample(ctx, done));
+            on_sample(out.last().expect("just pushed"));
+        }
+    }
+    Ok(out)
+}
+
+/// Runs `frames` frames of a rig street (its first 8 stereo pairs, cycled) through a
+/// [`PedestrianTracker`](crate::pipelines::pedestrians::PedestrianTracker) on `ctx`, sampling
+/// every `every` frames. The pipeline runs StereoBM, the symmetry accumulators, the distance
+/// transform and the snakes every frame.
+pub fn pedestrians(
+    ctx: &Context,
+    frames: u64,
+    every: u64,
+    mut on_sample: impl FnMut(&Sample),
+) -> Result<Vec<Sample>> {
+    use crate::pipelines::pedestrians::{rig as street, PedestrianParams, PedestrianTracker};
+    if every == 0 {
+        return Err(Error::invalid("every", "must be >= 1 frame"));
+    }
+    let st = street::street(11);
+    let set = (0..8)
+        .map(|i| street::render(&st, i))
+        .collect::<Result<Vec<_>>>()?;
+    let cam = street::rig_camera();
+    let mut tracker = PedestrianTracker::new(PedestrianParams::default())?;
+    let mut out = vec![sample(ctx, 0)];
+    on_sample(&out[0]);
+    for i in 0..frames {
+        let f = &set[(i % set.len() as u64) as usize];
+        tracker.update(ctx, &f.left, Some(&f.right), &cam)?;
+        let done = i + 1;
+        if done.is_multiple_of(every) || done == frames {
+            out.push(sample(ctx, done));
+            on_sample(out.last().expect("just pushed"));
+        }
+    }
+    Ok(out)
+}
+
+/// Runs `calls` submissions of the snakes' edge field ([`crate::Recorder::snake_field_of`]:
+/// Sobel, the distance transform, the field) of a 64x48 random image on `ctx`, sampling
+/// every `every` calls: small dispatches, many of them, where a driver's per-dispatch cost
+/// (a leak of the Mesa 22.3 lavapipe once grew this run by about 0.35 MB a call) shows.
+pub fn edge_fields(
+    ctx: &Context,
+    calls: u64,
+    every: u64,
+    mut on_sample: impl FnMut(&Sample),
+) -> Result<Vec<Sample>> {
+    if every == 0 {
+        return Err(Error::invalid("every", "must be >= 1 call"));
+    }
+    let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+    let img = Image::from_fn(64, 48, |_, _| {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 56) as u8
+    })?;
+    let mut out = vec![sample(ctx, 0)];
+    on_sample(&out[0]);
+    for i in 0..calls {
+        let mut rec = ctx.recorder();
+        let up = rec.upload(&img)?;
+        let field = rec.snake_field_of(&up, 40)?;
+        let rb = rec.readback::<u32>(&field)?;
+        rec.submit()?;
+        rb.wait()?;
+        let done = i + 1;
+        if done.is_multiple_of(every) || done == calls {
             out.push(sample(ctx, done));
             on_sample(out.last().expect("just pushed"));
         }
