@@ -25,11 +25,25 @@ enum Storage {
 
 /// Image buffers no longer referenced, by exact size in bytes, for later images of the same
 /// size (a stream's frames allocate the same images every batch). Owned by the context's
-/// GPU; at most [`BufferPool::MAX_BYTES`] are kept.
+/// GPU; at most [`BufferPool::MAX_BYTES`] are kept, the least recently returned destroyed
+/// first, so that a stream whose frame size changes (or a second detector on the context)
+/// gets its own sizes pooled instead of the old ones holding the space for ever.
 pub(crate) struct BufferPool {
-    free: Mutex<(std::collections::HashMap<u64, Vec<wgpu::Buffer>>, u64)>,
+    free: Mutex<FreeBuffers>,
+    /// The most bytes kept.
+    capacity: u64,
     /// The context's GL lock (buffers over the limit are destroyed under it).
     gl_lock: Option<crate::context::GlSerial>,
+}
+
+/// The pool's buffers: by size, each size's oldest first, with the order they came back in.
+#[derive(Default)]
+struct FreeBuffers {
+    by_size: std::collections::HashMap<u64, std::collections::VecDeque<(u64, wgpu::Buffer)>>,
+    /// `(sequence number, size)` of every free buffer, oldest first.
+    order: std::collections::BTreeMap<u64, u64>,
+    bytes: u64,
+    next: u64,
 }
 
 impl BufferPool {
@@ -37,32 +51,72 @@ impl BufferPool {
     pub(crate) const MAX_BYTES: u64 = 256 << 20;
 
     pub(crate) fn new(gl_lock: Option<crate::context::GlSerial>) -> Self {
+        Self::with_capacity(Self::MAX_BYTES, gl_lock)
+    }
+
+    fn with_capacity(capacity: u64, gl_lock: Option<crate::context::GlSerial>) -> Self {
         BufferPool {
             free: Mutex::default(),
+            capacity,
             gl_lock,
         }
     }
 
+    /// The most recently returned free buffer of `size` bytes, if any.
     fn take(&self, size: u64) -> Option<wgpu::Buffer> {
         let mut free = self.free.lock().unwrap_or_else(|e| e.into_inner());
-        let b = free.0.get_mut(&size)?.pop()?;
-        free.1 -= size;
+        let (seq, b) = free.by_size.get_mut(&size)?.pop_back()?;
+        free.order.remove(&seq);
+        free.bytes -= size;
         Some(b)
     }
 
     fn give(&self, buf: wgpu::Buffer) {
         let _g = crate::context::gl_serial(&self.gl_lock);
-        let mut free = self.free.lock().unwrap_or_else(|e| e.into_inner());
         let size = buf.size();
-        if free.1 + size <= Self::MAX_BYTES {
-            free.1 += size;
-            free.0.entry(size).or_default().push(buf);
+        if size > self.capacity {
+            return;
         }
+        let mut evicted = Vec::new();
+        {
+            let mut free = self.free.lock().unwrap_or_else(|e| e.into_inner());
+            let seq = free.next;
+            free.next += 1;
+            free.by_size.entry(size).or_default().push_back((seq, buf));
+            free.order.insert(seq, size);
+            free.bytes += size;
+            while free.bytes > self.capacity {
+                let Some((_, old)) = free.order.pop_first() else {
+                    break;
+                };
+                let list = free
+                    .by_size
+                    .get_mut(&old)
+                    .expect("an ordered buffer is listed");
+                let (_, b) = list.pop_front().expect("the oldest of its size");
+                if list.is_empty() {
+                    free.by_size.remove(&old);
+                }
+                free.bytes -= old;
+                evicted.push(b);
+            }
+        }
+        // Destroyed outside the pool's lock (under the GL lock, held above).
+        drop(evicted);
     }
 
     /// Bytes of free buffers held.
     pub(crate) fn free_bytes(&self) -> u64 {
-        self.free.lock().unwrap_or_else(|e| e.into_inner()).1
+        self.free.lock().unwrap_or_else(|e| e.into_inner()).bytes
+    }
+
+    /// Free buffers held.
+    pub(crate) fn free_buffers(&self) -> u64 {
+        self.free
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .order
+            .len() as u64
     }
 }
 
@@ -956,5 +1010,59 @@ mod tests {
         assert_eq!(unpack::<u8>(7, 3, &p).unwrap(), img);
         let s = Image::<i16>::from_fn(3, 2, |x, y| x as i16 - 5 * y as i16).unwrap();
         assert_eq!(unpack::<i16>(3, 2, &pack(&s)).unwrap(), s);
+    }
+
+    /// The pool keeps the most recently returned buffers within its capacity: a new size
+    /// pushes the oldest out, a take gives the newest of its size, and the byte count
+    /// follows.
+    #[test]
+    fn the_pool_keeps_the_newest_buffers_within_its_capacity() {
+        let ctx = match crate::Context::new(crate::Backend::Vulkan) {
+            Ok(c) => c,
+            Err(e) if std::env::var_os("VV_REQUIRE_GPU").is_none() => {
+                eprintln!("no Vulkan adapter ({e}): skipped");
+                return;
+            }
+            Err(e) => panic!("VV_REQUIRE_GPU is set and Vulkan failed: {e}"),
+        };
+        let g = ctx.gpu().expect("a GPU context");
+        let buffer = |size: u64, label: &'static str| {
+            g.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage: wgpu::BufferUsages::STORAGE,
+                mapped_at_creation: false,
+            })
+        };
+        let pool = BufferPool::with_capacity(4096, None);
+        for _ in 0..4 {
+            pool.give(buffer(1024, "a"));
+        }
+        assert_eq!(pool.free_bytes(), 4096);
+        // Over the capacity alone: not kept.
+        pool.give(buffer(8192, "huge"));
+        assert_eq!(pool.free_bytes(), 4096);
+        // A new size: the oldest 1 KiB buffers make room for it.
+        pool.give(buffer(2048, "b"));
+        assert_eq!(pool.free_bytes(), 4096);
+        assert!(pool.take(2048).is_some());
+        assert!(pool.take(2048).is_none());
+        assert_eq!(pool.free_buffers(), 2);
+        let kept = std::iter::from_fn(|| pool.take(1024)).count();
+        assert_eq!(kept, 2, "two of the four 1 KiB buffers went to make room");
+        assert_eq!(pool.free_bytes(), 0);
+        // The newest of a size comes back first.
+        pool.give(buffer(1024, "older"));
+        pool.give(buffer(1024, "newer"));
+        let b = pool.take(1024).expect("two are free");
+        assert_eq!(pool.free_bytes(), 1024);
+        drop(b);
+        pool.give(buffer(3072, "c"));
+        pool.give(buffer(1024, "d"));
+        // "older" (the only 1 KiB one left before "d") was the oldest: evicted for "d".
+        assert_eq!(pool.free_bytes(), 4096);
+        assert!(pool.take(3072).is_some());
+        assert!(pool.take(1024).is_some());
+        assert!(pool.take(1024).is_none());
     }
 }

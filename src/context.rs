@@ -432,6 +432,8 @@ pub struct DeviceObjects {
     pub command_encoders: u64,
     /// Bytes of free image buffers kept for reuse ([`Context::pooled_bytes`]).
     pub pooled_bytes: u64,
+    /// How many free image buffers are kept for reuse (counted in `buffers`).
+    pub pooled_buffers: u64,
 }
 
 /// The entry point: an opened backend on which every kernel runs.
@@ -769,8 +771,8 @@ impl Context {
 
     /// Bytes of free GPU image buffers this context keeps for reuse: an image's buffer goes
     /// back to the context when the last [`crate::DeviceImage`] holding it is dropped, and a
-    /// later image of the same size takes it (at most 256 MiB are kept; 0 on the CPU
-    /// reference).
+    /// later image of the same size takes it (at most 256 MiB are kept, the least recently
+    /// returned destroyed first; 0 on the CPU reference).
     pub fn pooled_bytes(&self) -> u64 {
         self.gpu().map_or(0, |g| g.pool.free_bytes())
     }
@@ -789,6 +791,7 @@ impl Context {
             bind_groups: n(c.hal.bind_groups.read()),
             command_encoders: n(c.hal.command_encoders.read()),
             pooled_bytes: g.pool.free_bytes(),
+            pooled_buffers: g.pool.free_buffers(),
         }
     }
 

@@ -414,18 +414,26 @@ fn allocate_until_failure(backend: Backend, headroom: u64) {
     );
     drop(kept);
     ctx.wait_idle().unwrap();
-    // Everything alive now was alive before, or is a freed image kept in the pool.
-    // (GL counts buffers, not their bytes.)
+    // Nothing outside the pool was left behind: the buffers (and, where the backend counts
+    // them, their bytes) that are not free in the pool are those alive before. (The pool
+    // may have destroyed older free buffers to keep the freed images.)
     let after = ctx.device_objects();
-    let pooled = after.pooled_bytes - before.pooled_bytes;
-    assert_eq!(
-        (after.buffers, after.buffer_bytes, pooled % (16 << 20)),
+    let outside = |o: &vehicle_vision::DeviceObjects| {
         (
-            before.buffers + pooled / (16 << 20),
-            before.buffer_bytes + pooled * u64::from(before.buffer_bytes > 0),
-            0
-        ),
+            o.buffers - o.pooled_buffers,
+            o.buffer_bytes
+                .saturating_sub(o.pooled_bytes * u64::from(o.buffer_bytes > 0)),
+        )
+    };
+    assert_eq!(
+        outside(&after),
+        outside(&before),
         "{}: device memory left behind ({before:?} -> {after:?})",
+        ctx.adapter_info()
+    );
+    assert!(
+        after.pooled_bytes >= before.pooled_bytes,
+        "{}: the freed images went to the pool ({before:?} -> {after:?})",
         ctx.adapter_info()
     );
     // Still usable, with the cap still in force, for smaller work and for the big image.
