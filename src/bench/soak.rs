@@ -38,6 +38,42 @@ fn sample(ctx: &Context, done: u64) -> Sample {
     }
 }
 
+/// Runs `step(i)` for `i` in `0..n`, sampling before the first and every `every` steps
+/// (and after the last); `what` names the unit in the error for `every == 0`.
+fn sampled(
+    ctx: &Context,
+    n: u64,
+    every: u64,
+    what: &str,
+    on_sample: &mut dyn FnMut(&Sample),
+    mut step: impl FnMut(u64) -> Result<()>,
+) -> Result<Vec<Sample>> {
+    if every == 0 {
+        return Err(Error::invalid("every", format!("must be >= 1 {what}")));
+    }
+    let mut out = vec![sample(ctx, 0)];
+    on_sample(&out[0]);
+    for i in 0..n {
+        step(i)?;
+        let done = i + 1;
+        if done.is_multiple_of(every) || done == n {
+            out.push(sample(ctx, done));
+            on_sample(out.last().expect("just pushed"));
+        }
+    }
+    Ok(out)
+}
+
+/// A xorshift64 stream from `state` (the soak's synthetic pixels).
+fn xorshift(mut state: u64) -> impl FnMut() -> u64 {
+    move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    }
+}
+
 /// Runs `frames` PISALA rig frames (16 distinct ones of the clutter suite, cycled) through
 /// [`LineDetector::stream`] on `ctx`, sampling every `every` frames (and once before the
 /// first); `on_sample` sees each sample as it is taken. Every frame must be detected without
@@ -82,20 +118,11 @@ pub fn stereo_pairs(
     every: u64,
     mut on_sample: impl FnMut(&Sample),
 ) -> Result<Vec<Sample>> {
-    if every == 0 {
-        return Err(Error::invalid("every", "must be >= 1 pair"));
-    }
     let (w, h) = (320u32, 240u32);
-    let mut state = 0x2545_f491_4f6c_dd1d_u64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 24) as u8
-    };
+    let mut next = xorshift(0x2545_f491_4f6c_dd1d);
     let set: Vec<(Image<u8>, Image<u8>)> = (0..4)
         .map(|k| {
-            let right = Image::from_fn(w + 64, h, |_, _| next())?;
+            let right = Image::from_fn(w + 64, h, |_, _| (next() >> 24) as u8)?;
             let left = Image::from_fn(w, h, |x, y| {
                 let d = 8 + (y / 16 + k) % 40;
                 right.as_slice()[(y * (w + 64) + x + d) as usize]
@@ -105,18 +132,10 @@ pub fn stereo_pairs(
         })
         .collect::<Result<_>>()?;
     let p = StereoBmParams::default();
-    let mut out = vec![sample(ctx, 0)];
-    on_sample(&out[0]);
-    for i in 0..pairs {
+    sampled(ctx, pairs, every, "pair", &mut on_sample, |i| {
         let (l, r) = &set[(i % set.len() as u64) as usize];
-        stereo::stereo_bm(ctx, l, r, &p)?;
-        let done = i + 1;
-        if done.is_multiple_of(every) || done == pairs {
-            out.push(sample(ctx, done));
-            on_sample(out.last().expect("just pushed"));
-        }
-    }
-    Ok(out)
+        stereo::stereo_bm(ctx, l, r, &p).map(drop)
+    })
 }
 
 /// Runs `frames` frames of a rig street (its first 8 stereo pairs, cycled) through a
@@ -130,65 +149,38 @@ pub fn pedestrians(
     mut on_sample: impl FnMut(&Sample),
 ) -> Result<Vec<Sample>> {
     use crate::pipelines::pedestrians::{rig as street, PedestrianParams, PedestrianTracker};
-    if every == 0 {
-        return Err(Error::invalid("every", "must be >= 1 frame"));
-    }
     let st = street::street(11);
     let set = (0..8)
         .map(|i| street::render(&st, i))
         .collect::<Result<Vec<_>>>()?;
     let cam = street::rig_camera();
     let mut tracker = PedestrianTracker::new(PedestrianParams::default())?;
-    let mut out = vec![sample(ctx, 0)];
-    on_sample(&out[0]);
-    for i in 0..frames {
+    sampled(ctx, frames, every, "frame", &mut on_sample, |i| {
         let f = &set[(i % set.len() as u64) as usize];
-        tracker.update(ctx, &f.left, Some(&f.right), &cam)?;
-        let done = i + 1;
-        if done.is_multiple_of(every) || done == frames {
-            out.push(sample(ctx, done));
-            on_sample(out.last().expect("just pushed"));
-        }
-    }
-    Ok(out)
+        tracker.update(ctx, &f.left, Some(&f.right), &cam).map(drop)
+    })
 }
 
 /// Runs `calls` submissions of the snakes' edge field ([`crate::Recorder::snake_field_of`]:
 /// Sobel, the distance transform, the field) of a 64x48 random image on `ctx`, sampling
 /// every `every` calls: small dispatches, many of them, where a driver's per-dispatch cost
-/// (a leak of the Mesa 22.3 lavapipe once grew this run by about 0.35 MB a call) shows.
+/// (a leak of the Mesa 22.3 lavapipe once grew this run by about 0.16 MB a call) shows.
 pub fn edge_fields(
     ctx: &Context,
     calls: u64,
     every: u64,
     mut on_sample: impl FnMut(&Sample),
 ) -> Result<Vec<Sample>> {
-    if every == 0 {
-        return Err(Error::invalid("every", "must be >= 1 call"));
-    }
-    let mut state = 0x9e37_79b9_7f4a_7c15_u64;
-    let img = Image::from_fn(64, 48, |_, _| {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 56) as u8
-    })?;
-    let mut out = vec![sample(ctx, 0)];
-    on_sample(&out[0]);
-    for i in 0..calls {
+    let mut next = xorshift(0x9e37_79b9_7f4a_7c15);
+    let img = Image::from_fn(64, 48, |_, _| (next() >> 56) as u8)?;
+    sampled(ctx, calls, every, "call", &mut on_sample, |_| {
         let mut rec = ctx.recorder();
         let up = rec.upload(&img)?;
         let field = rec.snake_field_of(&up, 40)?;
         let rb = rec.readback::<u32>(&field)?;
         rec.submit()?;
-        rb.wait()?;
-        let done = i + 1;
-        if done.is_multiple_of(every) || done == calls {
-            out.push(sample(ctx, done));
-            on_sample(out.last().expect("just pushed"));
-        }
-    }
-    Ok(out)
+        rb.wait().map(drop)
+    })
 }
 
 /// Growth over a soak after its warm-up (the first `warmup` of the samples, a fraction in
