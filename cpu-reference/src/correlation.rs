@@ -37,6 +37,7 @@
 
 use crate::error::{Error, Result};
 use crate::image::{ensure_not_empty, Image};
+use std::cmp::Reverse;
 
 /// The normalised scores' 1.0 (Q15).
 pub const SCORE_ONE: i32 = 1 << 15;
@@ -864,33 +865,27 @@ pub fn find_peaks(
         }
     };
     let thr = good(threshold);
-    let mut cand: Vec<Peak> = score
+    // Best first (score, then row, then column, the order that makes the choice
+    // deterministic), popped from a heap: only as many as the suppression looks at are
+    // ordered, not every pixel over the threshold.
+    let mut cand: std::collections::BinaryHeap<(i64, Reverse<u32>, Reverse<u32>)> = score
         .as_slice()
         .iter()
         .enumerate()
         .filter(|&(_, &s)| good(s) >= thr)
-        .map(|(i, &s)| Peak {
-            x: i as u32 % w,
-            y: i as u32 / w,
-            score: s,
-        })
+        .map(|(i, &s)| (good(s), Reverse(i as u32 / w), Reverse(i as u32 % w)))
         .collect();
-    cand.sort_by(|a, b| {
-        good(b.score)
-            .cmp(&good(a.score))
-            .then(a.y.cmp(&b.y))
-            .then(a.x.cmp(&b.x))
-    });
     let mut out: Vec<Peak> = Vec::new();
-    for p in cand {
-        if out.len() >= max {
+    while out.len() < max {
+        let Some((_, Reverse(y), Reverse(x))) = cand.pop() else {
             break;
-        }
+        };
         let near = out
             .iter()
-            .any(|q| q.x.abs_diff(p.x) <= nms_radius && q.y.abs_diff(p.y) <= nms_radius);
+            .any(|q| q.x.abs_diff(x) <= nms_radius && q.y.abs_diff(y) <= nms_radius);
         if !near {
-            out.push(p);
+            let score = score.as_slice()[(y * w + x) as usize];
+            out.push(Peak { x, y, score });
         }
     }
     out
@@ -899,6 +894,82 @@ pub fn find_peaks(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The definition `find_peaks` keeps: every pixel over the threshold sorted best first
+    /// (then by row, then column), taken greedily when no taken peak is within the radius.
+    fn peaks_by_sorting(
+        score: &Image<i32>,
+        method: Method,
+        threshold: i32,
+        nms_radius: u32,
+        max: usize,
+    ) -> Vec<Peak> {
+        let w = score.width();
+        let good = |s: i32| {
+            if method.lower_is_better() {
+                -(s as i64)
+            } else {
+                s as i64
+            }
+        };
+        let mut cand: Vec<Peak> = score
+            .as_slice()
+            .iter()
+            .enumerate()
+            .filter(|&(_, &s)| good(s) >= good(threshold))
+            .map(|(i, &s)| Peak {
+                x: i as u32 % w,
+                y: i as u32 / w,
+                score: s,
+            })
+            .collect();
+        cand.sort_by(|a, b| {
+            good(b.score)
+                .cmp(&good(a.score))
+                .then(a.y.cmp(&b.y))
+                .then(a.x.cmp(&b.x))
+        });
+        let mut out: Vec<Peak> = Vec::new();
+        for p in cand {
+            if out.len() >= max {
+                break;
+            }
+            if !out
+                .iter()
+                .any(|q| q.x.abs_diff(p.x) <= nms_radius && q.y.abs_diff(p.y) <= nms_radius)
+            {
+                out.push(p);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn peaks_are_the_sorted_definition_on_random_maps_with_ties() {
+        let mut state = 0x1234_5678_9abc_def1_u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for case in 0..400 {
+            let w = 1 + (next() % 40) as u32;
+            let h = 1 + (next() % 30) as u32;
+            // Few distinct values, so that ties are common.
+            let levels = 1 + (next() % 12) as i32;
+            let map = Image::from_fn(w, h, |_, _| (next() % levels as u64) as i32 - 3).unwrap();
+            let method = [Method::CCoeffNormed, Method::SqDiff, Method::CCorr][case % 3];
+            let thr = (next() % 8) as i32 - 4;
+            let radius = (next() % 5) as u32;
+            let max = (next() % 70) as usize;
+            assert_eq!(
+                find_peaks(&map, method, thr, radius, max),
+                peaks_by_sorting(&map, method, thr, radius, max),
+                "case {case}: {w}x{h}, {method:?}, threshold {thr}, radius {radius}, max {max}"
+            );
+        }
+    }
 
     #[test]
     fn isqrt_is_the_floor() {
