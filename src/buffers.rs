@@ -65,7 +65,11 @@ impl BufferPool {
     /// The most recently returned free buffer of `size` bytes, if any.
     fn take(&self, size: u64) -> Option<wgpu::Buffer> {
         let mut free = self.free.lock().unwrap_or_else(|e| e.into_inner());
-        let (seq, b) = free.by_size.get_mut(&size)?.pop_back()?;
+        let list = free.by_size.get_mut(&size)?;
+        let (seq, b) = list.pop_back()?;
+        if list.is_empty() {
+            free.by_size.remove(&size);
+        }
         free.order.remove(&seq);
         free.bytes -= size;
         Some(b)
