@@ -124,6 +124,22 @@ impl BufferPool {
     }
 }
 
+/// The size of the buffer an image of `bytes` gets: `bytes` rounded up to the next of eight
+/// steps an octave (at most 12.5 % more; 256 bytes at least), so that images of nearby sizes
+/// share pooled buffers. With exact sizes, a caller whose frame size changes often (crops,
+/// pyramids of varied frames, the generated inputs of `tests/robustness.rs`) made a new
+/// buffer of a new size nearly every call, and the pool filled with thousands of single-use
+/// sizes: on lavapipe 40,000 random-size morphology calls held 16,400 buffers and the
+/// process grew by 354 MiB, still rising by 2.5 KB a call once the pool was full.
+pub(crate) fn size_class(bytes: u64) -> u64 {
+    if bytes <= 256 {
+        return 256;
+    }
+    let top = 63 - (bytes - 1).leading_zeros();
+    let step = 1u64 << (top - 3);
+    bytes.div_ceil(step) * step
+}
+
 /// A GPU image buffer that goes back to its pool when the last image holding it is dropped.
 ///
 /// Only kernel outputs are pooled. Reuse is safe because everything that writes them is
@@ -195,6 +211,12 @@ impl DeviceImage {
     /// Words per row in the GPU buffer.
     pub fn stride_words(&self) -> u32 {
         self.format.stride_words(self.width)
+    }
+
+    /// Bytes of the image's pixels in a GPU buffer (its buffer may be larger: see
+    /// [`size_class`]).
+    pub(crate) fn byte_len(&self) -> u64 {
+        (self.stride_words() as u64 * self.height as u64).max(1) * 4
     }
 
     pub(crate) fn from_cpu<T: Pixel>(img: Image<T>) -> DeviceImage {
@@ -518,13 +540,18 @@ impl<'c> Recorder<'c> {
         let words = format.stride_words(width) as u64 * height as u64;
         let g = self.gpu().expect("alloc on a GPU context");
         g.check_lost()?;
-        let buf = match g.pool.take(words.max(1) * 4) {
+        let mut bytes = size_class(words.max(1) * 4);
+        if bytes > self.ctx.max_buffer_bytes() {
+            // The image itself may still fit: its exact size, unpooled sizes being rare.
+            bytes = words.max(1) * 4;
+        }
+        let buf = match g.pool.take(bytes) {
             Some(b) => {
                 let enc = self.encoder.as_mut().expect("GPU recorder has an encoder");
                 enc.clear_buffer(&b, 0, None);
                 b
             }
-            None => self.alloc_words("image buffer", words)?,
+            None => self.alloc_words("image buffer", bytes / 4)?,
         };
         Ok(DeviceImage {
             width,
@@ -591,7 +618,7 @@ impl<'c> Recorder<'c> {
         if let Some(b) = src.buffer() {
             let out = self.alloc_image(src.width, src.height, src.format)?;
             let enc = self.encoder.as_mut().expect("GPU recorder has an encoder");
-            enc.copy_buffer_to_buffer(b, 0, out.buffer().unwrap(), 0, b.size());
+            enc.copy_buffer_to_buffer(b, 0, out.buffer().unwrap(), 0, src.byte_len());
             Ok(out)
         } else {
             Ok(src.clone())
@@ -623,9 +650,9 @@ impl<'c> Recorder<'c> {
         img.expect_format("img", T::FORMAT)?;
         let inner = match (self.gpu(), img.buffer()) {
             (Some(g), Some(buf)) => {
-                let staging = g.staging("readback", buf.size())?;
+                let staging = g.staging("readback", img.byte_len())?;
                 let enc = self.encoder.as_mut().expect("GPU recorder has an encoder");
-                enc.copy_buffer_to_buffer(buf, 0, &staging, 0, buf.size());
+                enc.copy_buffer_to_buffer(buf, 0, &staging, 0, img.byte_len());
                 ReadbackInner::Gpu {
                     gpu: g.clone(),
                     staging,
@@ -1014,6 +1041,30 @@ mod tests {
         assert_eq!(unpack::<u8>(7, 3, &p).unwrap(), img);
         let s = Image::<i16>::from_fn(3, 2, |x, y| x as i16 - 5 * y as i16).unwrap();
         assert_eq!(unpack::<i16>(3, 2, &pack(&s)).unwrap(), s);
+    }
+
+    /// Size classes: at least the size asked, at most 12.5 % over it (256 bytes at least),
+    /// whole words, and the same class for every size between two classes.
+    #[test]
+    fn a_size_class_holds_the_size_with_at_most_an_eighth_more() {
+        assert_eq!(size_class(1), 256);
+        assert_eq!(size_class(256), 256);
+        assert_eq!(size_class(257), 288);
+        assert_eq!(size_class(1 << 20), 1 << 20);
+        assert_eq!(size_class(1280 * 720), 983_040);
+        let mut classes = std::collections::BTreeSet::new();
+        for b in (4..=1u64 << 22).step_by(4) {
+            let c = size_class(b);
+            assert!(c >= b && c % 4 == 0, "{b} -> {c}");
+            assert!(
+                b <= 256 || c * 8 <= b * 9,
+                "{b} -> {c} wastes over an eighth"
+            );
+            assert_eq!(size_class(c), c, "a class is its own class");
+            classes.insert(c);
+        }
+        // Eight classes an octave from 256 bytes to 4 MiB, and 256 itself.
+        assert_eq!(classes.len(), 14 * 8 + 1);
     }
 
     /// The pool keeps the most recently returned buffers within its capacity: a new size

@@ -1,7 +1,9 @@
 //! A CI-sized soak on lavapipe and on the CPU reference: 2,000 frames through the PISALA
 //! detector's stream, 40 StereoBM pairs and 1,000 small edge fields (Sobel, distance
 //! transform, snake field; lavapipe's leak of about 0.16 MB a dispatch grew this run by 73%
-//! before the shaders hid their loop bounds from it, see `bench::dispatch`), with resident
+//! before the shaders hid their loop bounds from it, see `bench::dispatch`) and 2,000
+//! openings of images of random sizes (the pool kept one buffer a size and grew its live
+//! buffers by 415% here before sizes were rounded to classes), with resident
 //! memory and live device buffers flat within 10% after the warm-up (the first 10% of the
 //! samples). The long runs (100,000 frames, 10,000 pairs, 10,000 pedestrian frames) are
 //! `examples/soak.rs`. One test in this binary, so no other test's memory is in the samples.
@@ -35,6 +37,10 @@ fn memory_and_device_buffers_stay_flat_over_a_long_run() {
             (
                 "edge fields",
                 soak::edge_fields(ctx, n / 2, n / 40, |_| {}).unwrap(),
+            ),
+            (
+                "varied sizes",
+                soak::varied_sizes(ctx, n, n / 40, |_| {}).unwrap(),
             ),
         ] {
             let (rss, buffers) = soak::growth(&samples, 0.1);

@@ -183,6 +183,31 @@ pub fn edge_fields(
     })
 }
 
+/// Runs `calls` morphological openings (3x3 rectangle, [`crate::morphology::morphology`],
+/// upload to readback) of random images whose width and height are drawn anew each call
+/// from 1 to 120 px, sampling every `every` calls: the pattern of a caller whose frame size
+/// keeps changing (crops, regions of interest), where a pool keyed by exact sizes fills with
+/// single-use buffers (see `buffers::size_class`).
+pub fn varied_sizes(
+    ctx: &Context,
+    calls: u64,
+    every: u64,
+    mut on_sample: impl FnMut(&Sample),
+) -> Result<Vec<Sample>> {
+    use crate::morphology::{self, MorphOp, Shape, StructuringElement};
+    let mut next = xorshift(0x2545_f491_4f6c_dd1d);
+    let se = StructuringElement {
+        shape: Shape::Rect,
+        width: 3,
+        height: 3,
+    };
+    sampled(ctx, calls, every, "call", &mut on_sample, |_| {
+        let (w, h) = (1 + (next() % 120) as u32, 1 + (next() % 120) as u32);
+        let img = Image::from_fn(w, h, |_, _| (next() >> 56) as u8)?;
+        morphology::morphology(ctx, &img, MorphOp::Open, se, 1).map(drop)
+    })
+}
+
 /// Growth over a soak after its warm-up (the first `warmup` of the samples, a fraction in
 /// 0..1): `(rss, buffers)`, each the largest later value over the value at the end of the
 /// warm-up, minus one (0.05 = grew 5%). Buffers count from 1 so that a context holding none
