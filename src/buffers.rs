@@ -1055,7 +1055,7 @@ mod tests {
         let mut classes = std::collections::BTreeSet::new();
         for b in (4..=1u64 << 22).step_by(4) {
             let c = size_class(b);
-            assert!(c >= b && c % 4 == 0, "{b} -> {c}");
+            assert!(c >= b && c.is_multiple_of(4), "{b} -> {c}");
             assert!(
                 b <= 256 || c * 8 <= b * 9,
                 "{b} -> {c} wastes over an eighth"
