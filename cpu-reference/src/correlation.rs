@@ -322,6 +322,14 @@ pub fn window_sums(img: &Image<u8>, t: &Template) -> Result<Vec<[u32; 3]>> {
     let (tw, th) = (t.width() as usize, t.height() as usize);
     let (ow, oh) = (ow as usize, oh as usize);
     let mut out = vec![[0u32; 3]; ow * oh];
+    if ow < tw.min(NARROW) {
+        let boxes = mask_sums(img, t)?;
+        let cross = cross_sums(img, t)?;
+        for ((o, b), x) in out.iter_mut().zip(boxes).zip(cross) {
+            *o = [b[0], b[1], x];
+        }
+        return Ok(out);
+    }
     let mut acc = vec![0u32; ow];
     let mut a1 = vec![0u32; ow];
     let mut a2 = vec![0u32; ow];
@@ -361,27 +369,160 @@ pub fn window_sums(img: &Image<u8>, t: &Template) -> Result<Vec<[u32; 3]>> {
     Ok(out)
 }
 
-/// The cross term `X = ΣT·I` at every valid position, row-major, of a template without a
-/// mask (the box sums give `S1` and `S2`): [`window_sums`]' third sum alone.
-fn cross_sums(img: &Image<u8>, t: &Template) -> Result<Vec<u32>> {
-    debug_assert!(t.mask.is_none(), "masked templates take window_sums");
+/// Output rows narrower than this (and than the template) are summed window by window
+/// ([`narrow_mask_sums`], [`narrow_cross`]): the row-slice loops run `tw · th` slices of
+/// only `ow` values a row, which for the signs classifier's 5-wide maps of 32x32 masked
+/// entries was 83% of a frame.
+const NARROW: usize = 16;
+
+/// `(S1, S2)` of every window under the template's mask (every pixel without one),
+/// row-major: the same for every template with that mask.
+fn mask_sums(img: &Image<u8>, t: &Template) -> Result<Vec<[u32; 2]>> {
     let (ow, oh) = t.output_size(img)?;
-    let mut out = vec![0u32; ow as usize * oh as usize];
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: AVX2 is present, checked just above.
-        unsafe { cross_rows_avx2(img, t, ow as usize, &mut out) };
+    let (tw, th) = (t.width() as usize, t.height() as usize);
+    let (ow, oh) = (ow as usize, oh as usize);
+    let mut out = vec![[0u32; 2]; ow * oh];
+    if ow < tw.min(NARROW) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is present, checked just above.
+            unsafe { narrow_mask_sums_avx2(img, t, ow, &mut out) };
+            return Ok(out);
+        }
+        narrow_mask_sums(img, t, ow, &mut out);
         return Ok(out);
     }
-    cross_rows(img, t, ow as usize, &mut out);
+    let mut a1 = vec![0u32; ow];
+    let mut a2 = vec![0u32; ow];
+    for (y, o) in out.chunks_exact_mut(ow).enumerate() {
+        a1.iter_mut().for_each(|v| *v = 0);
+        a2.iter_mut().for_each(|v| *v = 0);
+        for j in 0..th {
+            let row = img.row((y + j) as u32);
+            let mrow = t.mask.as_ref().map(|m| m.row(j as u32));
+            for i in 0..tw {
+                if mrow.is_some_and(|m| m[i] == 0) {
+                    continue;
+                }
+                let src = &row[i..i + ow];
+                a1.iter_mut()
+                    .zip(src)
+                    .for_each(|(a, &p)| *a = a.wrapping_add(p as u32));
+                a2.iter_mut().zip(src).for_each(|(a, &p)| {
+                    *a = a.wrapping_add((p as u16).wrapping_mul(p as u16) as u32)
+                });
+            }
+        }
+        for (o, (&s1, &s2)) in o.iter_mut().zip(a1.iter().zip(&a2)) {
+            *o = [s1, s2];
+        }
+    }
     Ok(out)
 }
 
-/// [`cross_rows`] compiled for AVX2 (integer arithmetic: the same sums).
+/// [`narrow_mask_sums`] compiled for AVX2 (integer arithmetic: the same sums).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn cross_rows_avx2(img: &Image<u8>, t: &Template, ow: usize, out: &mut [u32]) {
-    cross_rows(img, t, ow, out)
+unsafe fn narrow_mask_sums_avx2(img: &Image<u8>, t: &Template, ow: usize, out: &mut [[u32; 2]]) {
+    narrow_mask_sums(img, t, ow, out)
+}
+
+/// [`mask_sums`] one window at a time: dot products of the mask's 0/1 weights with the
+/// image's rows and their squares, over the template's width (wrapping `u32`: the same sums
+/// in any order).
+#[inline(always)]
+fn narrow_mask_sums(img: &Image<u8>, t: &Template, ow: usize, out: &mut [[u32; 2]]) {
+    let (tw, th) = (t.width() as usize, t.height() as usize);
+    let weights: Vec<u32> = match &t.mask {
+        Some(m) => m.as_slice().iter().map(|&v| (v != 0) as u32).collect(),
+        None => vec![1; tw * th],
+    };
+    for (y, row_out) in out.chunks_exact_mut(ow).enumerate() {
+        for (x, o) in row_out.iter_mut().enumerate() {
+            let (mut s1, mut s2) = ([0u32; LANES], [0u32; LANES]);
+            for j in 0..th {
+                let src = &img.row((y + j) as u32)[x..x + tw];
+                let w = &weights[j * tw..(j + 1) * tw];
+                lane_dots(&mut s1, src, w, |p, w| w.wrapping_mul(p));
+                lane_dots(&mut s2, src, w, |p, w| w.wrapping_mul(p).wrapping_mul(p));
+            }
+            *o = [lane_total(&s1), lane_total(&s2)];
+        }
+    }
+}
+
+/// Lanes of the window-by-window sums: whole vectors accumulate over a window's rows and
+/// are added up once at its end (a horizontal sum every row cost more than the products).
+const LANES: usize = 16;
+
+/// Adds `f(p, w)` of each pair of `src` and `w` to the lanes (`acc[i % LANES]`), wrapping.
+#[inline(always)]
+fn lane_dots(acc: &mut [u32; LANES], src: &[u8], w: &[u32], f: impl Fn(u32, u32) -> u32) {
+    let (sc, wc) = (src.chunks_exact(LANES), w.chunks_exact(LANES));
+    let (sr, wr) = (sc.remainder(), wc.remainder());
+    for (s, w) in sc.zip(wc) {
+        for k in 0..LANES {
+            acc[k] = acc[k].wrapping_add(f(s[k] as u32, w[k]));
+        }
+    }
+    for (k, (&p, &w)) in sr.iter().zip(wr).enumerate() {
+        acc[k] = acc[k].wrapping_add(f(p as u32, w));
+    }
+}
+
+/// The wrapping sum of the lanes.
+#[inline(always)]
+fn lane_total(acc: &[u32; LANES]) -> u32 {
+    acc.iter().fold(0u32, |a, &v| a.wrapping_add(v))
+}
+
+/// [`cross_sums`] one window at a time: the dot product of the template's rows with the
+/// image's (wrapping `u32`).
+#[inline(always)]
+fn narrow_cross(img: &Image<u8>, t: &Template, ow: usize, out: &mut [u32]) {
+    let (tw, th) = (t.width() as usize, t.height() as usize);
+    let tpix: Vec<u32> = t.pixels.as_slice().iter().map(|&v| v as u32).collect();
+    for (y, row_out) in out.chunks_exact_mut(ow).enumerate() {
+        for (x, o) in row_out.iter_mut().enumerate() {
+            let mut xs = [0u32; LANES];
+            for j in 0..th {
+                let src = &img.row((y + j) as u32)[x..x + tw];
+                lane_dots(&mut xs, src, &tpix[j * tw..(j + 1) * tw], |p, v| {
+                    v.wrapping_mul(p)
+                });
+            }
+            *o = lane_total(&xs);
+        }
+    }
+}
+
+/// The cross term `X = ΣT·I` at every valid position, row-major (a template's pixels are
+/// zero where its mask is, so the mask needs no test here): [`window_sums`]' third sum.
+fn cross_sums(img: &Image<u8>, t: &Template) -> Result<Vec<u32>> {
+    let (ow, oh) = t.output_size(img)?;
+    let mut out = vec![0u32; ow as usize * oh as usize];
+    let narrow = (ow as usize) < (t.width() as usize).min(NARROW);
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 is present, checked just above.
+        unsafe { cross_rows_avx2(img, t, ow as usize, narrow, &mut out) };
+        return Ok(out);
+    }
+    match narrow {
+        true => narrow_cross(img, t, ow as usize, &mut out),
+        false => cross_rows(img, t, ow as usize, &mut out),
+    }
+    Ok(out)
+}
+
+/// [`cross_rows`] or [`narrow_cross`] compiled for AVX2 (integer arithmetic: the same sums).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn cross_rows_avx2(img: &Image<u8>, t: &Template, ow: usize, narrow: bool, out: &mut [u32]) {
+    match narrow {
+        true => narrow_cross(img, t, ow, out),
+        false => cross_rows(img, t, ow, out),
+    }
 }
 
 /// The cross sums of every output row of `out` (`ow` wide): each template pixel adds its
@@ -590,15 +731,32 @@ fn match_templates_with(
         .any(|t| t.mask.is_none())
         .then(|| BoxSums::new(img));
     let spectrum = fft_any.then(|| fft::Spectrum::new(img));
+    // `(S1, S2)` of each distinct mask once, for every template that has it (a database's
+    // entries share a few shape masks).
+    let mut masked: Vec<&Template> = Vec::new();
+    for t in templates {
+        if t.mask.is_some() && !masked.iter().any(|u| u.mask == t.mask) {
+            masked.push(t);
+        }
+    }
+    let mask_boxes = crate::par::map_items(&masked, 1, |t| mask_sums(img, t))
+        .into_iter()
+        .collect::<Result<Vec<_>>>()?;
     crate::par::map_items(templates, 1, |t| {
         let (ow, oh) = t.output_size(img)?;
         let Some(b) = boxes.as_ref().filter(|_| t.mask.is_none()) else {
-            let sums = window_sums(img, t)?;
+            let at = masked
+                .iter()
+                .position(|u| u.mask == t.mask)
+                .expect("every mask is listed");
+            let x = cross_sums(img, t)?;
             return Image::from_vec(
                 ow,
                 oh,
-                sums.iter()
-                    .map(|&[s1, s2, x]| score(method, t, s1, s2, x))
+                mask_boxes[at]
+                    .iter()
+                    .zip(&x)
+                    .map(|(&[s1, s2], &x)| score(method, t, s1, s2, x))
                     .collect(),
             );
         };
@@ -968,6 +1126,49 @@ mod tests {
                 peaks_by_sorting(&map, method, thr, radius, max),
                 "case {case}: {w}x{h}, {method:?}, threshold {thr}, radius {radius}, max {max}"
             );
+        }
+    }
+
+    /// The window sums, narrow maps (window by window) and wide ones (row slices), masked
+    /// and not, are the sums of their definition.
+    #[test]
+    fn window_sums_are_the_definition_for_narrow_and_wide_maps() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(23);
+        for case in 0..300 {
+            let (tw, th) = (rng.random_range(1..40u32), rng.random_range(1..40u32));
+            let (w, h) = (
+                tw + rng.random_range(0..30u32),
+                th + rng.random_range(0..8u32),
+            );
+            let img = Image::from_fn(w, h, |_, _| rng.random()).unwrap();
+            let templ = Image::from_fn(tw, th, |_, _| rng.random()).unwrap();
+            let mask = (case % 2 == 0)
+                .then(|| Image::from_fn(tw, th, |_, _| rng.random_range(0..3u8)).unwrap());
+            let t = Template::new(&templ, mask.as_ref()).unwrap();
+            let got = window_sums(&img, &t).unwrap();
+            let (ow, oh) = (w - tw + 1, h - th + 1);
+            for y in 0..oh {
+                for x in 0..ow {
+                    let mut want = [0u32; 3];
+                    for j in 0..th {
+                        for i in 0..tw {
+                            if mask.as_ref().is_some_and(|m| m.get(i, j) == Some(0)) {
+                                continue;
+                            }
+                            let p = img.get(x + i, y + j).unwrap() as u32;
+                            want[0] += p;
+                            want[1] += p * p;
+                            want[2] += templ.get(i, j).unwrap() as u32 * p;
+                        }
+                    }
+                    assert_eq!(
+                        got[(y * ow + x) as usize],
+                        want,
+                        "case {case} at ({x}, {y})"
+                    );
+                }
+            }
         }
     }
 
