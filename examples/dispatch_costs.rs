@@ -5,8 +5,9 @@
 //! cargo run --release --example dispatch_costs -- vulkan 8
 //! ```
 //!
-//! The arguments: the backend (default `vulkan`) and the word the uniforms are filled with
-//! (default 8). On lavapipe a dispatch costs about 0.1 ms; an entry point at several
+//! The arguments: the backend (default `vulkan`), the word the uniforms are filled with
+//! (default 8) and `vary` to add the repeat's index to it at each repeat (a driver that
+//! compiles a variant for every new uniform value shows only then). On lavapipe a dispatch costs about 0.1 ms; an entry point at several
 //! milliseconds is being recompiled at every dispatch.
 
 use vehicle_vision::bench::dispatch::dispatch_costs;
@@ -23,7 +24,8 @@ fn main() -> vehicle_vision::Result<()> {
     };
     let ctx = Context::new(backend)?;
     println!("# {}", ctx.adapter_info());
-    let mut costs = dispatch_costs(&ctx, fill, 12)?;
+    let vary = args.next().as_deref() == Some("vary");
+    let mut costs = dispatch_costs(&ctx, fill, 12, vary)?;
     costs.sort_by(|a, b| b.median_ms.total_cmp(&a.median_ms));
     println!("| entry point | median ms | min ms |\n|---|---:|---:|");
     for c in &costs {

@@ -8,6 +8,9 @@
 #
 #   PROPTEST_CASES   cases a property (default 100000)
 #   RESULTS          the results table (default target/robustness-long.md)
+#   PROPTEST_RNG_SEED  proptest's seed (default: a random one): a long run split into parts
+#                    with different seeds covers different cases, each part its own row
+#                    (`25000 (seed 1)`), e.g. a slow property spread over several sittings
 #   MEM_LIMIT_KB     virtual memory limit of each property (default 16000000): a property
 #                    that allocates without bound fails with its case on stderr instead of
 #                    taking the machine down
@@ -18,6 +21,10 @@
 set -uo pipefail
 cd "$(dirname "$0")/.."
 cases=${PROPTEST_CASES:-100000}
+label=$cases
+if [ -n "${PROPTEST_RNG_SEED:-}" ]; then
+    label="$cases (seed $PROPTEST_RNG_SEED)"
+fi
 results=${RESULTS:-target/robustness-long.md}
 limit=${MEM_LIMIT_KB:-16000000}
 logs=target/robustness-long
@@ -39,8 +46,8 @@ fi
 } > "$results"
 failed=0
 for p in "${props[@]}"; do
-    if grep -q "^| $p | $cases | passed |" "$results"; then
-        echo "$p: passed at $cases cases before, skipped"
+    if grep -qF "| $p | $label | passed |" "$results"; then
+        echo "$p: passed at $label cases before, skipped"
         continue
     fi
     start=$(date +%s)
@@ -53,6 +60,6 @@ for p in "${props[@]}"; do
     secs=$(($(date +%s) - start))
     rss=$(($(tail -1 "$logs/$p.rss" 2>/dev/null || echo 0) / 1024))
     if [ $rc -eq 0 ]; then result=passed; else result="failed (rc $rc)"; failed=1; fi
-    echo "| $p | $cases | $result | $secs | $rss | $(date -u +%FT%TZ) |" | tee -a "$results"
+    echo "| $p | $label | $result | $secs | $rss | $(date -u +%FT%TZ) |" | tee -a "$results"
 done
 exit $failed

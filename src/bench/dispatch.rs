@@ -27,8 +27,16 @@ pub struct DispatchCost {
 /// Times `repeats` (at least 3) dispatches of one workgroup of every entry point of every
 /// family on `ctx`, each its own submission: the uniform block filled with the word `fill`
 /// (small values, 2 to 12, keep every loop short), every storage binding a zeroed 64 KiB
-/// buffer. A GPU context only.
-pub fn dispatch_costs(ctx: &Context, fill: u32, repeats: usize) -> Result<Vec<DispatchCost>> {
+/// buffer. With `vary`, repeat `i` writes `fill + i` into the uniform block first, so that a
+/// driver that compiles (and keeps) a variant for each new value of the uniforms stands out
+/// too: lavapipe reuses a variant for values it has seen, so with one value only the first
+/// dispatch pays. A GPU context only.
+pub fn dispatch_costs(
+    ctx: &Context,
+    fill: u32,
+    repeats: usize,
+    vary: bool,
+) -> Result<Vec<DispatchCost>> {
     let g = ctx
         .gpu()
         .ok_or_else(|| Error::invalid("ctx", "the CPU reference has no dispatches"))?;
@@ -79,7 +87,7 @@ pub fn dispatch_costs(ctx: &Context, fill: u32, repeats: usize) -> Result<Vec<Di
                         label: Some("dispatch cost binding"),
                         contents: bytemuck::cast_slice(&words),
                         usage: if uniform {
-                            wgpu::BufferUsages::UNIFORM
+                            wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST
                         } else {
                             wgpu::BufferUsages::STORAGE
                         },
@@ -100,7 +108,16 @@ pub fn dispatch_costs(ctx: &Context, fill: u32, repeats: usize) -> Result<Vec<Di
                 entries: &entries,
             });
             let mut times = Vec::with_capacity(repeats);
-            for _ in 0..repeats {
+            for i in 0..repeats {
+                if vary {
+                    let words = vec![fill.wrapping_add(i as u32); 1 << 14];
+                    for (_, buf) in buffers
+                        .iter()
+                        .filter(|(_, b)| b.usage().contains(wgpu::BufferUsages::COPY_DST))
+                    {
+                        g.queue.write_buffer(buf, 0, bytemuck::cast_slice(&words));
+                    }
+                }
                 let t = Instant::now();
                 let mut enc = device.create_command_encoder(&Default::default());
                 {
