@@ -61,12 +61,16 @@ fn marks(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     if (y >= P.height) {
         return;
     }
-    for (var k = 0u; k < P.out_stride; k++) {
+    // Loop bounds hidden from lavapipe's uniform inlining (`runtime_bound`): at widths of a
+    // few pixels it recompiled this shader at every dispatch (2 ms against 0.1).
+    let stride = runtime_bound(P.out_stride, gid);
+    for (var k = 0u; k < stride; k++) {
         out[y * P.out_stride + k] = 0u;
     }
     var open = false;
     var l = 0u;
-    for (var x = 0u; x < P.width; x++) {
+    let width = runtime_bound(P.width, gid);
+    for (var x = 0u; x < width; x++) {
         let b = border_at(y, x);
         if (b == 1) {
             open = true;
