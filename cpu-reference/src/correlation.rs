@@ -315,58 +315,17 @@ pub fn score(method: Method, t: &Template, s1: u32, s2: u32, x: u32) -> i32 {
     }
 }
 
-/// The window sums `(S1, S2, X)` at every valid position, row-major.
+/// The window sums `(S1, S2, X)` at every valid position, row-major (`S1`, `S2` over the
+/// mask's pixels; `X` the cross term).
 pub fn window_sums(img: &Image<u8>, t: &Template) -> Result<Vec<[u32; 3]>> {
     ensure_not_empty("img", img)?;
-    let (ow, oh) = t.output_size(img)?;
-    let (tw, th) = (t.width() as usize, t.height() as usize);
-    let (ow, oh) = (ow as usize, oh as usize);
-    let mut out = vec![[0u32; 3]; ow * oh];
-    if ow < tw.min(NARROW) {
-        let boxes = mask_sums(img, t)?;
-        let cross = cross_sums(img, t)?;
-        for ((o, b), x) in out.iter_mut().zip(boxes).zip(cross) {
-            *o = [b[0], b[1], x];
-        }
-        return Ok(out);
-    }
-    let mut acc = vec![0u32; ow];
-    let mut a1 = vec![0u32; ow];
-    let mut a2 = vec![0u32; ow];
-    for y in 0..oh {
-        acc.iter_mut().for_each(|v| *v = 0);
-        a1.iter_mut().for_each(|v| *v = 0);
-        a2.iter_mut().for_each(|v| *v = 0);
-        for j in 0..th {
-            let row = img.row((y + j) as u32);
-            let trow = t.pixels.row(j as u32);
-            let mrow = t.mask.as_ref().map(|m| m.row(j as u32));
-            for i in 0..tw {
-                let src = &row[i..i + ow];
-                let used = mrow.is_none_or(|m| m[i] != 0);
-                if !used {
-                    continue;
-                }
-                // Products of two bytes fit 16 bits exactly.
-                let tv = trow[i] as u16;
-                if tv != 0 {
-                    acc.iter_mut()
-                        .zip(src)
-                        .for_each(|(a, &p)| *a = a.wrapping_add(tv.wrapping_mul(p as u16) as u32));
-                }
-                a1.iter_mut()
-                    .zip(src)
-                    .for_each(|(a, &p)| *a = a.wrapping_add(p as u32));
-                a2.iter_mut().zip(src).for_each(|(a, &p)| {
-                    *a = a.wrapping_add((p as u16).wrapping_mul(p as u16) as u32)
-                });
-            }
-        }
-        for x in 0..ow {
-            out[y * ow + x] = [a1[x], a2[x], acc[x]];
-        }
-    }
-    Ok(out)
+    let boxes = mask_sums(img, t)?;
+    let cross = cross_sums(img, t)?;
+    Ok(boxes
+        .into_iter()
+        .zip(cross)
+        .map(|([s1, s2], x)| [s1, s2, x])
+        .collect())
 }
 
 /// Output rows narrower than this (and than the template) are summed window by window
