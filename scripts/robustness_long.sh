@@ -15,7 +15,8 @@
 #                    that allocates without bound fails with its case on stderr instead of
 #                    taking the machine down
 #
-# A property's output goes to target/robustness-long/PROPERTY.log. GPU comparisons run on
+# A property's output goes to target/robustness-long/PROPERTY.log (PROPERTY.seedN.log for a
+# seeded part). GPU comparisons run on
 # whatever adapters the machine has (lavapipe and GL in CI's image); set VV_REQUIRE_GPU=1
 # to fail where none is found. Needs GNU time (/usr/bin/time).
 set -uo pipefail
@@ -50,15 +51,17 @@ for p in "${props[@]}"; do
         echo "$p: passed at $label cases before, skipped"
         continue
     fi
+    # A seeded part logs to its own files, so parts of one property can run side by side.
+    tag=$p${PROPTEST_RNG_SEED:+.seed$PROPTEST_RNG_SEED}
     start=$(date +%s)
     (
         ulimit -v "$limit"
-        PROPTEST_CASES=$cases /usr/bin/time -f "%M" -o "$logs/$p.rss" \
+        PROPTEST_CASES=$cases /usr/bin/time -f "%M" -o "$logs/$tag.rss" \
             "$bin" --exact "$p" --test-threads 1
-    ) > "$logs/$p.log" 2>&1
+    ) > "$logs/$tag.log" 2>&1
     rc=$?
     secs=$(($(date +%s) - start))
-    rss=$(($(tail -1 "$logs/$p.rss" 2>/dev/null || echo 0) / 1024))
+    rss=$(($(tail -1 "$logs/$tag.rss" 2>/dev/null || echo 0) / 1024))
     if [ $rc -eq 0 ]; then result=passed; else result="failed (rc $rc)"; failed=1; fi
     echo "| $p | $label | $result | $secs | $rss | $(date -u +%FT%TZ) |" | tee -a "$results"
 done
