@@ -263,6 +263,13 @@ pub struct SignTuneArgs {
     /// Least probability that a proposal is a sign, by the learned classifier (0..1).
     #[arg(long)]
     pub sign_probability: Option<f64>,
+    /// Least probability of a proposal whose class has another shape than its model, by the
+    /// learned classifier (0..1).
+    #[arg(long, conflicts_with = "shapes_agree")]
+    pub other_shape_probability: Option<f64>,
+    /// Keep only proposals whose class has the shape of their model.
+    #[arg(long)]
+    pub shapes_agree: bool,
     /// The gate's least red level on the half-resolution map.
     #[arg(long)]
     pub gate: Option<u8>,
@@ -301,6 +308,12 @@ impl SignTuneArgs {
         }
         if let Some(v) = self.sign_probability {
             p.sign_probability = v;
+        }
+        if let Some(v) = self.other_shape_probability {
+            p.other_shape_probability = Some(v);
+        }
+        if self.shapes_agree {
+            p.other_shape_probability = None;
         }
         if let Some(v) = self.gate {
             p.gate = v;

@@ -45,10 +45,15 @@
 //!    ([`linear`]: HOG and colour, a softmax over the kinds of sign and "not a sign", then
 //!    one over the classes on the pictogram, trained by `vv signs db` on the design half
 //!    with mined non-signs), a proposal is kept when the
-//!    probability that it is a sign reaches [`SignParams::sign_probability`] and its class has
-//!    the shape of its model ([`class_shape`]). Without one, the paper's classifier: the grey
-//!    patch reduced by area averaging to [`PATCH`]² and correlated with every database
-//!    entry ([`ENTRY`]², ± [`SHIFT`] px) in one submission.
+//!    probability that it is a sign reaches [`SignParams::sign_probability`]; proposals whose
+//!    class has the shape of their model ([`class_shapes`]) win their place first, the others
+//!    (at [`SignParams::other_shape_probability`]) only where none of those is: a dim ring
+//!    is often matched best by a triangle, and dropping those lost about one red sign in
+//!    fourteen of the design half. Without
+//!    one, the paper's classifier: the grey patch reduced by area averaging to [`PATCH`]²
+//!    and correlated with every database entry ([`ENTRY`]², ± [`SHIFT`] px) in one
+//!    submission; it has no "not a sign" class, so a proposal is kept only when its class
+//!    has the shape of its model.
 //!
 //! Kernels run on the chosen backend and give the same bits everywhere; the regions, the
 //! suppression and the learned classifier are host code (the same on every backend).
@@ -124,6 +129,17 @@ pub struct SignParams {
     /// the whole design half, chose 0.7, which the two folds put at 0.26 false detections
     /// a frame with the database of that time.)
     pub sign_probability: f64,
+    /// Least probability (by the learned classifier) of a proposal whose class's sign has
+    /// another shape than its model ([`class_shapes`]: a dim ring matched best by a
+    /// triangle, a no-entry disc by a triangle), in (0, 1]; such a proposal is kept only
+    /// where no proposal whose shape agrees claims the place. `None` drops them all (the
+    /// rule of the paper's correlation classifier, which cannot tell a sign from clutter
+    /// and always uses it). The default, 0.9, is set by the same two folds of GTSDB's
+    /// design half as [`SignParams::sign_probability`] (summed over both, 202 red signs): the
+    /// lowest of 0.6, 0.7, 0.8, 0.9, 0.95 with at most 0.25 false detections a frame, a
+    /// margin under the 0.3 for unseen frames. Dropping them found 75.7% at 0.19;
+    /// 0.95 77.7% at 0.23, **0.9 78.2% at 0.25**, 0.8 78.7% at 0.27, 0.6 80.2% at 0.31.
+    pub other_shape_probability: Option<f64>,
     /// The red enhancement.
     pub red: RedParams,
     /// Correlate circles with the achromatic mask too (end-of-prohibition signs).
@@ -173,6 +189,7 @@ impl Default for SignParams {
             detect_threshold: 0.3,
             class_threshold: 0.6,
             sign_probability: 0.6,
+            other_shape_probability: Some(0.9),
             red: RedParams {
                 hue_window: 18,
                 sat_min: 25,
@@ -226,6 +243,12 @@ impl SignParams {
             ("detect_threshold", self.detect_threshold, 1e-6, 1.0),
             ("class_threshold", self.class_threshold, 1e-6, 1.0),
             ("sign_probability", self.sign_probability, 1e-6, 1.0),
+            (
+                "other_shape_probability",
+                self.other_shape_probability.unwrap_or(1.0),
+                1e-6,
+                1.0,
+            ),
         ] {
             if !(v.is_finite() && v >= lo && v <= hi) {
                 return Err(Error::invalid(
@@ -1062,10 +1085,13 @@ impl SignDetector {
     /// Detects signs in an RGB frame, and classifies them when `db` is given.
     ///
     /// Without a database the candidates compete across shapes by correlation ([`suppress`]).
-    /// With one, the classifier verifies and decides the shape: the [`proposals`] of each
-    /// shape are classified, a candidate is dropped when no class is accepted or when the
-    /// class's sign has another shape ([`class_shape`]), and the rest compete by the
-    /// classifier's confidence.
+    /// With one, the classifier verifies and decides the class: the [`proposals`] of each
+    /// shape are classified, a candidate is dropped when no class is accepted, and the rest
+    /// compete for their place: first those whose class's sign has their model's shape
+    /// ([`class_shapes`]), by the classifier's confidence, then the others by confidence
+    /// (learned classifier only, at [`SignParams::other_shape_probability`]; the paper's
+    /// correlation classifier needs the shapes to agree). A detection keeps its model's
+    /// shape and box.
     ///
     /// [`proposals`]: SignDetector::proposals
     pub fn detect(
@@ -1085,14 +1111,24 @@ impl SignDetector {
         };
         let (mut props, g) = self.proposals(ctx, frame)?;
         classify_detections(ctx, frame, &g, db, p, &mut props)?;
-        props.retain(|d| {
+        // A proposal whose class has its model's shape comes first; with the learned
+        // classifier one whose class has another shape is kept at
+        // `other_shape_probability` where none of those claims the place.
+        let agrees = |d: &Detection| {
             d.class.as_ref().is_some_and(|c| {
                 let s = class_shapes(c.class_id);
                 s.is_empty() || s.contains(&d.shape)
             })
+        };
+        props.retain(|d| {
+            d.class.as_ref().is_some_and(|c| {
+                agrees(d)
+                    || (c.by == Classifier::Linear
+                        && p.other_shape_probability.is_some_and(|t| c.confidence >= t))
+            })
         });
         Ok(suppress_by(props, p.max_signs, |d| {
-            d.class.as_ref().map_or(0.0, |c| c.confidence)
+            d.class.as_ref().map_or(0.0, |c| c.confidence) + if agrees(d) { 1.0 } else { 0.0 }
         }))
     }
 
