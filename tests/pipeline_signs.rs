@@ -634,15 +634,15 @@ fn gtsdb_report_slice_beats_the_baseline() {
     );
 }
 
-/// The slice reaches recall 0.629 (22 of 35), 0.24 false detections a frame and top-1 0.864
-/// (19 of 22; baseline recall 0.371) on this machine, with proposals whose class has
-/// another shape than their model kept at probability 0.9 (dropping them, as before: 0.600,
-/// 0.22 and 0.905; the verifier by kinds of sign with balanced classes, 60 mined non-signs
-/// a frame, sign probability 0.6). The recall and top-1 floors are one sign under, the
-/// false ceiling three detections over.
-const RECALL_FLOOR: f64 = 0.59;
+/// The slice reaches recall 0.657 (23 of 35), 0.24 false detections a frame and top-1 0.913
+/// (21 of 23; baseline recall 0.371) on this machine, with neighbouring model sizes both
+/// proposed (`PROPOSAL_IOU` 0.75) and proposals whose class has another shape than their
+/// model kept at probability 0.95 (before both: 0.600, 0.22 and 0.905; the verifier by
+/// kinds of sign with balanced classes, 60 mined non-signs a frame, sign probability 0.6).
+/// The recall and top-1 floors are one sign under, the false ceiling three detections over.
+const RECALL_FLOOR: f64 = 0.62;
 const FALSE_CEILING: f64 = 0.30;
-const TOP1_FLOOR: f64 = 0.81;
+const TOP1_FLOOR: f64 = 0.86;
 
 /// The real frames on every backend: the same proposals (the correlation kernels on the
 /// regions of the red map) and the same classified detections (the paper's correlation

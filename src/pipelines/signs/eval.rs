@@ -555,7 +555,8 @@ impl Summary {
     }
 }
 
-/// How `vv signs db` mines entries with the detector: its [`proposals`] on the admitted
+/// How `vv signs db` mines entries with the detector: its [`proposals`] (at
+/// [`MINING_IOU`](super::MINING_IOU)) on the admitted
 /// frames that overlap no labelled sign (IoU < 0.3) become [`BACKGROUND`](super::linear::BACKGROUND) entries, the
 /// `per_frame` best by correlation, and those that found a sign (IoU >= 0.5) become entries
 /// of its class (the boxes the detector really gives).
@@ -657,7 +658,7 @@ pub fn write_database(
             n += 1;
         }
         if let Some(m) = mine {
-            let (mut props, _) = m.detector.proposals(m.ctx, &frame)?;
+            let (mut props, _) = m.detector.proposals_at(m.ctx, &frame, super::MINING_IOU)?;
             // Proposals that found a sign are entries of its class too: the boxes the
             // detector really gives, a little off the labelled one.
             let mut k = 0;

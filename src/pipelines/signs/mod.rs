@@ -134,11 +134,12 @@ pub struct SignParams {
     /// triangle, a no-entry disc by a triangle), in (0, 1]; such a proposal is kept only
     /// where no proposal whose shape agrees claims the place. `None` drops them all (the
     /// rule of the paper's correlation classifier, which cannot tell a sign from clutter
-    /// and always uses it). The default, 0.9, is set by the same two folds of GTSDB's
-    /// design half as [`SignParams::sign_probability`] (summed over both, 202 red signs): the
-    /// lowest of 0.6, 0.7, 0.8, 0.9, 0.95 with at most 0.25 false detections a frame, a
-    /// margin under the 0.3 for unseen frames. Dropping them found 75.7% at 0.19;
-    /// 0.95 77.7% at 0.23, **0.9 78.2% at 0.25**, 0.8 78.7% at 0.27, 0.6 80.2% at 0.31.
+    /// and always uses it). The default, 0.95, is set by the same two folds of GTSDB's
+    /// design half as [`SignParams::sign_probability`] (summed over both, 202 red signs), as
+    /// the most red signs at most 0.25 false detections a frame, a margin under the issue's
+    /// 0.3 for unseen frames. With [`PROPOSAL_IOU`] 0.5 (before): dropping them found 75.7%
+    /// at 0.19; 0.95 77.7% at 0.23, 0.9 78.2% at 0.25, 0.8 78.7% at 0.27, 0.6 80.2% at 0.31.
+    /// With 0.75: 0.95 **80.7% at 0.24**, 0.9 81.7% at 0.27.
     pub other_shape_probability: Option<f64>,
     /// The red enhancement.
     pub red: RedParams,
@@ -189,7 +190,7 @@ impl Default for SignParams {
             detect_threshold: 0.3,
             class_threshold: 0.6,
             sign_probability: 0.6,
-            other_shape_probability: Some(0.9),
+            other_shape_probability: Some(0.95),
             red: RedParams {
                 hue_window: 18,
                 sat_min: 25,
@@ -1030,13 +1031,31 @@ impl SignDetector {
         Ok((cands, regions, gray_rb.wait()?))
     }
 
-    /// The candidates the classifier sees: the best places of each shape (see
-    /// [`suppress`], at most [`MAX_CANDIDATES`] a shape), with the grey frame.
+    /// The candidates the classifier sees: the best places of each shape (boxes of one
+    /// shape overlapping more than [`PROPOSAL_IOU`] are one, at most [`MAX_CANDIDATES`] a
+    /// shape), with the grey frame.
     pub fn proposals(
         &self,
         ctx: &Context,
         frame: &Image<[u8; 3]>,
     ) -> Result<(Vec<Detection>, Image<u8>)> {
+        self.proposals_at(ctx, frame, PROPOSAL_IOU)
+    }
+
+    /// [`SignDetector::proposals`] with boxes of one shape overlapping more than `same_iou`
+    /// taken as one place (`vv signs db` mines at [`MINING_IOU`]).
+    pub fn proposals_at(
+        &self,
+        ctx: &Context,
+        frame: &Image<[u8; 3]>,
+        same_iou: f64,
+    ) -> Result<(Vec<Detection>, Image<u8>)> {
+        if !(0.0..=1.0).contains(&same_iou) {
+            return Err(Error::invalid(
+                "same_iou",
+                format!("an IoU in 0..=1, got {same_iou}"),
+            ));
+        }
         let (cands, _, g) = self.candidates(ctx, frame)?;
         let mut per_shape = Vec::new();
         for &shape in self.params.shapes() {
@@ -1046,7 +1065,7 @@ impl SignDetector {
                 c,
                 MAX_CANDIDATES,
                 |d| d.score,
-                |a, b| iou(a.bbox(), b.bbox()) > PROPOSAL_IOU,
+                |a, b| iou(a.bbox(), b.bbox()) > same_iou,
             ));
         }
         if self.params.achromatic {
@@ -1299,8 +1318,22 @@ pub fn class_shapes(class_id: u32) -> &'static [Shape] {
     }
 }
 
-/// Two proposals of one shape with boxes overlapping more than this (IoU) are one.
-pub const PROPOSAL_IOU: f64 = 0.5;
+/// Two proposals of one shape with boxes overlapping more than this (IoU) are one. Two
+/// neighbouring model sizes (about 1.2 apart) at one centre overlap at IoU 0.69, so at 0.75
+/// both go on to the classifier, which picks; at 0.5 the smaller model, often the better
+/// correlated (a ring's inner edge), took the sign's place. On the two folds of GTSDB's
+/// design half (see [`SignParams::other_shape_probability`]; other-shape probability 0.9)
+/// 0.5 found 158 of 202 red signs at 0.25 false detections a frame, 0.65 160 at 0.25, 0.75
+/// 165 at 0.27 (163 at 0.24 with other-shape probability 0.95), 0.85 the same as 0.75, and
+/// 1 (exact duplicates only; the [`MAX_CANDIDATES`] of a shape then fill with
+/// near-duplicates) 160 at 0.19.
+/// The classifier of those runs was trained on proposals mined at [`MINING_IOU`].
+pub const PROPOSAL_IOU: f64 = 0.75;
+
+/// [`PROPOSAL_IOU`] of the proposals `vv signs db` mines (distinct places). Mined at 0.75
+/// too, the 60 non-signs a frame fill with neighbouring sizes of the same few places, and
+/// the two design folds' false detections rose from 0.24 to 0.47 a frame.
+pub const MINING_IOU: f64 = 0.5;
 
 /// Non-maximum suppression by `key` (larger first; ties: the earlier candidate): each
 /// candidate kept unless it claims the place of one kept before (IoU above 0.3, or the
