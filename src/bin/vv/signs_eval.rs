@@ -1,7 +1,8 @@
-//! `vv signs eval`: the signs pipeline and the colour-threshold baseline on labelled scenes.
+//! `vv signs eval`: the signs pipeline and the colour-threshold baseline on labelled scenes,
+//! and the overrides of the detector's parameters it takes.
 
 use crate::args::{context, progress, BackendArg};
-use crate::signs::{HalfArg, SignTuneArgs};
+use crate::signs::HalfArg;
 use clap::Args;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -206,5 +207,97 @@ impl EvalArgs {
             }
         }
         Ok(())
+    }
+}
+
+/// Overrides of the detector's fitted parameters (to refit them on other data).
+#[derive(Args)]
+pub struct SignTuneArgs {
+    /// Least correlation of a detection (0..1).
+    #[arg(long)]
+    pub threshold: Option<f64>,
+    /// Least correlation of a classification by the paper's correlation classifier (0..1).
+    #[arg(long)]
+    pub class_threshold: Option<f64>,
+    /// Least probability that a proposal is a sign, by the learned classifier (0..1).
+    #[arg(long)]
+    pub sign_probability: Option<f64>,
+    /// Least probability of a proposal whose class has another shape than its model, by the
+    /// learned classifier (0..1).
+    #[arg(long, conflicts_with = "shapes_agree")]
+    pub other_shape_probability: Option<f64>,
+    /// Keep only proposals whose class has the shape of their model.
+    #[arg(long)]
+    pub shapes_agree: bool,
+    /// The gate's least red level on the half-resolution map.
+    #[arg(long)]
+    pub gate: Option<u8>,
+    /// Half-width of the red hue window, OpenCV hue units (2 degrees).
+    #[arg(long)]
+    pub hue_window: Option<u8>,
+    /// Least HSI saturation of a red pixel.
+    #[arg(long)]
+    pub sat_min: Option<u8>,
+    /// The suppression's bonus for larger models, score units per octave.
+    #[arg(long)]
+    pub size_bonus: Option<f64>,
+    /// The Gaussian sigma of the models' borders as a fraction of the side (0: sharp).
+    #[arg(long)]
+    pub sigma: Option<f64>,
+    /// The red enhancement's colour space (the paper compares the two).
+    #[arg(long, value_enum)]
+    pub space: Option<RedSpace>,
+    /// No grey-world white balance before the red enhancement.
+    #[arg(long)]
+    pub no_white_balance: bool,
+    /// Also filled-disc models (no entry, stop), besides rings and triangles.
+    #[arg(long)]
+    pub discs: bool,
+}
+
+impl SignTuneArgs {
+    /// The detector's parameters with these overrides.
+    pub fn params(&self) -> vehicle_vision::pipelines::signs::SignParams {
+        let mut p = vehicle_vision::pipelines::signs::SignParams::default();
+        if let Some(v) = self.threshold {
+            p.detect_threshold = v;
+        }
+        if let Some(v) = self.class_threshold {
+            p.class_threshold = v;
+        }
+        if let Some(v) = self.sign_probability {
+            p.sign_probability = v;
+        }
+        if let Some(v) = self.other_shape_probability {
+            p.other_shape_probability = Some(v);
+        }
+        if self.shapes_agree {
+            p.other_shape_probability = None;
+        }
+        if let Some(v) = self.gate {
+            p.gate = v;
+        }
+        if let Some(v) = self.hue_window {
+            p.red.hue_window = v;
+        }
+        if let Some(v) = self.sat_min {
+            p.red.sat_min = v;
+        }
+        if let Some(v) = self.size_bonus {
+            p.size_bonus = v;
+        }
+        if let Some(v) = self.sigma {
+            p.sigma = v;
+        }
+        if let Some(v) = self.space {
+            p.space = v;
+        }
+        if self.no_white_balance {
+            p.white_balance = false;
+        }
+        if self.discs {
+            p.discs = true;
+        }
+        p
     }
 }
