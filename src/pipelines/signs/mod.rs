@@ -1130,25 +1130,7 @@ impl SignDetector {
         };
         let (mut props, g) = self.proposals(ctx, frame)?;
         classify_detections(ctx, frame, &g, db, p, &mut props)?;
-        // A proposal whose class has its model's shape comes first; with the learned
-        // classifier one whose class has another shape is kept at
-        // `other_shape_probability` where none of those claims the place.
-        let agrees = |d: &Detection| {
-            d.class.as_ref().is_some_and(|c| {
-                let s = class_shapes(c.class_id);
-                s.is_empty() || s.contains(&d.shape)
-            })
-        };
-        props.retain(|d| {
-            d.class.as_ref().is_some_and(|c| {
-                agrees(d)
-                    || (c.by == Classifier::Linear
-                        && p.other_shape_probability.is_some_and(|t| c.confidence >= t))
-            })
-        });
-        Ok(suppress_by(props, p.max_signs, |d| {
-            d.class.as_ref().map_or(0.0, |c| c.confidence) + if agrees(d) { 1.0 } else { 0.0 }
-        }))
+        Ok(settle(props, p))
     }
 
     /// End-of-prohibition signs: circles on the whole half-resolution achromatic mask
@@ -1316,6 +1298,30 @@ pub fn class_shapes(class_id: u32) -> &'static [Shape] {
         0..=42 => &[Shape::Circle],
         _ => &[],
     }
+}
+
+/// The classified proposals that become detections (see [`SignDetector::detect`]): those
+/// with a class, a class of another shape than the model only by the learned classifier at
+/// [`SignParams::other_shape_probability`]; shape-agreeing ones take their places first (by
+/// confidence), then the others where no place is taken, at most [`SignParams::max_signs`].
+fn settle(mut props: Vec<Detection>, p: &SignParams) -> Vec<Detection> {
+    let agrees = |d: &Detection| {
+        d.class.as_ref().is_some_and(|c| {
+            let s = class_shapes(c.class_id);
+            s.is_empty() || s.contains(&d.shape)
+        })
+    };
+    props.retain(|d| {
+        d.class.as_ref().is_some_and(|c| {
+            agrees(d)
+                || (c.by == Classifier::Linear
+                    && p.other_shape_probability.is_some_and(|t| c.confidence >= t))
+        })
+    });
+    // Confidences are at most 1, so agreeing proposals rank above every other one.
+    suppress_by(props, p.max_signs, |d| {
+        d.class.as_ref().map_or(0.0, |c| c.confidence) + if agrees(d) { 1.0 } else { 0.0 }
+    })
 }
 
 /// Two proposals of one shape with boxes overlapping more than this (IoU) are one. Two
@@ -1531,5 +1537,63 @@ impl SpeedSupervisor {
             }
         }
         Ok(alerts)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn classified(
+        x: u32,
+        shape: Shape,
+        class_id: u32,
+        confidence: f64,
+        by: Classifier,
+    ) -> Detection {
+        Detection {
+            x,
+            y: 0,
+            size: 20,
+            shape,
+            channel: Channel::Red,
+            score: 0.5,
+            class: Some(Classification {
+                class_id,
+                confidence,
+                entry: 0,
+                by,
+            }),
+        }
+    }
+
+    #[test]
+    fn a_proposal_of_another_shape_is_kept_only_where_no_agreeing_one_is() {
+        use Classifier::*;
+        let p = SignParams::default();
+        let t = p.other_shape_probability.unwrap();
+        // Place 0: a ring classified as a limit (agrees) and a more confident triangle over
+        // it taken for the same limit; place 100: only a triangle taken for a limit.
+        let props = vec![
+            classified(0, Shape::Circle, 3, 0.7, Linear),
+            classified(2, Shape::TriangleUp, 3, 0.99, Linear),
+            classified(100, Shape::TriangleUp, 3, 0.99, Linear),
+        ];
+        let got: Vec<(u32, Shape)> = settle(props, &p).iter().map(|d| (d.x, d.shape)).collect();
+        assert_eq!(got, vec![(0, Shape::Circle), (100, Shape::TriangleUp)]);
+        // Under the threshold, by the correlation classifier, or with `None`: dropped.
+        let lone = |c, by| vec![classified(100, Shape::TriangleUp, 3, c, by)];
+        assert!(settle(lone(t - 0.01, Linear), &p).is_empty());
+        assert_eq!(settle(lone(t, Linear), &p).len(), 1);
+        assert!(settle(lone(0.99, Correlation), &p).is_empty());
+        let strict = SignParams {
+            other_shape_probability: None,
+            ..SignParams::default()
+        };
+        assert!(settle(lone(0.99, Linear), &strict).is_empty());
+        // An unclassified proposal never becomes a detection.
+        let mut none = classified(0, Shape::Circle, 3, 0.9, Linear);
+        none.class = None;
+        assert!(settle(vec![none], &p).is_empty());
     }
 }
