@@ -539,8 +539,9 @@ fn gtsdb() -> Option<std::path::PathBuf> {
     Some(require_data("signs")?.join("traffic_sign_gtsdb"))
 }
 
-/// A database of the design half of GTSDB (every `step`-th frame mined for non-signs)
-/// plus the GTSRB crops, with its learned classifier, in a fresh temporary folder.
+/// A database of the design half of GTSDB (every `step`-th frame mined for non-signs, and
+/// for hard non-signs in the second round of training) plus the GTSRB crops, with its
+/// learned classifier, in a fresh temporary folder.
 fn design_database(
     dir: &std::path::Path,
     step: usize,
@@ -573,7 +574,18 @@ fn design_database(
     )
     .unwrap();
     assert!(n > 300, "{n} entries");
-    let c = train_classifier(&out, 1).unwrap();
+    let (c, hard) = train_in_two_rounds(
+        &ctx,
+        &det,
+        dir,
+        &frames,
+        |_| true,
+        HARD_PER_FRAME,
+        &out,
+        &Training::default(),
+    )
+    .unwrap();
+    assert!(hard > 0, "no hard non-sign mined");
     std::fs::write(out.join(CLASSIFIER_FILE), c.to_text()).unwrap();
     let db = SignDatabase::load(&out).unwrap();
     assert_eq!(db.classifier(), Classifier::Linear);
@@ -634,15 +646,16 @@ fn gtsdb_report_slice_beats_the_baseline() {
     );
 }
 
-/// The slice reaches recall 0.657 (23 of 35), 0.24 false detections a frame and top-1 0.913
-/// (21 of 23; baseline recall 0.371) on this machine, with neighbouring model sizes both
-/// proposed (`PROPOSAL_IOU` 0.75) and proposals whose class has another shape than their
-/// model kept at probability 0.95 (before both: 0.600, 0.22 and 0.905; the verifier by
-/// kinds of sign with balanced classes, 60 mined non-signs a frame, sign probability 0.6).
-/// The recall and top-1 floors are one sign under, the false ceiling three detections over.
-const RECALL_FLOOR: f64 = 0.62;
-const FALSE_CEILING: f64 = 0.30;
-const TOP1_FLOOR: f64 = 0.86;
+/// The slice reaches recall 0.686 (24 of 35), 0.32 false detections a frame and top-1 0.875
+/// (21 of 24; baseline recall 0.371) on this machine, with 128 candidates a shape and the
+/// classifier trained in two rounds (hard non-signs). Before, with 64 and one round: 0.657,
+/// 0.24 and 0.913. Its database comes from half the design frames, so it has fewer hard
+/// non-signs than `vv signs db --half design` (there the report half's false detections fell
+/// from 0.21 to 0.13 a frame). The recall and top-1 floors are one sign under, the false
+/// ceiling three detections over.
+const RECALL_FLOOR: f64 = 0.65;
+const FALSE_CEILING: f64 = 0.38;
+const TOP1_FLOOR: f64 = 0.83;
 
 /// The real frames on every backend: the same proposals (the correlation kernels on the
 /// regions of the red map) and the same classified detections (the paper's correlation
@@ -770,5 +783,51 @@ fn gtsdb_bad_input_is_named() {
         let e = SignDatabase::load(&tmp).unwrap_err().to_string();
         assert!(e.contains(why), "{e}");
     }
+    std::fs::remove_dir_all(&tmp).unwrap();
+}
+
+/// Hard-negative mining with a probability outside 0..=1 is an error naming it, and the
+/// database folder is left as it was.
+#[test]
+fn hard_negative_mining_refuses_a_bad_probability_and_leaves_the_database() {
+    use vehicle_vision::pipelines::signs::eval::*;
+    use vehicle_vision::pipelines::signs::linear::{LinearClassifier, BACKGROUND, DIMS};
+    let c = LinearClassifier::train(&[(BACKGROUND, vec![0.0; DIMS]), (1, vec![1.0; DIMS])], 1, 1)
+        .unwrap();
+    let det = SignDetector::new(SignParams::default()).unwrap();
+    let tmp = std::env::temp_dir().join(format!("vv-signs-hard-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).unwrap();
+    let mined = "Filename;Width;Height;Roi.X1;Roi.Y1;Roi.X2;Roi.Y2;ClassId\n";
+    std::fs::write(tmp.join(MINED_FILE), mined).unwrap();
+    for least in [f64::NAN, -0.1, 1.5, f64::INFINITY] {
+        let e = mine_hard_negatives(
+            &Context::cpu(),
+            &det,
+            &c,
+            &tmp,
+            &[],
+            |_| true,
+            least,
+            5,
+            &tmp,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("least"), "{e}");
+    }
+    assert_eq!(
+        std::fs::read_to_string(tmp.join(MINED_FILE)).unwrap(),
+        mined
+    );
+    assert!(!tmp.join("hard").exists());
+    // No frame: nothing mined, the rows unchanged.
+    let n =
+        mine_hard_negatives(&Context::cpu(), &det, &c, &tmp, &[], |_| true, 0.3, 5, &tmp).unwrap();
+    assert_eq!(n, 0);
+    assert_eq!(
+        std::fs::read_to_string(tmp.join(MINED_FILE)).unwrap(),
+        mined
+    );
     std::fs::remove_dir_all(&tmp).unwrap();
 }

@@ -159,6 +159,10 @@ pub struct DbArgs {
     /// classifier).
     #[arg(long, default_value_t = vehicle_vision::pipelines::signs::eval::MINED_PER_FRAME)]
     negatives: usize,
+    /// Then mine this many hard non-signs a frame (proposals away from every sign that the
+    /// first classifier takes for signs) and train again; 0: one round.
+    #[arg(long, default_value_t = vehicle_vision::pipelines::signs::eval::HARD_PER_FRAME)]
+    hard: usize,
     /// Training passes of the learned classifier.
     #[arg(long, default_value_t = 30)]
     epochs: usize,
@@ -190,6 +194,7 @@ impl DbArgs {
             with,
             half,
             negatives,
+            hard,
             epochs,
             lambda,
             balance,
@@ -235,7 +240,19 @@ impl DbArgs {
                 warps,
                 two_stage: !one_stage,
             };
-            let c = train_classifier_with(&out, 1, &training)?;
+            let (c, found) = train_in_two_rounds(
+                &ctx,
+                &det,
+                &from_gtsdb,
+                &frames,
+                |f| half.admits(f),
+                hard,
+                &out,
+                &training,
+            )?;
+            if hard > 0 {
+                println!("{found} hard non-signs mined, classifier trained again");
+            }
             let p = out.join(CLASSIFIER_FILE);
             vehicle_vision::write_atomic(&p, c.to_text().as_bytes())?;
             println!(

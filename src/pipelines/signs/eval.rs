@@ -833,3 +833,128 @@ pub fn train_classifier_with(
     };
     training.fit(&training.samples(&rows, &mined, seed)?, seed)
 }
+
+/// The hard non-signs mined a frame by default (`vv signs db --hard`), in the second round of
+/// training (see [`train_in_two_rounds`]); the probability threshold binds first (about 120 a
+/// fold of the design half, 40 a frame at most).
+pub const HARD_PER_FRAME: usize = 40;
+
+/// Least sign probability of a hard non-sign (see [`mine_hard_negatives`] and
+/// [`train_in_two_rounds`]).
+pub const HARD_PROBABILITY: f64 = 0.3;
+
+/// The second round of the learned classifier's training (bootstrapping, as Dalal and
+/// Triggs train their people detector): over the frames `admit` accepts, the detector's
+/// [`proposals`] (the ones [`detect`] classifies) that overlap no labelled sign
+/// (IoU < 0.3) and that `classifier` takes for a sign with probability at least `least`
+/// become [`BACKGROUND`](super::linear::BACKGROUND) entries in `hard/`, the `per_frame`
+/// most probable of each frame. Their rows are added to [`MINED_FILE`] (written
+/// atomically); retrain with [`train_classifier_with`]. Returns the number of entries.
+///
+/// The first round mines non-signs by correlation only ([`Miner`]): the places the
+/// classifier confuses with signs are often not among them.
+///
+/// [`proposals`]: super::SignDetector::proposals
+/// [`detect`]: super::SignDetector::detect
+#[allow(clippy::too_many_arguments)]
+pub fn mine_hard_negatives(
+    ctx: &crate::Context,
+    detector: &super::SignDetector,
+    classifier: &super::linear::LinearClassifier,
+    dir: &Path,
+    frames: &[(String, Vec<GtSign>)],
+    admit: impl Fn(&str) -> bool,
+    least: f64,
+    per_frame: usize,
+    out: &Path,
+) -> Result<usize> {
+    if !(0.0..=1.0).contains(&least) {
+        return Err(Error::invalid(
+            "least",
+            format!("a probability in 0..=1, got {least}"),
+        ));
+    }
+    let io = |p: &Path, e: std::io::Error| Error::Io(format!("{}: {e}", p.display()));
+    let mined_path = out.join(MINED_FILE);
+    let mut mined = match std::fs::read_to_string(&mined_path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            "Filename;Width;Height;Roi.X1;Roi.Y1;Roi.X2;Roi.Y2;ClassId\n".to_string()
+        }
+        Err(e) => return Err(io(&mined_path, e)),
+    };
+    std::fs::create_dir_all(out.join("hard")).map_err(|e| io(out, e))?;
+    let mut n = 0;
+    for (file, signs) in frames.iter().filter(|(f, _)| admit(f)) {
+        let frame = crate::Image::<[u8; 3]>::open_rgb(dir.join(file))?;
+        check_boxes(signs, frame.width(), frame.height())?;
+        let (props, _) = detector.proposals(ctx, &frame)?;
+        let mut hard = Vec::new();
+        for d in &props {
+            let b = clamp_box(d.bbox(), frame.width(), frame.height());
+            if signs.iter().any(|g| super::iou(b, g.bbox) >= 0.3) {
+                continue;
+            }
+            if let Some((_, p)) = classifier.classify_box(&frame, b, least)? {
+                hard.push((p, b));
+            }
+        }
+        // The most probable first; equal ones in proposal order.
+        hard.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let stem = file.rsplit_once('.').map(|p| p.0).unwrap_or(file);
+        for (k, (_, b)) in hard.into_iter().take(per_frame).enumerate() {
+            let (crop, row) = crop_row(
+                &frame,
+                b,
+                ((b.2 - b.0) / 4).max(2),
+                super::linear::BACKGROUND,
+            )?;
+            let name = format!("hard/{stem}_{k}.png");
+            crop.save(out.join(&name))?;
+            mined.push_str(&format!("{name};{row}\n"));
+            n += 1;
+        }
+    }
+    crate::write_atomic(&mined_path, mined.as_bytes())?;
+    Ok(n)
+}
+
+/// The learned classifier of the database at `out` in two rounds: trained on what
+/// [`write_database`] wrote, then again with the hard non-signs that classifier lets
+/// through on the frames `admit` accepts ([`mine_hard_negatives`], at
+/// [`HARD_PROBABILITY`], at most `per_frame` a frame; 0: one round). Returns the classifier
+/// and the number of hard non-signs.
+///
+/// On the design half's two folds (a database built on each, run on the other; 202 red
+/// signs, 150 frames) with [`MAX_CANDIDATES`](super::MAX_CANDIDATES) 128: one round found
+/// 166 signs at 0.407 false detections a frame, two rounds (40 a frame, about 120 hard
+/// non-signs a fold) 167 at 0.233. Hard non-signs at probability 0.1 (about 400 a fold):
+/// 164 at 0.207.
+#[allow(clippy::too_many_arguments)]
+pub fn train_in_two_rounds(
+    ctx: &crate::Context,
+    detector: &super::SignDetector,
+    dir: &Path,
+    frames: &[(String, Vec<GtSign>)],
+    admit: impl Fn(&str) -> bool,
+    per_frame: usize,
+    out: &Path,
+    training: &Training,
+) -> Result<(super::linear::LinearClassifier, usize)> {
+    let first = train_classifier_with(out, 1, training)?;
+    if per_frame == 0 {
+        return Ok((first, 0));
+    }
+    let n = mine_hard_negatives(
+        ctx,
+        detector,
+        &first,
+        dir,
+        frames,
+        admit,
+        HARD_PROBABILITY,
+        per_frame,
+        out,
+    )?;
+    Ok((train_classifier_with(out, 1, training)?, n))
+}

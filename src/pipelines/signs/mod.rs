@@ -44,7 +44,8 @@
 //! 5. **Verification and classification.** With a learned classifier in the database
 //!    ([`linear`]: HOG and colour, a softmax over the kinds of sign and "not a sign", then
 //!    one over the classes on the pictogram, trained by `vv signs db` on the design half
-//!    with mined non-signs), a proposal is kept when the
+//!    with mined non-signs, then again with the hard non-signs the first classifier let
+//!    through: [`eval::train_in_two_rounds`]), a proposal is kept when the
 //!    probability that it is a sign reaches [`SignParams::sign_probability`]; proposals whose
 //!    class has the shape of their model ([`class_shapes`]) win their place first, the others
 //!    (at [`SignParams::other_shape_probability`]) only where none of those is: a dim ring
@@ -1278,7 +1279,18 @@ pub fn suppress(cands: Vec<Detection>, max: usize, size_bonus: f64) -> Vec<Detec
 }
 
 /// The most candidates of one shape a frame that go on to the classifier.
-pub const MAX_CANDIDATES: usize = 64;
+///
+/// More proposals reach signs that red clutter outranks by correlation, and give the
+/// classifier more chances of a false detection; the hard non-signs of `vv signs db`
+/// ([`eval::mine_hard_negatives`], mined at this cap) pay for the second. On the design
+/// half's two folds (a database built on each, run on the other; 202 red signs, 150
+/// frames), sign probability 0.6: 64 without hard non-signs (before) found 163 at 0.240
+/// false detections a frame; with them, 64 found 161 at 0.187, 128 found 167 at 0.233 (and
+/// 166 at 0.193 at probability 0.7), 256 found 169 at 0.233 (probability 0.7) for a fifth
+/// more frame time, and 1000 found 168 at 0.233 (probability 0.8) for three times the
+/// frame time. Without hard
+/// non-signs, 128 found 166 at 0.407 and 1000 found 172 at 0.740.
+pub const MAX_CANDIDATES: usize = 128;
 
 /// The shape of a GTSRB class's sign: danger signs are triangles pointing up, yield (13)
 /// points down, the other ids up to 42 are round (stop, 14, is an octagon, matched by the
