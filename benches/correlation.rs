@@ -3,12 +3,13 @@
 //! it (`TM_CCOEFF_NORMED` and `TM_CCORR_NORMED`), and a batch of 96 database-sized 32x32
 //! entries against one 32x32 patch (IVVI's classification step), all in one submission.
 //! Peer: imageproc's `match_template` with `CrossCorrelationNormalized` (= `TM_CCORR_NORMED`),
-//! single thread.
+//! single thread. On a GPU both dispatch layouts are timed (`direct`, `tiled`; see
+//! `MatchLayout`).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use std::path::PathBuf;
 use std::time::Duration;
-use vehicle_vision::correlation::{Method, Template};
+use vehicle_vision::correlation::{MatchLayout, Method, Template};
 use vehicle_vision::Image;
 
 mod common;
@@ -38,6 +39,17 @@ fn crop(img: &Image<u8>, x: u32, y: u32, w: u32, h: u32) -> Image<u8> {
     Image::from_fn(w, h, |i, j| img.get(x + i, y + j).unwrap()).unwrap()
 }
 
+/// The rows of a backend: the CPU reference once, a GPU in both dispatch layouts.
+fn layouts(backend: &str, ctx: &vehicle_vision::Context) -> Vec<(String, MatchLayout)> {
+    if !ctx.is_gpu() {
+        return vec![(backend.to_string(), MatchLayout::Auto)];
+    }
+    [MatchLayout::Direct, MatchLayout::Tiled]
+        .into_iter()
+        .map(|l| (format!("{backend} {}", format!("{l:?}").to_lowercase()), l))
+        .collect()
+}
+
 fn correlation(c: &mut Criterion) {
     let ctxs = common::contexts();
     let img = frame();
@@ -54,14 +66,17 @@ fn correlation(c: &mut Criterion) {
                 let mut rec = ctx.recorder();
                 let dev = rec.upload(&img).unwrap();
                 rec.submit().unwrap();
-                g.bench_function(BenchmarkId::new(backend.as_str(), "640x480"), |b| {
-                    b.iter(|| {
-                        let mut rec = ctx.recorder();
-                        rec.match_templates(&dev, &prepared, method).unwrap();
-                        rec.submit().unwrap();
-                        ctx.wait_idle().unwrap();
-                    })
-                });
+                for (name, layout) in layouts(backend, ctx) {
+                    g.bench_function(BenchmarkId::new(name, "640x480"), |b| {
+                        b.iter(|| {
+                            let mut rec = ctx.recorder();
+                            rec.match_templates_in(&dev, &prepared, method, layout)
+                                .unwrap();
+                            rec.submit().unwrap();
+                            ctx.wait_idle().unwrap();
+                        })
+                    });
+                }
             }
             if method == Method::CCorrNormed {
                 let (gi, gt) = (image::GrayImage::from(&img), image::GrayImage::from(&t));
@@ -90,15 +105,17 @@ fn correlation(c: &mut Criterion) {
         let mut rec = ctx.recorder();
         let dev = rec.upload(&patch).unwrap();
         rec.submit().unwrap();
-        g.bench_function(BenchmarkId::new(backend.as_str(), "96 entries"), |b| {
-            b.iter(|| {
-                let mut rec = ctx.recorder();
-                rec.match_templates(&dev, &db, Method::CCoeffNormed)
-                    .unwrap();
-                rec.submit().unwrap();
-                ctx.wait_idle().unwrap();
-            })
-        });
+        for (name, layout) in layouts(backend, ctx) {
+            g.bench_function(BenchmarkId::new(name, "96 entries"), |b| {
+                b.iter(|| {
+                    let mut rec = ctx.recorder();
+                    rec.match_templates_in(&dev, &db, Method::CCoeffNormed, layout)
+                        .unwrap();
+                    rec.submit().unwrap();
+                    ctx.wait_idle().unwrap();
+                })
+            });
+        }
     }
     g.finish();
 }

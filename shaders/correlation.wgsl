@@ -2,7 +2,8 @@
 // group (equal sizes, stacked) at every valid position, then the score of the method. The
 // GPU side of src/correlation.rs, mirrored by cpu-reference/src/correlation.rs (see its
 // module docs for the definition). Integers only; 64-bit values are vec2<u32> (lo, hi).
-// One invocation per (template, output pixel).
+// Two layouts of the same sums: `match_group`, one invocation per (template, output pixel),
+// and `match_tiles`, one workgroup per (template, 8x8 output block) through workgroup memory.
 
 struct Params {
     img_w: u32,    // pixels
@@ -213,4 +214,97 @@ fn match_group(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
         }
     }
     out[i] = score(P.method, k, s1, s2, xs);
+}
+
+// The tiled layout (for hardware GPUs): one workgroup per (template, 8x8 block of output
+// pixels). The template is walked in chunks of at most CHUNK x CHUNK pixels; for each chunk
+// the workgroup loads the image pixels its block reads ((8 + CHUNK - 1)² at most) and the
+// chunk's template and mask into workgroup memory once, and each invocation sums its window
+// from there, instead of every invocation reading every pixel from the storage buffer. The
+// sums are the same integers as `match_group`'s (wrapping u32 addition in any order; a
+// masked-out pixel adds 0), so the scores are equal bit for bit.
+const TILE: u32 = 8u;
+const CHUNK: u32 = 24u;
+const SPAN: u32 = 31u; // TILE + CHUNK - 1
+
+var<workgroup> w_img: array<u32, 961>; // SPAN * SPAN
+var<workgroup> w_t: array<u32, 576>;   // CHUNK * CHUNK
+var<workgroup> w_m: array<u32, 576>;
+
+@compute @workgroup_size(64, 1, 1)
+fn match_tiles(
+    @builtin(local_invocation_index) li: u32,
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+) {
+    let tiles_x = (P.out_w + TILE - 1u) / TILE;
+    let ntiles = tiles_x * ((P.out_h + TILE - 1u) / TILE);
+    // Workgroups laid out as `linear_groups` lays out invocations, 1 a tile here.
+    let g = wid.x + wid.y * nwg.x;
+    if (g >= ntiles * P.count) {
+        return; // the whole workgroup: uniform
+    }
+    let k = g / ntiles;
+    let t = g % ntiles;
+    let bx = (t % tiles_x) * TILE;
+    let by = (t / tiles_x) * TILE;
+    let lx = li % TILE;
+    let ly = li / TILE;
+    // wid.z is 0 (one layer of workgroups): the bounds are the uniforms' values, but not
+    // ones lavapipe can inline (see `runtime_bound`).
+    let th = runtime_bound(P.th, wid);
+    let tw = runtime_bound(P.tw, wid);
+    let tbase = k * P.th * P.t_stride;
+    let x0 = bx + lx;
+    let y0 = by + ly;
+    // An invocation past the output's edge (a partial block) loads and waits with the
+    // others but sums nothing.
+    let valid = x0 < P.out_w && y0 < P.out_h;
+    var s1 = 0u;
+    var s2 = 0u;
+    var xs = 0u;
+    for (var cy = 0u; cy < th; cy += CHUNK) {
+        let ch = min(CHUNK, th - cy);
+        for (var cx = 0u; cx < tw; cx += CHUNK) {
+            let cw = min(CHUNK, tw - cx);
+            // The image pixels the block reads for this chunk: (cw + 7) x (ch + 7).
+            let sw = cw + TILE - 1u;
+            let sn = sw * (ch + TILE - 1u);
+            for (var e = li; e < sn; e += 64u) {
+                let ix = bx + cx + e % sw;
+                let iy = by + cy + e / sw;
+                var v = 0u;
+                if (ix < P.img_w && iy < P.img_h) {
+                    v = byte_of(img[iy * P.img_stride + (ix >> 2u)], ix);
+                }
+                w_img[(e / sw) * SPAN + e % sw] = v;
+            }
+            for (var e = li; e < cw * ch; e += 64u) {
+                let c = cx + e % cw;
+                let trow = tbase + (cy + e / cw) * P.t_stride;
+                var m = 1u;
+                if (P.masked == 1u && byte_of(mask[trow + (c >> 2u)], c) == 0u) {
+                    m = 0u;
+                }
+                w_t[(e / cw) * CHUNK + e % cw] = byte_of(templ[trow + (c >> 2u)], c);
+                w_m[(e / cw) * CHUNK + e % cw] = m;
+            }
+            workgroupBarrier();
+            if (valid) {
+                for (var j = 0u; j < ch; j++) {
+                    let irow = (ly + j) * SPAN + lx;
+                    for (var c = 0u; c < cw; c++) {
+                        let p = w_img[irow + c] * w_m[j * CHUNK + c];
+                        s1 += p;
+                        s2 += p * p;
+                        xs += w_t[j * CHUNK + c] * p;
+                    }
+                }
+            }
+            workgroupBarrier();
+        }
+    }
+    if (valid) {
+        out[k * P.out_w * P.out_h + y0 * P.out_w + x0] = score(P.method, k, s1, s2, xs);
+    }
 }

@@ -3,7 +3,12 @@
 //! scores in Q15 by integer arithmetic with 64-bit values as pairs of `u32`).
 //!
 //! A batch of templates runs in one submission: templates of one size (and mask use) form a
-//! group matched by one dispatch, one invocation per template and output pixel.
+//! group matched by one dispatch, in one of two layouts ([`MatchLayout`]): one invocation
+//! per template and output pixel reading its window from the storage buffer (the direct
+//! layout), or one workgroup per template and 8x8 block of output pixels that loads the
+//! pixels the block shares into workgroup memory once, chunk by chunk of the template (the
+//! tiled layout, the default on hardware GPUs for score maps of at least 8x8). Both give
+//! the same integer sums, so the same scores.
 //!
 //! # Example
 //! ```
@@ -51,6 +56,47 @@ const MATCH: Kernel = Kernel {
     entry: "match_group",
 };
 
+const MATCH_TILES: Kernel = Kernel {
+    family: "correlation",
+    entry: "match_tiles",
+};
+
+/// The output pixels (8 x 8) of one workgroup of the tiled layout.
+const TILE: u64 = 8;
+
+/// How a GPU dispatch of [`Recorder::match_templates_in`] lays out the work. The scores
+/// are the same bit for bit in every layout (and equal to the CPU reference's).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum MatchLayout {
+    /// [`MatchLayout::Tiled`] on a hardware GPU where the score map has at least one whole
+    /// 8x8 block, else [`MatchLayout::Direct`]: on a software GPU (lavapipe, llvmpipe),
+    /// whose workgroup memory is the CPU's and whose barriers cost more than the loads
+    /// they save (the tiled layout was 1.6-2.8x slower there on 640x480 frames; see
+    /// `benches/correlation.rs`), and for small maps such as a database entry against a
+    /// patch of its size, where most of a block would idle.
+    #[default]
+    Auto,
+    /// One invocation per template and output pixel, each reading its whole window from
+    /// the storage buffer.
+    Direct,
+    /// One workgroup per template and 8x8 block of output pixels: for each chunk of at
+    /// most 24x24 template pixels, the block's image pixels and the chunk are loaded into
+    /// workgroup memory once and every invocation sums its window from there.
+    Tiled,
+}
+
+impl MatchLayout {
+    /// Whether a `ow x oh` score map is matched in the tiled layout, on a hardware GPU or
+    /// not (the rule of [`MatchLayout::Auto`]).
+    pub fn tiled(self, hardware: bool, ow: u32, oh: u32) -> bool {
+        match self {
+            MatchLayout::Auto => hardware && ow as u64 >= TILE && oh as u64 >= TILE,
+            MatchLayout::Direct => false,
+            MatchLayout::Tiled => true,
+        }
+    }
+}
+
 fn pack_u8_rows(imgs: &[&Image<u8>]) -> Vec<u32> {
     let mut words = Vec::new();
     for img in imgs {
@@ -77,6 +123,18 @@ impl Recorder<'_> {
         templates: &[Template],
         method: Method,
     ) -> Result<Vec<DeviceImage>> {
+        self.match_templates_in(img, templates, method, MatchLayout::Auto)
+    }
+
+    /// [`Recorder::match_templates`] with the GPU dispatch laid out as `layout` (the CPU
+    /// reference has one layout and ignores it). The scores do not depend on it.
+    pub fn match_templates_in(
+        &mut self,
+        img: &DeviceImage,
+        templates: &[Template],
+        method: Method,
+        layout: MatchLayout,
+    ) -> Result<Vec<DeviceImage>> {
         self.check_inputs(PixelFormat::U8, &[("img", img)])?;
         if templates.is_empty() {
             return Err(crate::Error::invalid("templates", "no template given"));
@@ -93,6 +151,7 @@ impl Recorder<'_> {
                 .map(DeviceImage::from_cpu)
                 .collect());
         }
+        let hardware = !matches!(self.ctx.adapter_info().kind, crate::DeviceKind::SoftwareGpu);
         let mut out: Vec<Option<DeviceImage>> = vec![None; templates.len()];
         // Groups of equal size and mask use, in first-appearance order.
         let mut groups: Vec<((u32, u32, bool), Vec<usize>)> = Vec::new();
@@ -128,8 +187,15 @@ impl Recorder<'_> {
             let npix = ow as u64 * oh as u64;
             let k = members.len() as u64;
             let res = self.alloc_words("score maps (words)", npix * k)?;
+            let (kernel, groups) = if layout.tiled(hardware, ow, oh) {
+                let tiles = (ow as u64).div_ceil(TILE) * (oh as u64).div_ceil(TILE);
+                // One workgroup of 64 a tile: the invocation layout of `linear_groups`.
+                (MATCH_TILES, linear_groups(tiles * k * 64))
+            } else {
+                (MATCH, linear_groups(npix * k))
+            };
             self.dispatch(
-                MATCH,
+                kernel,
                 &Params {
                     img_w: w,
                     img_h: h,
@@ -151,7 +217,7 @@ impl Recorder<'_> {
                     (4, cb.buffer().unwrap()),
                     (5, &res),
                 ],
-                linear_groups(npix * k),
+                groups,
             )?;
             if k == 1 {
                 let g = self.gpu().expect("a GPU recorder");
@@ -202,4 +268,20 @@ pub fn match_templates(
         .collect::<Result<Vec<_>>>()?;
     rec.submit()?;
     rbs.into_iter().map(|r| r.wait()).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::MatchLayout;
+
+    #[test]
+    fn auto_tiles_only_whole_blocks_on_hardware() {
+        assert!(MatchLayout::Auto.tiled(true, 8, 8));
+        assert!(MatchLayout::Auto.tiled(true, 617, 449));
+        assert!(!MatchLayout::Auto.tiled(true, 7, 500));
+        assert!(!MatchLayout::Auto.tiled(true, 500, 1));
+        assert!(!MatchLayout::Auto.tiled(false, 617, 449));
+        assert!(MatchLayout::Tiled.tiled(false, 1, 1));
+        assert!(!MatchLayout::Direct.tiled(true, 617, 449));
+    }
 }

@@ -1,13 +1,16 @@
 //! correlation family: scores within 1e-4 of cv2.matchTemplate on real crops (fixtures from
 //! `tests/fixtures/correlation/make_fixtures.py`) with the same best position, the GPU equal to
-//! the CPU reference on random images, templates and masks up to the area limit, batches equal
-//! to single calls, peaks in a total order, bad input refused.
+//! the CPU reference on random images, templates and masks up to the area limit in both
+//! dispatch layouts (direct and tiled), batches equal to single calls, peaks in a total
+//! order, bad input refused.
 
 mod common;
 
 use common::*;
 use rand::Rng;
-use vehicle_vision::correlation::{self as gpu, find_peaks, Method, Template, SCORE_ONE};
+use vehicle_vision::correlation::{
+    self as gpu, find_peaks, MatchLayout, Method, Template, SCORE_ONE,
+};
 use vehicle_vision::cpu::correlation as cpu;
 use vehicle_vision::{Error, Image};
 
@@ -106,6 +109,29 @@ fn scores_agree_with_opencv_within_1e4_and_peaks_are_the_same() {
     );
 }
 
+/// Every template against `img` on `ctx` with the GPU dispatch in `layout`.
+fn matched_in(
+    ctx: &vehicle_vision::Context,
+    img: &Image<u8>,
+    templates: &[Template],
+    method: Method,
+    layout: MatchLayout,
+) -> Vec<Image<i32>> {
+    let mut rec = ctx.recorder();
+    let i = rec.upload(img).unwrap();
+    let maps = rec
+        .match_templates_in(&i, templates, method, layout)
+        .unwrap();
+    let rbs: Vec<_> = maps
+        .iter()
+        .map(|m| rec.readback::<i32>(m).unwrap())
+        .collect();
+    rec.submit().unwrap();
+    rbs.into_iter().map(|r| r.wait().unwrap()).collect()
+}
+
+const LAYOUTS: [MatchLayout; 2] = [MatchLayout::Direct, MatchLayout::Tiled];
+
 fn random_mask(rng: &mut rand_pcg::Pcg64, w: u32, h: u32) -> Image<u8> {
     let p = rng.random_range(0.2..1.0);
     let mut m = Image::from_fn(w, h, |_, _| rng.random_bool(p) as u8 * 255).unwrap();
@@ -131,29 +157,63 @@ fn gpu_equals_cpu_on_random_inputs() {
             random_image_of(&mut rng, tw, th)
         };
         let mask = (case % 4 == 1).then(|| random_mask(&mut rng, tw, th));
+        let t = [Template::new(&templ, mask.as_ref()).unwrap()];
         for method in Method::ALL {
             let want = cpu::match_template(&img, &templ, method, mask.as_ref()).unwrap();
             for ctx in gpu_contexts() {
                 let got = gpu::match_template(ctx, &img, &templ, method, mask.as_ref()).unwrap();
-                assert_same(
-                    &format!(
-                        "{w}x{h} templ {tw}x{th} {method:?} on {}",
-                        ctx.adapter_info()
-                    ),
-                    &got,
-                    &want,
+                let label = format!(
+                    "{w}x{h} templ {tw}x{th} {method:?} on {}",
+                    ctx.adapter_info()
                 );
+                assert_same(&label, &got, &want);
+                for layout in LAYOUTS {
+                    let got = matched_in(ctx, &img, &t, method, layout).remove(0);
+                    assert_same(&format!("{label}, {layout:?}"), &got, &want);
+                }
+            }
+        }
+    }
+    // Templates across the tiled layout's 24-px chunks and 8-px blocks, masked and not, on
+    // images whose output is a partial block.
+    for (w, h, tw, th) in [
+        (61, 50, 49, 25),
+        (40, 33, 24, 24),
+        (90, 31, 25, 23),
+        (70, 9, 60, 1),
+    ] {
+        let img = random_image_of(&mut rng, w, h);
+        let templ = random_image_of(&mut rng, tw, th);
+        let mask = random_mask(&mut rng, tw, th);
+        for m in [None, Some(&mask)] {
+            let t = [Template::new(&templ, m).unwrap()];
+            for method in Method::ALL {
+                let want = cpu::match_template(&img, &templ, method, m).unwrap();
+                for ctx in gpu_contexts() {
+                    for layout in LAYOUTS {
+                        let got = matched_in(ctx, &img, &t, method, layout).remove(0);
+                        let label = format!(
+                            "{w}x{h} templ {tw}x{th} masked {} {method:?} {layout:?} on {}",
+                            m.is_some(),
+                            ctx.adapter_info()
+                        );
+                        assert_same(&label, &got, &want);
+                    }
+                }
             }
         }
     }
     // At the area limit: 181 x 181 = 33,025 pixels, bright extremes (the largest sums).
     let img = Image::from_fn(186, 183, |x, y| if (x + y) % 3 == 0 { 255 } else { 250 }).unwrap();
     let templ = Image::from_fn(181, 181, |x, y| if (x * y) % 5 == 0 { 255 } else { 253 }).unwrap();
+    let t = [Template::new(&templ, None).unwrap()];
     for method in Method::ALL {
         let want = cpu::match_template(&img, &templ, method, None).unwrap();
         for ctx in gpu_contexts() {
-            let got = gpu::match_template(ctx, &img, &templ, method, None).unwrap();
-            assert_same(&format!("area limit {method:?}"), &got, &want);
+            for layout in LAYOUTS {
+                let got = matched_in(ctx, &img, &t, method, layout).remove(0);
+                assert_same(&format!("area limit {method:?} {layout:?}"), &got, &want);
+            }
         }
     }
 }
@@ -178,6 +238,14 @@ fn batches_equal_single_calls_and_an_exact_copy_scores_one() {
     }
     for ctx in all_contexts() {
         let maps = gpu::match_templates(ctx, &img, &templates, Method::CCoeffNormed).unwrap();
+        if ctx.is_gpu() {
+            for layout in LAYOUTS {
+                let other = matched_in(ctx, &img, &templates, Method::CCoeffNormed, layout);
+                for (k, (a, b)) in other.iter().zip(&maps).enumerate() {
+                    assert_same(&format!("template {k} of the batch, {layout:?}"), a, b);
+                }
+            }
+        }
         for (k, (m, t)) in maps.iter().zip(&templates).enumerate() {
             let one = cpu::match_prepared(&img, t, Method::CCoeffNormed).unwrap();
             assert_same(&format!("template {k} of the batch"), m, &one);
