@@ -417,7 +417,8 @@ pub fn stages(dir: &std::path::Path, file: &str) -> vehicle_vision::Result<()> {
 /// test, then the other way round. Prints top-1 of the proposals on signs, the share of
 /// sign proposals and of non-signs whose sign probability reaches the default threshold
 /// ([`SignParams::sign_probability`](vehicle_vision::pipelines::signs::SignParams)), and the commonest
-/// confusions. `WARPS` and `ONE_STAGE` (environment) change the [`Training`].
+/// confusions. `WARPS`, `ONE_STAGE`, `LAMBDA`, `EPOCHS` and `BALANCE` (environment) change
+/// the [`Training`].
 fn classify(db: &std::path::Path) -> vehicle_vision::Result<()> {
     use vehicle_vision::pipelines::signs::linear::descriptor;
     use vehicle_vision::pipelines::signs::linear::BACKGROUND;
@@ -433,6 +434,15 @@ fn classify(db: &std::path::Path) -> vehicle_vision::Result<()> {
         training.warps = w;
     }
     training.two_stage = std::env::var("ONE_STAGE").is_err();
+    if let Some(v) = std::env::var("LAMBDA").ok().and_then(|v| v.parse().ok()) {
+        training.lambda = v;
+    }
+    if let Some(v) = std::env::var("EPOCHS").ok().and_then(|v| v.parse().ok()) {
+        training.epochs = v;
+    }
+    if let Some(v) = std::env::var("BALANCE").ok().and_then(|v| v.parse().ok()) {
+        training.balance = v;
+    }
     let least = vehicle_vision::pipelines::signs::SignParams::default().sign_probability;
     let (mut top, mut n, mut pass, mut negpass, mut negs) = (0, 0, 0, 0, 0);
     let mut confusion = std::collections::BTreeMap::<(u32, u32), usize>::new();

@@ -654,7 +654,9 @@ impl LinearClassifier {
     }
 }
 
-/// The L2 penalty of [`LinearClassifier::train`].
+/// The L2 penalty of [`LinearClassifier::train`]. Checked again with the two-round database
+/// (`signs_fit --classify`, the design half's two folds): 0.001, 0.003, 0.01 and 0.03 gave
+/// 57.4, 60.2, 60.8 and 56.2% top-1 of the 324 proposals on signs.
 pub const TRAIN_LAMBDA: f64 = 1e-2;
 
 /// The class balance of [`LinearClassifier::train`] (see
