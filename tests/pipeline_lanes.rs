@@ -103,7 +103,9 @@ fn rig_drives_warn_departures_in_time() {
         "lane changes with the indicator warned"
     );
     // Replay seeds 1-8: 0-3 in 1,800 frames (5 in all); random seeds draw clusters (seed
-    // 1797482285430119568 gave 5 in 1,800 frames). A ceiling of 3 a 1,000 frames.
+    // 1797482285430119568 gave 5 in 1,800 frames when this was written, 1 now; seed
+    // 1798200189515082455, a 3.30 m lane, 6 before `centre_band_m`, 3 with it). A ceiling of
+    // 3 a 1,000 frames.
     assert!(
         r.false_alarms as f64 <= 3.0 * r.frames as f64 / 1000.0,
         "{} false alarms in {} frames",

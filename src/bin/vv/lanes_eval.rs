@@ -197,11 +197,12 @@ impl EvalArgs {
         } else {
             print!("{}", r.text());
             println!(
-                "rig drives seed {}, {} s each, warn at TLC <= {} s within {} m of the line, car half-width {} m, on {}",
+                "rig drives seed {}, {} s each, warn at TLC <= {} s within {} m of the line and {} m off the lane's centre, car half-width {} m, on {}",
                 self.seed,
                 self.seconds,
                 track.warn_tlc_s,
                 track.max_margin_m,
+                track.centre_band_m,
                 track.vehicle_half_width_m,
                 ctx.adapter_info()
             );
