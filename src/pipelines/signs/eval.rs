@@ -622,6 +622,26 @@ fn crop_row(
     Ok((crop, row))
 }
 
+/// The header line of a GTSRB-format label file.
+const LABELS_HEADER: &str = "Filename;Width;Height;Roi.X1;Roi.Y1;Roi.X2;Roi.Y2;ClassId\n";
+
+/// Saves the [`crop_row`] crop of box `b` (margin `m`, class `class_id`) of `frame` as
+/// `out/name` and appends its label row to `labels`.
+fn save_entry(
+    frame: &crate::Image<[u8; 3]>,
+    b: (u32, u32, u32, u32),
+    m: u32,
+    class_id: u32,
+    out: &Path,
+    name: &str,
+    labels: &mut String,
+) -> Result<()> {
+    let (crop, row) = crop_row(frame, b, m, class_id)?;
+    crop.save(out.join(name))?;
+    labels.push_str(&format!("{name};{row}\n"));
+    Ok(())
+}
+
 /// Writes a GTSRB-format database folder at `out`: a PNG crop of every labelled sign of the
 /// frames `admit` accepts (the box with a margin of 10% of its size each side, at least
 /// 2 px, clamped to the frame, the sign's box as the ROI), the mined non-signs when a
@@ -639,9 +659,8 @@ pub fn write_database(
     std::fs::create_dir_all(out.join("gtsdb")).map_err(|e| io(out, e))?;
     std::fs::create_dir_all(out.join("negatives")).map_err(|e| io(out, e))?;
     std::fs::create_dir_all(out.join("proposals")).map_err(|e| io(out, e))?;
-    let header = "Filename;Width;Height;Roi.X1;Roi.Y1;Roi.X2;Roi.Y2;ClassId\n";
-    let mut csv = String::from(header);
-    let mut mined = String::from(header);
+    let mut csv = String::from(LABELS_HEADER);
+    let mut mined = String::from(LABELS_HEADER);
     let mut n = 0;
     for (file, signs) in frames.iter().filter(|(f, _)| admit(f)) {
         if signs.is_empty() && mine.is_none() {
@@ -651,10 +670,9 @@ pub fn write_database(
         check_boxes(signs, frame.width(), frame.height())?;
         let stem = file.rsplit_once('.').map(|p| p.0).unwrap_or(file);
         for (k, g) in signs.iter().enumerate() {
-            let (crop, row) = crop_row(&frame, g.bbox, (g.size() / 10).max(2), g.class_id)?;
             let name = format!("gtsdb/{stem}_{k}.png");
-            crop.save(out.join(&name))?;
-            csv.push_str(&format!("{name};{row}\n"));
+            let m = (g.size() / 10).max(2);
+            save_entry(&frame, g.bbox, m, g.class_id, out, &name, &mut csv)?;
             n += 1;
         }
         if let Some(m) = mine {
@@ -667,25 +685,26 @@ pub fn write_database(
                 let Some(g) = signs.iter().find(|g| super::iou(b, g.bbox) >= 0.5) else {
                     continue;
                 };
-                let (crop, row) = crop_row(&frame, b, ((b.2 - b.0) / 4).max(2), g.class_id)?;
                 let name = format!("proposals/{stem}_{k}.png");
                 k += 1;
-                crop.save(out.join(&name))?;
-                mined.push_str(&format!("{name};{row}\n"));
+                let m = ((b.2 - b.0) / 4).max(2);
+                save_entry(&frame, b, m, g.class_id, out, &name, &mut mined)?;
                 n += 1;
             }
             props.retain(|d| signs.iter().all(|g| super::iou(d.bbox(), g.bbox) < 0.3));
             for (k, d) in take_by_shape(props, m.per_frame).iter().enumerate() {
                 let b = clamp_box(d.bbox(), frame.width(), frame.height());
-                let (crop, row) = crop_row(
+                let name = format!("negatives/{stem}_{k}.png");
+                let m = ((b.2 - b.0) / 4).max(2);
+                save_entry(
                     &frame,
                     b,
-                    ((b.2 - b.0) / 4).max(2),
+                    m,
                     super::linear::BACKGROUND,
+                    out,
+                    &name,
+                    &mut mined,
                 )?;
-                let name = format!("negatives/{stem}_{k}.png");
-                crop.save(out.join(&name))?;
-                mined.push_str(&format!("{name};{row}\n"));
                 n += 1;
             }
         }
@@ -878,9 +897,7 @@ pub fn mine_hard_negatives(
     let mined_path = out.join(MINED_FILE);
     let mut mined = match std::fs::read_to_string(&mined_path) {
         Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            "Filename;Width;Height;Roi.X1;Roi.Y1;Roi.X2;Roi.Y2;ClassId\n".to_string()
-        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => LABELS_HEADER.to_string(),
         Err(e) => return Err(io(&mined_path, e)),
     };
     std::fs::create_dir_all(out.join("hard")).map_err(|e| io(out, e))?;
@@ -903,15 +920,17 @@ pub fn mine_hard_negatives(
         hard.sort_by(|a, b| b.0.total_cmp(&a.0));
         let stem = file.rsplit_once('.').map(|p| p.0).unwrap_or(file);
         for (k, (_, b)) in hard.into_iter().take(per_frame).enumerate() {
-            let (crop, row) = crop_row(
+            let name = format!("hard/{stem}_{k}.png");
+            let m = ((b.2 - b.0) / 4).max(2);
+            save_entry(
                 &frame,
                 b,
-                ((b.2 - b.0) / 4).max(2),
+                m,
                 super::linear::BACKGROUND,
+                out,
+                &name,
+                &mut mined,
             )?;
-            let name = format!("hard/{stem}_{k}.png");
-            crop.save(out.join(&name))?;
-            mined.push_str(&format!("{name};{row}\n"));
             n += 1;
         }
     }
