@@ -57,17 +57,19 @@ fn the_synthetic_street_report_slice() {
     let r = run_synthetic(&ctx, 2026, 4, 20, &PedestrianParams::default()).unwrap();
     println!("{}", r.table("synthetic report slice"));
     let t = &r.tally;
-    // Measured: 68 of 135 (50.4%) at 0.11 false a frame, contour IoU 0.62, tracks 42.2%, the
-    // warning due 48 times and given 38 (35 by a found pedestrian), no false alarm. Before the
+    // Measured: 78 of 135 (57.8%) at 0.16 false a frame, contour IoU 0.62, tracks 47.4%, the
+    // warning due 48 times and given 38 (36 by a found pedestrian), no false alarm. Before the
+    // tracker's motion prediction and coasting (and the detection score 0.55): 68 (50.4%) at
+    // 0.11, tracks 42.2%, 38 warnings (35). Before the
     // whole image's edges, the wide-surface and block checks and the ground-contact stretch:
     // 59 at 0.20, IoU 0.56, tracks 38.5%; before the silhouette starts: 52 at 0.38, IoU 0.47.
-    // These four seeds are the hardest of the report half (12 sequences: 76.0% at 0.12, IoU
-    // 0.66, tracks 68.0%).
+    // These four seeds are the hardest of the report half (36 sequences: 86.1% at 0.15, IoU
+    // 0.67, tracks 82.5%).
     assert!(t.pedestrians >= 100, "{t:?}");
-    assert!(t.recall() >= 0.47, "recall {}", t.recall());
-    assert!(t.false_per_image() <= 0.18, "false {}", t.false_per_image());
+    assert!(t.recall() >= 0.55, "recall {}", t.recall());
+    assert!(t.false_per_image() <= 0.19, "false {}", t.false_per_image());
     assert!(t.contour_iou_median() >= 0.59, "{}", t.contour_iou_median());
-    assert!(r.track_continuity() >= 0.39, "{}", r.track_continuity());
+    assert!(r.track_continuity() >= 0.45, "{}", r.track_continuity());
     assert!(r.warning_due > 0 && r.false_alarms == 0, "{r:?}");
     assert!(r.warning_hits_found <= r.warning_hits, "{r:?}");
     assert!(10 * r.warning_hits_found >= 5 * r.warning_due, "{r:?}");
@@ -235,6 +237,95 @@ fn the_monocular_tracker_keeps_people_across_a_panning_sequence() {
             assert!(seen.iter().all(|s| s.age == f + 1), "frame {f}: {seen:?}");
         }
     }
+}
+
+#[test]
+fn a_tracked_walker_coasts_one_frame_where_it_is_hidden_then_its_track_ends() {
+    // Design seed 5: the walkers are tracked over frames 0-5, then hidden (the same street
+    // drawn without them) in frames 6-8, then shown again in frame 9.
+    let st = rig::street(5);
+    let hidden = rig::Street {
+        walkers: Vec::new(),
+        ..st.clone()
+    };
+    let cam = rig::rig_camera();
+    let ctx = Context::cpu();
+    let p = PedestrianParams::default();
+    let mut t = PedestrianTracker::new(p).unwrap();
+    assert_eq!((t.coast, t.coast_after, t.max_misses), (1, 3, 2));
+    let box_f = |b: (u32, u32, u32, u32)| (b.0 as f64, b.1 as f64, b.2 as f64, b.3 as f64);
+    let mut last = Vec::new();
+    let mut fr = rig::render(&st, 0).unwrap();
+    for f in 0..6 {
+        fr = rig::render(&st, f).unwrap();
+        last = t.update(&ctx, &fr.left, Some(&fr.right), &cam).unwrap();
+    }
+    // The walkers seen in the last three frames.
+    let walkers: Vec<_> = last
+        .iter()
+        .filter(|q| q.age >= 3)
+        .filter_map(|q| {
+            fr.truth
+                .iter()
+                .find(|g| {
+                    vehicle_vision::pipelines::pedestrians::iou(g.bbox, box_f(q.pedestrian.bbox))
+                        >= 0.5
+                })
+                .map(|g| (q.clone(), g.id))
+        })
+        .collect();
+    assert!(!walkers.is_empty(), "{last:?}");
+    let blank = rig::render(&hidden, 6).unwrap();
+    let shown = rig::render(&st, 6).unwrap();
+    let coasted = t
+        .update(&ctx, &blank.left, Some(&blank.right), &cam)
+        .unwrap();
+    for (q, id) in &walkers {
+        let c = coasted
+            .iter()
+            .find(|c| c.id == q.id)
+            .unwrap_or_else(|| panic!("track {} did not coast: {coasted:?}", q.id));
+        assert_eq!((c.unseen, c.age), (1, 0), "{c:?}");
+        // The prediction is nearer the hidden walker than the last box was.
+        let g = shown.truth.iter().find(|g| g.id == *id).unwrap().bbox;
+        let iou = vehicle_vision::pipelines::pedestrians::iou;
+        assert!(
+            iou(g, box_f(c.pedestrian.bbox)) >= iou(g, box_f(q.pedestrian.bbox)),
+            "walker {id}: predicted {:?}, last {:?}, truth {g:?}",
+            c.pedestrian.bbox,
+            q.pedestrian.bbox
+        );
+        assert_ne!(
+            c.pedestrian.bbox, q.pedestrian.bbox,
+            "walker {id} did not move"
+        );
+    }
+    // One frame of coasting only; after two more the tracks are gone, so the walkers come
+    // back under new identities.
+    for f in 7..9 {
+        let b = rig::render(&hidden, f).unwrap();
+        let seen = t.update(&ctx, &b.left, Some(&b.right), &cam).unwrap();
+        assert!(seen.iter().all(|q| q.unseen == 0), "frame {f}: {seen:?}");
+    }
+    let back = rig::render(&st, 9).unwrap();
+    let seen = t.update(&ctx, &back.left, Some(&back.right), &cam).unwrap();
+    assert!(
+        walkers
+            .iter()
+            .all(|(q, _)| seen.iter().all(|s| s.id != q.id)),
+        "{seen:?}"
+    );
+    // Without coasting a hidden walker is not reported.
+    let mut t = PedestrianTracker::new(p).unwrap();
+    t.coast = 0;
+    for f in 0..6 {
+        let fr = rig::render(&st, f).unwrap();
+        t.update(&ctx, &fr.left, Some(&fr.right), &cam).unwrap();
+    }
+    let seen = t
+        .update(&ctx, &blank.left, Some(&blank.right), &cam)
+        .unwrap();
+    assert!(seen.iter().all(|q| q.unseen == 0), "{seen:?}");
 }
 
 #[test]

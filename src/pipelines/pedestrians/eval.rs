@@ -587,17 +587,15 @@ pub fn run_synthetic(
                 && in_band
                     .iter()
                     .any(|t| ((t.bbox.0 + t.bbox.2) / 2.0 - cam.width as f64 / 2.0).abs() <= half);
-            let peds: Vec<super::Pedestrian> =
-                tracked.iter().map(|t| t.pedestrian.clone()).collect();
-            let given = super::warning(&peds, st.speed_kmh, WARN_KMH);
-            let found: Vec<super::Pedestrian> = peds
+            let given = super::tracked_warning(&tracked, st.speed_kmh, WARN_KMH);
+            let found: Vec<super::TrackedPedestrian> = tracked
                 .iter()
                 .zip(&m)
                 .filter(|(_, hit)| hit.is_some())
                 .map(|(q, _)| q.clone())
                 .collect();
             r.warning_hits_found +=
-                (due && super::warning(&found, st.speed_kmh, WARN_KMH)) as usize;
+                (due && super::tracked_warning(&found, st.speed_kmh, WARN_KMH)) as usize;
             r.warning_due += due as usize;
             r.warning_hits += (due && given) as usize;
             r.false_alarms += (given && !due) as usize;

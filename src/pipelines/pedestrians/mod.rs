@@ -103,7 +103,9 @@ pub struct PedestrianParams {
     /// design sequences with the whole image's edges, [`WIDE_ROWS`] and [`CONTACT_REACH`]:
     /// 0.55 finds 89.0% at 0.24, 0.6 87.6% at 0.19, 0.65 86.4% at 0.16; then with
     /// [`MAX_SILHOUETTE_FILL`]: 0.6 87.5% at 0.14, 0.55 89.0% at 0.18, 0.5 89.7% at 0.19.
-    /// 0.55 is taken, a margin under 0.2 for the held-out frames.
+    /// 0.55 was taken, a margin under 0.2 for the held-out frames. With the tracker's motion
+    /// prediction and one frame of coasting ([`PedestrianTracker::coast`]), on design seeds
+    /// 1-36: 0.55 finds 91.3% at 0.21, 0.6 90.8% at 0.17, 0.65 89.4% at 0.13; 0.6 is taken.
     pub min_score: f64,
     /// Most candidates (snakes) a frame.
     pub max_candidates: usize,
@@ -296,7 +298,7 @@ impl Default for PedestrianParams {
             band_m: (5.0, 25.0),
             height_m: (1.0, 2.0),
             width_bands: 4,
-            min_score: 0.55,
+            min_score: 0.6,
             max_candidates: 24,
             symmetry: Selection::Vertical,
             points: 64,
@@ -406,6 +408,32 @@ pub struct Pedestrian {
     /// The candidate's score, 0..1: the coverage contrast of a symmetric region, or for an
     /// [`Appearance`] proposal the logistic of twice its SVM score (0.5 on the boundary).
     pub score: f64,
+}
+
+/// The driver warning of a tracker's frame: [`warning`] over the pedestrians seen in it
+/// (`unseen == 0`); a coasting track's prediction does not warn. Measured on the street rig's
+/// design seeds 1-36 (329 frames where the warning was due): with the predictions too, 320
+/// warnings given when due and 17 false alarms; without them 315 and 5.
+pub fn tracked_warning(tracked: &[TrackedPedestrian], speed_kmh: f64, threshold_kmh: f64) -> bool {
+    speed_kmh > threshold_kmh
+        && tracked
+            .iter()
+            .any(|t| t.unseen == 0 && t.pedestrian.in_path)
+}
+
+/// `q` moved to the box `b` (of the same size, up to clamping): its contour and axis shifted
+/// by the box's motion, the path test made again.
+fn moved(q: &Pedestrian, b: (u32, u32, u32, u32), width: u32, path_fraction: f64) -> Pedestrian {
+    let (dx, dy) = (b.0 as i32 - q.bbox.0 as i32, b.3 as i32 - q.bbox.3 as i32);
+    let axis_x = q.axis_x + dx as f64;
+    let half = path_fraction * width as f64 / 2.0;
+    Pedestrian {
+        contour: q.contour.iter().map(|v| (v.0 + dx, v.1 + dy)).collect(),
+        bbox: b,
+        axis_x,
+        in_path: (axis_x - width as f64 / 2.0).abs() <= half,
+        ..q.clone()
+    }
 }
 
 /// The driver warning: faster than `threshold_kmh` with a pedestrian in the path.
@@ -1508,8 +1536,12 @@ pub struct TrackedPedestrian {
     pub id: u32,
     /// The detection of this frame.
     pub pedestrian: Pedestrian,
-    /// Frames in a row the track has been seen.
+    /// Frames in a row the track has been seen (0 for a prediction).
     pub age: u32,
+    /// Frames since the detector last saw the track: 0 when `pedestrian` is this frame's
+    /// detection, `1..=`[`PedestrianTracker::coast`] when it is the track's prediction (the
+    /// last contour moved by the track's image motion).
+    pub unseen: u32,
 }
 
 #[derive(Debug, Clone)]
@@ -1518,11 +1550,37 @@ struct Track {
     last: Pedestrian,
     misses: u32,
     age: u32,
+    /// Frames seen in the track's life.
+    seen: u32,
+    /// Image motion of the box a frame, px: (centre column, bottom row); zero until the
+    /// track has been seen twice.
+    vel: (f64, f64),
 }
 
-/// Frame-to-frame tracking: each frame's snakes start from the previous contours, then new
+impl Track {
+    /// The last box moved by the track's motion over the frames since it was seen, clamped
+    /// to the image.
+    fn predicted(&self, w: u32, h: u32) -> (u32, u32, u32, u32) {
+        let b = self.last.bbox;
+        let k = (self.misses + 1) as f64;
+        let (dx, dy) = ((self.vel.0 * k).round(), (self.vel.1 * k).round());
+        let sx = |v: u32| (v as f64 + dx).clamp(0.0, w as f64 - 1.0) as u32;
+        let sy = |v: u32| (v as f64 + dy).clamp(0.0, h as f64 - 1.0) as u32;
+        (sx(b.0), sy(b.1), sx(b.2), sy(b.3))
+    }
+}
+
+/// Frame-to-frame tracking: each frame's snakes start from the previous contours, moved by
+/// the track's image motion (the box centre's and bottom row's displacement a frame, averaged
+/// over the last two, at most 0.4 of the box width and 0.1 of its height a frame), then new
 /// candidates away from the tracks are added. A track ends after `max_misses` frames without
-/// a contour whose region keeps [`PedestrianTracker::keep_score`].
+/// a contour whose region keeps [`PedestrianTracker::keep_score`]; meanwhile an established
+/// track is reported at its predicted place for [`PedestrianTracker::coast`] frames
+/// ([`TrackedPedestrian::unseen`] says so).
+///
+/// The motion prediction, measured on the street rig's design seeds 1-36 (the detection
+/// score 0.55, no coasting): identity switches 13 -> 8, tracks kept 86.1% -> 86.5%, 847 ->
+/// 845 of 947 pedestrians found at 0.175 -> 0.178 false detections a frame.
 #[derive(Debug, Clone)]
 pub struct PedestrianTracker {
     /// Detector settings.
@@ -1531,17 +1589,35 @@ pub struct PedestrianTracker {
     pub keep_score: f64,
     /// Frames a track survives unseen.
     pub max_misses: u32,
+    /// Frames an established track (seen in at least [`PedestrianTracker::coast_after`]
+    /// frames) is reported at its predicted place while the detector misses it (at most
+    /// `max_misses`; 0: never).
+    pub coast: u32,
+    /// Frames a track must have been seen before it coasts.
+    pub coast_after: u32,
     tracks: Vec<Track>,
     next_id: u32,
 }
 
 impl PedestrianTracker {
-    /// A tracker with no tracks; `keep_score` 0.6 of the detection score, 2 misses.
+    /// A tracker with no tracks; `keep_score` 0.6 of the detection score, 2 misses, one frame
+    /// of coasting after 3 frames seen.
+    ///
+    /// The coasting was measured on the street rig's design seeds 1-36 (20 frames each, the
+    /// detection score 0.55): without it 89.2% of the pedestrians found at 0.178 false
+    /// detections a frame, tracks kept 86.5%; one frame after 3 seen 91.3% at 0.208, 88.4%;
+    /// after 5 seen 90.8% at 0.196; after 8 seen 90.4% at 0.185; two frames after 3 seen
+    /// 91.8% at 0.261. Most false detections are tracks of one frame (88 of 150), which never
+    /// coast. With the detection score raised to 0.6 ([`PedestrianParams::min_score`]): one
+    /// frame after 3 seen 90.8% at 0.168, tracks 88.0% (the defaults); after 5 seen 90.3% at
+    /// 0.158; two frames after 5 seen 90.7% at 0.194.
     pub fn new(params: PedestrianParams) -> Result<Self> {
         params.validate()?;
         Ok(PedestrianTracker {
             keep_score: 0.6 * params.min_score,
             max_misses: 2,
+            coast: 1,
+            coast_after: 3,
             params,
             tracks: Vec::new(),
             next_id: 1,
@@ -1564,8 +1640,8 @@ impl PedestrianTracker {
     /// candidates, all in one dispatch. A converged track contour counts while its region
     /// keeps [`PedestrianTracker::keep_score`]; then the detections (suppressed as
     /// [`detect_pedestrians`] does) are given to the tracks greedily by box overlap (an IoU
-    /// of at least 0.3 with the track's last box, the oldest track first); the rest start
-    /// tracks. With [`Appearance`] proposals (a monocular frame), a track's contour counts while a
+    /// of at least 0.3 with the track's predicted box, the oldest track first); the rest start
+    /// tracks. Tracks left without a detection coast (see [`PedestrianTracker::coast`]). With [`Appearance`] proposals (a monocular frame), a track's contour counts while a
     /// proposal of the frame covers it (IoU >= 0.5), scored as that proposal; the proposals
     /// read the grey frame ([`PedestrianTracker::update_rgb`] gives them the colours).
     pub fn update(
@@ -1611,11 +1687,20 @@ impl PedestrianTracker {
         let mut starts = Vec::new();
         let mut seeded = Vec::new();
         for t in &self.tracks {
-            let b = t.last.bbox;
+            let b = t.predicted(cam.width, cam.height);
+            let (dx, dy) = (
+                b.0 as i32 - t.last.bbox.0 as i32,
+                b.3 as i32 - t.last.bbox.3 as i32,
+            );
             let k = (b.0 + b.2) as i32;
             let mut c = Contour::ellipse(n, k, ((b.2 - b.0) / 2) as i32, b.1 as i32, b.3 as i32);
             if t.last.contour.len() == n {
-                c.points = t.last.contour.clone();
+                c.points = t
+                    .last
+                    .contour
+                    .iter()
+                    .map(|q| (q.0 + dx, q.1 + dy))
+                    .collect();
             }
             // On a stereo frame the track's silhouette of this frame, found from its last
             // box, when it has one (the walker has moved; the snake alone lags behind).
@@ -1688,8 +1773,9 @@ impl PedestrianTracker {
         let mut idx: Vec<usize> = (0..self.tracks.len()).collect();
         idx.sort_by_key(|&i| (std::cmp::Reverse(self.tracks[i].age), self.tracks[i].id));
         let mut out = Vec::new();
+        let (w, h) = (cam.width, cam.height);
         for i in idx {
-            let last = fb(self.tracks[i].last.bbox);
+            let last = fb(self.tracks[i].predicted(w, h));
             let best = dets
                 .iter()
                 .enumerate()
@@ -1701,18 +1787,47 @@ impl PedestrianTracker {
             match best {
                 Some((j, _)) => {
                     taken[j] = true;
+                    let (a, b) = (t.last.bbox, dets[j].bbox);
+                    let k = (t.misses + 1) as f64;
+                    let v = (
+                        ((b.0 + b.2) as f64 - (a.0 + a.2) as f64) / (2.0 * k),
+                        (b.3 as f64 - a.3 as f64) / k,
+                    );
+                    let v = if t.age >= 1 && t.misses == 0 && t.vel != (0.0, 0.0) {
+                        (0.5 * (t.vel.0 + v.0), 0.5 * (t.vel.1 + v.1))
+                    } else {
+                        v
+                    };
+                    // A person moves less than half its width and a tenth of its height a
+                    // frame; a larger jump is a detection that moved to something else.
+                    let (bw, bh) = ((b.2 - b.0 + 1) as f64, (b.3 - b.1 + 1) as f64);
+                    t.vel = (
+                        v.0.clamp(-0.4 * bw, 0.4 * bw),
+                        v.1.clamp(-0.1 * bh, 0.1 * bh),
+                    );
                     t.last = dets[j].clone();
                     t.misses = 0;
                     t.age += 1;
+                    t.seen += 1;
                     out.push(TrackedPedestrian {
                         id: t.id,
                         pedestrian: dets[j].clone(),
                         age: t.age,
+                        unseen: 0,
                     });
                 }
                 None => {
+                    let guess = t.predicted(w, h);
                     t.misses += 1;
                     t.age = 0;
+                    if t.misses <= self.coast.min(self.max_misses) && t.seen >= self.coast_after {
+                        out.push(TrackedPedestrian {
+                            id: t.id,
+                            pedestrian: moved(&t.last, guess, cam.width, p.path_fraction),
+                            age: 0,
+                            unseen: t.misses,
+                        });
+                    }
                 }
             }
         }
@@ -1729,11 +1844,14 @@ impl PedestrianTracker {
                 last: d.clone(),
                 misses: 0,
                 age: 1,
+                seen: 1,
+                vel: (0.0, 0.0),
             });
             out.push(TrackedPedestrian {
                 id,
                 pedestrian: d,
                 age: 1,
+                unseen: 0,
             });
         }
         out.sort_by(|a, b| {
