@@ -5,8 +5,9 @@
 //! `cargo run --release --example ped_street -- [FIRST_SEED] [SEQUENCES] [FRAMES]`
 //! (default: the design seeds 1..=36, 20 frames each; never the report seeds from 2026).
 //! It prints a line a miss (`MISS`), a found pedestrian (`HIT`, with its track) and a false
-//! detection (`FP`), then the totals by distance and by cause. `MIN_SCORE=0.6` and
-//! `ITERS=100` override the detection score and the snakes' iteration cap;
+//! detection (`FP`), then the totals by distance and by cause, and the found contours'
+//! precision and recall against the true masks. `MIN_SCORE=0.6`, `BLOCK=11` and `ITERS=100`
+//! override the detection score, StereoBM's block size and the snakes' iteration cap;
 //! `DRAW=SEED:FRAME,...` writes those frames to `/tmp/peddraw/` (truth green, candidate
 //! regions blue, detections magenta with their contours yellow).
 use vehicle_vision::pipelines::pedestrians::eval::{mask_iou, match_boxes};
@@ -33,6 +34,9 @@ fn main() -> vehicle_vision::Result<()> {
     if let Some(v) = std::env::var("MIN_SCORE").ok().and_then(|v| v.parse().ok()) {
         p.min_score = v;
     }
+    if let Some(v) = std::env::var("BLOCK").ok().and_then(|v| v.parse().ok()) {
+        p.stereo.block_size = v;
+    }
     if let Some(v) = std::env::var("ITERS").ok().and_then(|v| v.parse().ok()) {
         p.snake.max_iterations = v;
     }
@@ -40,6 +44,7 @@ fn main() -> vehicle_vision::Result<()> {
     let (mut due, mut found, mut fp) = (0usize, 0usize, 0usize);
     let mut causes = std::collections::BTreeMap::<&str, usize>::new();
     let mut ious = Vec::new();
+    let (mut precs, mut recs) = (Vec::new(), Vec::new());
     let (mut dist_due, mut dist_found) = ([0usize; 6], [0usize; 6]);
     let draws: Vec<(u64, u32)> = std::env::var("DRAW")
         .unwrap_or_default()
@@ -78,6 +83,21 @@ fn main() -> vehicle_vision::Result<()> {
                         hit[*i] = true;
                         let c = mask_iou(&tracked[j].pedestrian.contour, &band[*i].mask, 255);
                         ious.push(c);
+                        let poly = vehicle_vision::pipelines::pedestrians::eval::fill_polygon(
+                            &tracked[j].pedestrian.contour,
+                            cam.width,
+                            cam.height,
+                        )?;
+                        let (mut inter, mut pa, mut ma) = (0usize, 0usize, 0usize);
+                        for y in 0..cam.height {
+                            for (a, b) in poly.row(y).iter().zip(band[*i].mask.row(y)) {
+                                pa += (*a > 0) as usize;
+                                ma += (*b > 0) as usize;
+                                inter += (*a > 0 && *b > 0) as usize;
+                            }
+                        }
+                        precs.push(inter as f64 / pa.max(1) as f64);
+                        recs.push(inter as f64 / ma.max(1) as f64);
                     }
                     None => {
                         if !fr.truth.iter().any(|t| iou(t.bbox, dets[j]) >= 0.5) {
@@ -164,6 +184,13 @@ fn main() -> vehicle_vision::Result<()> {
         100.0 * found as f64 / due.max(1) as f64,
         fp as f64 / (seqs as f64 * frames as f64),
         ious.get(ious.len() / 2).copied().unwrap_or(0.0)
+    );
+    precs.sort_by(f64::total_cmp);
+    recs.sort_by(f64::total_cmp);
+    println!(
+        "contour polygon against the mask (median): precision {:.3}, recall {:.3}",
+        precs.get(precs.len() / 2).copied().unwrap_or(0.0),
+        recs.get(recs.len() / 2).copied().unwrap_or(0.0)
     );
     for b in 1..6 {
         println!(
