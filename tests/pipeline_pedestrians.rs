@@ -57,13 +57,13 @@ fn the_synthetic_street_report_slice() {
     let r = run_synthetic(&ctx, 2026, 4, 20, &PedestrianParams::default()).unwrap();
     println!("{}", r.table("synthetic report slice"));
     let t = &r.tally;
-    // Measured: 78 of 135 (57.8%) at 0.16 false a frame, contour IoU 0.62, tracks 47.4%, the
+    // Measured: 77 of 135 (57.0%) at 0.16 false a frame, contour IoU 0.62, tracks 46.7%, the
     // warning due 48 times and given 38 (36 by a found pedestrian), no false alarm. Before the
     // tracker's motion prediction and coasting (and the detection score 0.55): 68 (50.4%) at
     // 0.11, tracks 42.2%, 38 warnings (35). Before the
     // whole image's edges, the wide-surface and block checks and the ground-contact stretch:
     // 59 at 0.20, IoU 0.56, tracks 38.5%; before the silhouette starts: 52 at 0.38, IoU 0.47.
-    // These four seeds are the hardest of the report half (36 sequences: 86.1% at 0.15, IoU
+    // These four seeds are the hardest of the report half (36 sequences: 86.1% at 0.14, IoU
     // 0.67, tracks 82.5%).
     assert!(t.pedestrians >= 100, "{t:?}");
     assert!(t.recall() >= 0.55, "recall {}", t.recall());

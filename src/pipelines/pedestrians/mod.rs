@@ -421,14 +421,13 @@ pub fn tracked_warning(tracked: &[TrackedPedestrian], speed_kmh: f64, threshold_
             .any(|t| t.unseen == 0 && t.pedestrian.in_path)
 }
 
-/// `q` moved to the box `b` (of the same size, up to clamping): its contour and axis shifted
-/// by the box's motion, the path test made again.
+/// `q` moved to the box `b`: its contour and axis mapped from its box to `b` (scaled about
+/// the bottom centre), the path test made again.
 fn moved(q: &Pedestrian, b: (u32, u32, u32, u32), width: u32, path_fraction: f64) -> Pedestrian {
-    let (dx, dy) = (b.0 as i32 - q.bbox.0 as i32, b.3 as i32 - q.bbox.3 as i32);
-    let axis_x = q.axis_x + dx as f64;
+    let axis_x = map_point((q.axis_x.round() as i32, 0), q.bbox, b).0 as f64;
     let half = path_fraction * width as f64 / 2.0;
     Pedestrian {
-        contour: q.contour.iter().map(|v| (v.0 + dx, v.1 + dy)).collect(),
+        contour: q.contour.iter().map(|&v| map_point(v, q.bbox, b)).collect(),
         bbox: b,
         axis_x,
         in_path: (axis_x - width as f64 / 2.0).abs() <= half,
@@ -1555,6 +1554,8 @@ struct Track {
     /// Image motion of the box a frame, px: (centre column, bottom row); zero until the
     /// track has been seen twice.
     vel: (f64, f64),
+    /// Growth of the box a frame (height over the last height; 1 until seen twice).
+    scale: f64,
 }
 
 impl Track {
@@ -1563,16 +1564,37 @@ impl Track {
     fn predicted(&self, w: u32, h: u32) -> (u32, u32, u32, u32) {
         let b = self.last.bbox;
         let k = (self.misses + 1) as f64;
-        let (dx, dy) = ((self.vel.0 * k).round(), (self.vel.1 * k).round());
-        let sx = |v: u32| (v as f64 + dx).clamp(0.0, w as f64 - 1.0) as u32;
-        let sy = |v: u32| (v as f64 + dy).clamp(0.0, h as f64 - 1.0) as u32;
-        (sx(b.0), sy(b.1), sx(b.2), sy(b.3))
+        let g = self.scale.powi(self.misses as i32 + 1);
+        let cx = (b.0 + b.2) as f64 / 2.0 + self.vel.0 * k;
+        let bottom = b.3 as f64 + self.vel.1 * k;
+        let (bw, bh) = ((b.2 - b.0) as f64 * g, (b.3 - b.1) as f64 * g);
+        let sx = |v: f64| v.round().clamp(0.0, w as f64 - 1.0) as u32;
+        let sy = |v: f64| v.round().clamp(0.0, h as f64 - 1.0) as u32;
+        (
+            sx(cx - bw / 2.0),
+            sy(bottom - bh),
+            sx(cx + bw / 2.0),
+            sy(bottom),
+        )
     }
+}
+
+/// `v` mapped from the box `from` to the box `to`: scaled about the bottom centre.
+fn map_point(v: (i32, i32), from: (u32, u32, u32, u32), to: (u32, u32, u32, u32)) -> (i32, i32) {
+    let (fc, tc) = ((from.0 + from.2) as f64 / 2.0, (to.0 + to.2) as f64 / 2.0);
+    let sx = (to.2 - to.0).max(1) as f64 / (from.2 - from.0).max(1) as f64;
+    let sy = (to.3 - to.1).max(1) as f64 / (from.3 - from.1).max(1) as f64;
+    (
+        (tc + (v.0 as f64 - fc) * sx).round() as i32,
+        (to.3 as f64 + (v.1 as f64 - from.3 as f64) * sy).round() as i32,
+    )
 }
 
 /// Frame-to-frame tracking: each frame's snakes start from the previous contours, moved by
 /// the track's image motion (the box centre's and bottom row's displacement a frame, averaged
-/// over the last two, at most 0.4 of the box width and 0.1 of its height a frame), then new
+/// over the last two, at most 0.4 of the box width and 0.1 of its height a frame) and scaled
+/// by its growth (the box height's ratio a frame, averaged over the last two, within
+/// 0.8-1.25: a walker the car approaches grows), then new
 /// candidates away from the tracks are added. A track ends after `max_misses` frames without
 /// a contour whose region keeps [`PedestrianTracker::keep_score`]; meanwhile an established
 /// track is reported at its predicted place for [`PedestrianTracker::coast`] frames
@@ -1580,7 +1602,10 @@ impl Track {
 ///
 /// The motion prediction, measured on the street rig's design seeds 1-36 (the detection
 /// score 0.55, no coasting): identity switches 13 -> 8, tracks kept 86.1% -> 86.5%, 847 ->
-/// 845 of 947 pedestrians found at 0.175 -> 0.178 false detections a frame.
+/// 845 of 947 pedestrians found at 0.175 -> 0.178 false detections a frame. The growth, with
+/// the coasting of [`PedestrianTracker::new`]: 860 -> 861 found at 0.168 -> 0.164, tracks
+/// 88.0% -> 88.1%; of the predictions reported, 23 -> 25 meet a walker and 19 -> 15 do not
+/// (of those 15, 12 are false tracks that coast, not walkers missed).
 #[derive(Debug, Clone)]
 pub struct PedestrianTracker {
     /// Detector settings.
@@ -1610,7 +1635,8 @@ impl PedestrianTracker {
     /// 91.8% at 0.261. Most false detections are tracks of one frame (88 of 150), which never
     /// coast. With the detection score raised to 0.6 ([`PedestrianParams::min_score`]): one
     /// frame after 3 seen 90.8% at 0.168, tracks 88.0% (the defaults); after 5 seen 90.3% at
-    /// 0.158; two frames after 5 seen 90.7% at 0.194.
+    /// 0.158; two frames after 5 seen 90.7% at 0.194. With the box growth predicted too: 90.9%
+    /// at 0.164, tracks 88.1% (0.55: 91.6% at 0.204).
     pub fn new(params: PedestrianParams) -> Result<Self> {
         params.validate()?;
         Ok(PedestrianTracker {
@@ -1688,10 +1714,6 @@ impl PedestrianTracker {
         let mut seeded = Vec::new();
         for t in &self.tracks {
             let b = t.predicted(cam.width, cam.height);
-            let (dx, dy) = (
-                b.0 as i32 - t.last.bbox.0 as i32,
-                b.3 as i32 - t.last.bbox.3 as i32,
-            );
             let k = (b.0 + b.2) as i32;
             let mut c = Contour::ellipse(n, k, ((b.2 - b.0) / 2) as i32, b.1 as i32, b.3 as i32);
             if t.last.contour.len() == n {
@@ -1699,7 +1721,7 @@ impl PedestrianTracker {
                     .last
                     .contour
                     .iter()
-                    .map(|q| (q.0 + dx, q.1 + dy))
+                    .map(|&q| map_point(q, t.last.bbox, b))
                     .collect();
             }
             // On a stereo frame the track's silhouette of this frame, found from its last
@@ -1805,6 +1827,13 @@ impl PedestrianTracker {
                         v.0.clamp(-0.4 * bw, 0.4 * bw),
                         v.1.clamp(-0.1 * bh, 0.1 * bh),
                     );
+                    let g = ((bh - 1.0).max(1.0) / (a.3 - a.1).max(1) as f64).powf(1.0 / k);
+                    let g = if t.misses == 0 && t.age >= 2 {
+                        0.5 * (t.scale + g)
+                    } else {
+                        g
+                    };
+                    t.scale = g.clamp(0.8, 1.25);
                     t.last = dets[j].clone();
                     t.misses = 0;
                     t.age += 1;
@@ -1846,6 +1875,7 @@ impl PedestrianTracker {
                 age: 1,
                 seen: 1,
                 vel: (0.0, 0.0),
+                scale: 1.0,
             });
             out.push(TrackedPedestrian {
                 id,
@@ -1869,6 +1899,43 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
     use rand_pcg::Pcg64;
+
+    /// A track's prediction moves its box by the motion and grows it by the growth a frame,
+    /// for each frame since it was seen, about the bottom centre; the contour follows.
+    #[test]
+    fn a_tracks_prediction_moves_and_grows_its_box() {
+        let last = Pedestrian {
+            contour: vec![(100, 100), (110, 160), (90, 160)],
+            bbox: (90, 100, 110, 160),
+            distance_m: Some(10.0),
+            axis_x: 100.0,
+            in_path: false,
+            score: 0.8,
+        };
+        let mut t = Track {
+            id: 1,
+            last: last.clone(),
+            misses: 0,
+            age: 3,
+            seen: 3,
+            vel: (4.0, 2.0),
+            scale: 1.1,
+        };
+        // Centre 100 + 4, bottom 160 + 2, 20 x 60 grown to 22 x 66.
+        assert_eq!(t.predicted(640, 480), (93, 96, 115, 162));
+        t.misses = 1;
+        // Two frames: centre 108, bottom 164, 24.2 x 72.6.
+        assert_eq!(t.predicted(640, 480), (96, 91, 120, 164));
+        let b = t.predicted(640, 480);
+        let m = moved(&last, b, 640, 1.0 / 3.0);
+        assert_eq!(m.bbox, b);
+        assert_eq!(m.contour, vec![(108, 91), (120, 164), (96, 164)]);
+        assert_eq!(m.axis_x, 108.0);
+        assert!(!m.in_path);
+        // Clamped to the image.
+        t.vel = (-80.0, 0.0);
+        assert_eq!(t.predicted(640, 480).0, 0);
+    }
 
     /// The coverage tables' running window and the whole-row scores give exactly what a
     /// direct count and [`Coverage::score`] give, on sparse random accumulators (narrow
