@@ -1603,7 +1603,7 @@ fn map_point(v: (i32, i32), from: (u32, u32, u32, u32), to: (u32, u32, u32, u32)
 /// The motion prediction, measured on the street rig's design seeds 1-36 (the detection
 /// score 0.55, no coasting): identity switches 13 -> 8, tracks kept 86.1% -> 86.5%, 847 ->
 /// 845 of 947 pedestrians found at 0.175 -> 0.178 false detections a frame. The growth, with
-/// the coasting of [`PedestrianTracker::new`]: 860 -> 861 found at 0.168 -> 0.164, tracks
+/// the coasting of [`PedestrianTracker::new`]: 860 -> 861 found at 0.168 -> 0.165, tracks
 /// 88.0% -> 88.1%; of the predictions reported, 23 -> 25 meet a walker and 19 -> 15 do not
 /// (of those 15, 12 are false tracks that coast, not walkers missed).
 #[derive(Debug, Clone)]
@@ -1636,7 +1636,7 @@ impl PedestrianTracker {
     /// coast. With the detection score raised to 0.6 ([`PedestrianParams::min_score`]): one
     /// frame after 3 seen 90.8% at 0.168, tracks 88.0% (the defaults); after 5 seen 90.3% at
     /// 0.158; two frames after 5 seen 90.7% at 0.194. With the box growth predicted too: 90.9%
-    /// at 0.164, tracks 88.1% (0.55: 91.6% at 0.204).
+    /// at 0.165, tracks 88.1% (0.55: 91.6% at 0.204).
     pub fn new(params: PedestrianParams) -> Result<Self> {
         params.validate()?;
         Ok(PedestrianTracker {
@@ -1667,8 +1667,9 @@ impl PedestrianTracker {
     /// keeps [`PedestrianTracker::keep_score`]; then the detections (suppressed as
     /// [`detect_pedestrians`] does) are given to the tracks greedily by box overlap (an IoU
     /// of at least 0.3 with the track's predicted box, the oldest track first); the rest start
-    /// tracks. Tracks left without a detection coast (see [`PedestrianTracker::coast`]). With [`Appearance`] proposals (a monocular frame), a track's contour counts while a
-    /// proposal of the frame covers it (IoU >= 0.5), scored as that proposal; the proposals
+    /// tracks. Tracks left without a detection coast (see [`PedestrianTracker::coast`]). With
+    /// [`Appearance`] proposals (a monocular frame), a track's contour counts while a proposal
+    /// of the frame covers it (IoU >= 0.5), scored as that proposal; the proposals
     /// read the grey frame ([`PedestrianTracker::update_rgb`] gives them the colours).
     pub fn update(
         &mut self,
@@ -1724,7 +1725,7 @@ impl PedestrianTracker {
                     .map(|&q| map_point(q, t.last.bbox, b))
                     .collect();
             }
-            // On a stereo frame the track's silhouette of this frame, found from its last
+            // On a stereo frame the track's silhouette of this frame, found from its predicted
             // box, when it has one (the walker has moved; the snake alone lags behind).
             let at = Candidate {
                 k,
@@ -1815,7 +1816,10 @@ impl PedestrianTracker {
                         ((b.0 + b.2) as f64 - (a.0 + a.2) as f64) / (2.0 * k),
                         (b.3 as f64 - a.3 as f64) / k,
                     );
-                    let v = if t.age >= 1 && t.misses == 0 && t.vel != (0.0, 0.0) {
+                    // Averaged with the last estimate when the track was seen in the frame
+                    // before and the one before that (its motion and growth are known).
+                    let known = t.misses == 0 && t.age >= 2;
+                    let v = if known {
                         (0.5 * (t.vel.0 + v.0), 0.5 * (t.vel.1 + v.1))
                     } else {
                         v
@@ -1828,11 +1832,7 @@ impl PedestrianTracker {
                         v.1.clamp(-0.1 * bh, 0.1 * bh),
                     );
                     let g = ((bh - 1.0).max(1.0) / (a.3 - a.1).max(1) as f64).powf(1.0 / k);
-                    let g = if t.misses == 0 && t.age >= 2 {
-                        0.5 * (t.scale + g)
-                    } else {
-                        g
-                    };
+                    let g = if known { 0.5 * (t.scale + g) } else { g };
                     t.scale = g.clamp(0.8, 1.25);
                     t.last = dets[j].clone();
                     t.misses = 0;
