@@ -208,20 +208,7 @@ fn main() -> vehicle_vision::Result<()> {
 }
 
 fn rect(img: &mut image::RgbImage, b: (f64, f64, f64, f64), c: [u8; 3]) {
-    let (w, h) = (img.width() as i64, img.height() as i64);
-    let (x0, y0, x1, y1) = (b.0 as i64, b.1 as i64, b.2 as i64, b.3 as i64);
-    for x in x0..=x1 {
-        for y in [y0, y1] {
-            if (0..w).contains(&x) && (0..h).contains(&y) {
-                img.put_pixel(x as u32, y as u32, image::Rgb(c));
-            }
-        }
-    }
-    for y in y0..=y1 {
-        for x in [x0, x1] {
-            if (0..w).contains(&x) && (0..h).contains(&y) {
-                img.put_pixel(x as u32, y as u32, image::Rgb(c));
-            }
-        }
-    }
+    let r = imageproc::rect::Rect::at(b.0 as i32, b.1 as i32)
+        .of_size((b.2 - b.0 + 1.0) as u32, (b.3 - b.1 + 1.0) as u32);
+    imageproc::drawing::draw_hollow_rect_mut(img, r, image::Rgb(c));
 }
