@@ -55,7 +55,7 @@ struct DetectArgs {
     /// Distance band `near,far`, m.
     #[arg(long, value_delimiter = ',')]
     band: Option<Vec<f64>>,
-    /// Least candidate score of a symmetric region (default 0.55 with a right image, 0.4
+    /// Least candidate score of a symmetric region (default 0.6 with a right image, 0.4
     /// without).
     #[arg(long)]
     min_score: Option<f64>,

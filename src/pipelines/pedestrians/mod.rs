@@ -62,9 +62,12 @@
 //!
 //! [`PedestrianTracker`] seeds each frame's snakes with the previous contours (the paper's
 //! tracking: small motion between frames), keeps identities, and adds new candidates. On a
-//! stereo pair a track's start is its silhouette in the new frame, found from its last box
+//! stereo pair a track's start is its silhouette in the new frame, found from its box
 //! (the walker has moved a few pixels and the snake alone lags behind): design seeds 85.4% ->
-//! 86.8% found, tracks kept 76.7% -> 79.9% of frames.
+//! 86.8% found, tracks kept 76.7% -> 79.9% of frames. That box is now the track's prediction
+//! (its motion and growth), and a track the detector misses for a frame is reported there
+//! ([`TrackedPedestrian::unseen`]; [`tracked_warning`] leaves such predictions out of the
+//! warning).
 //!
 //! A frame is two submissions: the filtering, gradients, accumulators and the snake field,
 //! then (after the host picks the candidates from the read-back accumulators) the evolution
